@@ -1,0 +1,1 @@
+//! Manager-based robot environments and tasks.

@@ -1,0 +1,1 @@
+//! mpcrl-mpc: see mpc/README.md (written with the crate).

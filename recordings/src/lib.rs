@@ -1,0 +1,1 @@
+//! mpcrl-recordings: see recordings/README.md (written with the crate).

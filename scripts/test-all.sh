@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The whole test suite, from a fresh machine: installs what the tests need (Debian and Python
+# packages), checks the crate layering, then runs every Rust test (unit, integration, golden
+# record-and-compare, Python-reader checks) in the one release profile.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# System packages: python3 + pip for the independent readers (mcap, onnxruntime).
+need_apt=()
+command -v python3 >/dev/null || need_apt+=(python3 python3-pip)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  apt-get update
+  DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "${need_apt[@]}"
+fi
+
+# Python packages used by tests as independent checkers.
+python3 -m pip install --quiet --disable-pip-version-check -r scripts/requirements-test.txt
+
+bash scripts/check-deps.sh
+
+# Tests that need the Python checkers fail (instead of skipping) when this is set.
+export MPCRL_REQUIRE_PYTHON_CHECKS=1
+cargo test --release --workspace --locked

@@ -1,0 +1,1 @@
+//! mpcrl-sim: see sim/README.md (written with the crate).
