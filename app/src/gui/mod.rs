@@ -1,0 +1,1 @@
+//! egui panels and the eframe app.

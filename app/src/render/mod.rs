@@ -1,0 +1,1 @@
+//! Off-screen and on-screen wgpu renderer of primitive scenes.
