@@ -1,1 +1,18 @@
-//! Manager-based robot environments and tasks.
+//! Manager-based robot environments and tasks (mjlab semantics on `mpcrl-sim` and
+//! `mpcrl-mpc`).
+//!
+//! - [`config`]: the typed [`config::TaskConfig`] tree and its validation;
+//!   [`overrides`]: dotted command-line overrides applied before deserialisation.
+//! - [`gait`], [`plan`], [`rewards`]: the gait clock and MPC schedule, stored plans with
+//!   landmark sampling in plan and time-aligned modes, and the reward manager with every term.
+pub mod config;
+pub mod error;
+pub mod gait;
+pub mod math;
+pub mod overrides;
+pub mod plan;
+pub mod rewards;
+pub mod rng;
+pub mod state;
+pub mod term_map;
+pub mod tasks;

@@ -1,0 +1,200 @@
+//! Registered tasks and their presets, and config resolution: preset → optional TOML file →
+//! dotted overrides → typed [`TaskConfig`] → [`TaskConfig::validate`].
+//!
+//! | task | robot | rewards |
+//! |---|---|---|
+//! | `MPC-Guided-Locomotion-Biped` | biped | §4.1 MPC terms + §4.2 regularisation |
+//! | `Locomotion-Biped` | biped | §4.3 velocity tracking + §4.2 regularisation (no MPC) |
+//! | `MPC-Guided-Locomotion-Themis` | themis | as the biped MPC task, Themis values |
+//! | `Locomotion-Themis` | themis | pure RL |
+//!
+//! The seed's names (`Mjlab-MPC-Guided-Locomotion-Themis`, …: the same names with an
+//! `Mjlab-` prefix) are accepted as aliases.
+use super::config::*;
+use super::error::ConfigError;
+use super::overrides::{apply_overrides, parse_overrides};
+use super::term_map::TermMap;
+
+/// The registered task names.
+pub const TASKS: &[&str] = &[
+    "MPC-Guided-Locomotion-Biped",
+    "Locomotion-Biped",
+    "MPC-Guided-Locomotion-Themis",
+    "Locomotion-Themis",
+];
+
+/// The canonical name of `name` (exact, or an alias with the seed's `Mjlab-` prefix;
+/// case-insensitive).
+pub fn canonical_task_name(name: &str) -> Option<&'static str> {
+    let stripped = name.strip_prefix("Mjlab-").unwrap_or(name);
+    TASKS.iter().copied().find(|t| t.eq_ignore_ascii_case(stripped))
+}
+
+fn unknown_task(name: &str) -> ConfigError {
+    ConfigError::UnknownTask { name: name.to_string(), known: TASKS.join(", ") }
+}
+
+fn entry(weight: f32, term: RewardTerm) -> RewardEntry {
+    RewardEntry { weight, term }
+}
+
+/// Regularisation shared by pure RL and MPC-RL (spec §4.2). Not included, because the
+/// simulator reports no per-body-pair self contacts and the biped has no arms: the six
+/// self-collision terms; `cop_forward` is left out because in the released setup it reads
+/// disabled geoms and is a constant 1 (spec §4.2 note).
+fn regularisation(rewards: &mut TermMap<RewardEntry>) {
+    let r = rewards;
+    r.insert("upright", entry(1.0, RewardTerm::Upright(TrackParams { std_sq: 0.2 })));
+    r.insert("pose", entry(1.0, RewardTerm::Pose(PoseParams::default())));
+    r.insert("dof_pos_limits", entry(-1.0, RewardTerm::DofPosLimits(LimitParams::default())));
+    r.insert("action_rate_l2", entry(-0.25, RewardTerm::ActionRateL2(NoParams {})));
+    r.insert(
+        "foot_clearance",
+        entry(
+            -4.0,
+            RewardTerm::FootClearance(FootHeightParams { target_height_m: 0.15, command_threshold: 0.05 }),
+        ),
+    );
+    r.insert(
+        "foot_swing_height",
+        entry(
+            -0.25,
+            RewardTerm::FootSwingHeight(FootHeightParams { target_height_m: 0.10, command_threshold: 0.05 }),
+        ),
+    );
+    r.insert("soft_landing", entry(-1e-5, RewardTerm::SoftLanding(NoParams {})));
+    r.insert("foot_gait", entry(1.0, RewardTerm::FootGait(FootGaitParams::default())));
+    r.insert("stand_still", entry(-4.0, RewardTerm::StandStill(GatedParams { command_threshold: 0.1 })));
+    r.insert(
+        "foot_flat_orientation",
+        entry(1.0, RewardTerm::FootFlatOrientation(SigmaParams { sigma: 0.15 })),
+    );
+    r.insert("feet_too_near", entry(-0.5, RewardTerm::FeetTooNear(DistanceParams { min_distance_m: 0.15 })));
+}
+
+/// The MPC landmark terms (spec §4.1, the released code's weights).
+fn mpc_terms(rewards: &mut TermMap<RewardEntry>) {
+    let r = rewards;
+    r.insert("mpc_com", entry(2.0, RewardTerm::MpcCom(LandmarkExpParams { w: 1.0 })));
+    r.insert("mpc_lin_vel", entry(2.0, RewardTerm::MpcLinVel(LandmarkExpParams { w: 4.0 })));
+    r.insert("mpc_ang_vel", entry(4.0, RewardTerm::MpcAngVel(LandmarkExpParams { w: 2.0 })));
+    r.insert("mpc_ang_mom", entry(0.05, RewardTerm::MpcAngMom(MpcAngMomParams::default())));
+    r.insert("mpc_foot", entry(1.0, RewardTerm::MpcFoot(SigmaParams { sigma: 0.2 })));
+    r.insert("mpc_grf", entry(0.002, RewardTerm::MpcGrf(NoParams {})));
+}
+
+/// The pure-RL baseline terms that MPC-RL replaces (spec §4.3).
+fn baseline_terms(rewards: &mut TermMap<RewardEntry>) {
+    let r = rewards;
+    r.insert("track_linear_velocity", entry(2.0, RewardTerm::TrackLinVel(TrackParams { std_sq: 0.25 })));
+    r.insert("track_angular_velocity", entry(2.0, RewardTerm::TrackAngVel(TrackParams { std_sq: 0.5 })));
+    r.insert("angular_momentum", entry(-0.02, RewardTerm::AngularMomentum(NoParams {})));
+    r.insert("body_ang_vel", entry(-0.05, RewardTerm::BodyAngVel(NoParams {})));
+    r.insert("foot_slip", entry(-0.1, RewardTerm::FootSlip(GatedParams { command_threshold: 0.05 })));
+}
+
+fn terminations(robot: RobotKind) -> TermMap<TerminationTerm> {
+    let mut t = TermMap::new();
+    t.insert("time_out", TerminationTerm::TimeOut);
+    t.insert("fell_over", TerminationTerm::BadOrientation { limit_angle_rad: 70f32.to_radians() });
+    let bodies = match robot {
+        RobotKind::Biped => vec!["pelvis".to_string(), "torso".to_string(), "base".to_string(), "shin".to_string(), "tibia".to_string()],
+        RobotKind::Themis => vec!["BASE_LINK".to_string(), "TIBIA".to_string()],
+    };
+    t.insert("illegal_contact", TerminationTerm::IllegalContact { bodies });
+    t
+}
+
+/// The preset of a registered task (or alias).
+pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
+    let canonical = canonical_task_name(name).ok_or_else(|| unknown_task(name))?;
+    let robot = if canonical.ends_with("Biped") { RobotKind::Biped } else { RobotKind::Themis };
+    let with_mpc = canonical.starts_with("MPC-Guided");
+    let mut cfg = TaskConfig { task: canonical.to_string(), ..TaskConfig::default() };
+    cfg.env.scene.robot = robot;
+    cfg.env.terminations = terminations(robot);
+    let mut rewards = TermMap::new();
+    if with_mpc {
+        mpc_terms(&mut rewards);
+    } else {
+        baseline_terms(&mut rewards);
+    }
+    regularisation(&mut rewards);
+    cfg.env.rewards = rewards;
+    cfg.env.mpc.enabled = with_mpc;
+    if !with_mpc {
+        // The critic of the pure-RL task has no MPC references.
+        cfg.env.observations.critic.terms.remove("mpc_com_ref");
+        cfg.env.observations.critic.terms.remove("mpc_k_ref");
+    }
+    cfg.agent.experiment_name = canonical.to_string();
+    match robot {
+        RobotKind::Biped => {
+            // Sized to learn on a 2-core CPU within an hour (README "Environments": about
+            // 8k samples per iteration, 2 minibatches of 4096, a 256-128-64 network, and a
+            // wall-clock budget that ends the run with a checkpoint before 60 minutes).
+            cfg.env.scene.num_envs = 256;
+            cfg.env.mpc.hip_offset_m = 0.1;
+            cfg.agent.num_steps_per_env = 32;
+            cfg.agent.max_iterations = 1200;
+            cfg.agent.save_interval = 100;
+            cfg.agent.policy.actor_hidden_dims = vec![256, 128, 64];
+            cfg.agent.policy.critic_hidden_dims = vec![256, 128, 64];
+            cfg.agent.algorithm.num_mini_batches = 2;
+            cfg.agent.algorithm.num_learning_epochs = 4;
+        }
+        RobotKind::Themis => {
+            // Spec §5 / §8.3 (the GPU settings of the paper, scaled down in env count).
+            cfg.env.scene.num_envs = 512;
+            cfg.agent.num_steps_per_env = 24;
+            cfg.agent.max_iterations = 15_000;
+            cfg.agent.save_interval = 500;
+        }
+    }
+    Ok(cfg)
+}
+
+/// Parses a TOML document into a config (unknown keys are errors naming their path).
+pub fn from_toml_str(text: &str, source_name: &str) -> Result<TaskConfig, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::Parse {
+        source_name: source_name.to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// The config as a TOML document (keys in config order).
+pub fn to_toml_string(cfg: &TaskConfig) -> Result<String, ConfigError> {
+    toml::to_string(cfg).map_err(|e| ConfigError::Parse {
+        source_name: format!("config of {}", cfg.task),
+        message: e.to_string(),
+    })
+}
+
+/// Applies dotted overrides (`--env.scene.num-envs 64` …) to `base`, then validates.
+pub fn apply_override_args(base: &TaskConfig, args: &[String]) -> Result<TaskConfig, ConfigError> {
+    let overrides = parse_overrides(args)?;
+    let mut table = toml::Table::try_from(base).map_err(|e| ConfigError::Parse {
+        source_name: format!("preset {}", base.task),
+        message: e.to_string(),
+    })?;
+    apply_overrides(&mut table, &overrides)?;
+    let cfg: TaskConfig = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+        ConfigError::Parse { source_name: "overrides".to_string(), message: e.to_string() }
+    })?;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Resolves a task: its preset with the overrides applied, validated.
+pub fn resolve(task: &str, override_args: &[String]) -> Result<TaskConfig, ConfigError> {
+    apply_override_args(&preset(task)?, override_args)
+}
+
+/// Play / evaluation variant (spec §3.7): no pushes, no observation noise, no falling
+/// terminations (time-out only), play command ranges.
+pub fn to_play_mode(cfg: &mut TaskConfig) {
+    cfg.env.events.push_robot.enabled = false;
+    cfg.env.observations.actor.enable_noise = false;
+    cfg.env.observations.critic.enable_noise = false;
+    cfg.env.commands.twist.ranges.lin_vel_x_m_s = [-0.75, 1.5];
+}
