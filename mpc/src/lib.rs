@@ -1,1 +1,32 @@
-//! mpcrl-mpc: see mpc/README.md (written with the crate).
+//! mpcrl-mpc: linear time-varying MPC problems, the batched π^n MPC solver (ADMM), an exact
+//! Clarabel reference and the centroidal MPC model/planner for bipeds and humanoids.
+//!
+//! See `mpc/README.md` for the API tour, the JSON formats and the design decisions.
+//!
+//! ```
+//! use mpcrl_mpc::{CentroidalParams, CentroidalPlanner, CentroidalInput};
+//! let params = CentroidalParams::themis();
+//! let mut planner = CentroidalPlanner::new(params, 2).unwrap();
+//! let inputs = vec![CentroidalInput::standing(&planner.params()); 2];
+//! let plans = planner.plan(&inputs).unwrap();
+//! assert_eq!(plans.len(), 2);
+//! ```
+
+pub mod centroidal;
+mod error;
+pub mod float;
+pub mod pimpc;
+pub mod problem;
+pub mod reference;
+pub mod solution;
+
+pub use centroidal::{
+    CentroidalInput, CentroidalParams, CentroidalPlan, CentroidalPlanner, CentroidalWeights, FrictionConeMode, HandInput,
+    LandingTarget, PlanSample,
+};
+pub use error::MpcError;
+pub use float::Real;
+pub use pimpc::{LANES, PiMpcSettings, PiMpcSolver, WarmStart};
+pub use problem::{ConeGroup, ConeKind, FrictionCones, MpcProblem, NO_BOUND, ProblemBatch, Weights};
+pub use reference::{ClarabelSettings, solve_clarabel, solve_clarabel_batch};
+pub use solution::{EnvSolution, SolutionBatch, SolveStatus};

@@ -1,0 +1,972 @@
+//! π^n MPC: the batched, horizon-parallel, construction-free ADMM (spec `seed0-mpcrl.md` §2).
+//!
+//! Data layout: envs are grouped in blocks of [`LANES`]; every quantity of a block is stored as
+//! `[T; LANES]` (struct of arrays, env innermost), so each scalar operation of the algorithm
+//! becomes one vector operation across the block's envs. A block is solved start to finish by
+//! one rayon worker (its working set stays in that core's cache across iterations); blocks are
+//! independent, and every env's arithmetic depends only on its own data, so results are
+//! bit-identical for any thread count and any batch composition.
+//!
+//! Per (env, stage) the solver keeps Ā_k = [[A_k, B_k], [0, I]] implicitly as A_k and B_k, the
+//! packed Cholesky factor of H_k⁻¹ = Q̄ + ρI + ρĀ_kᵀĀ_k and of (W_Δu + ρB̄_kᵀB̄_k), never the
+//! dense inverses; every product with Ā_k, Ā_kᵀ, B̄_k, B̄_kᵀ is done through A_k and B_k.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::float::Real;
+use crate::problem::{ConeKind, MpcProblem, validate_slice};
+use crate::solution::{EnvSolution, SolveStatus};
+use crate::MpcError;
+
+/// Envs per SoA block (8 f32 = one 256-bit vector).
+pub const LANES: usize = 8;
+
+type Lane<T> = [T; LANES];
+
+/// Settings of the π^n MPC solver. Defaults are the MPC-RL settings (spec §2.9) plus a
+/// residual stop.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PiMpcSettings {
+    /// ADMM penalty ρ (default 1.0).
+    pub rho: f64,
+    /// Iteration cap (default 200).
+    pub max_iter: u32,
+    /// Stop an env when its residual (RMS of the iterate change, scaled units) is ≤ `eps`
+    /// (default 1e-3). `0` runs every env to `max_iter` (the JAX reference behaviour).
+    pub eps: f64,
+    /// Nesterov acceleration with adaptive restart (default true).
+    pub accelerate: bool,
+    /// Restart factor η (default 0.999).
+    pub restart_eta: f64,
+    /// Diagonal cost preconditioning (default true).
+    pub precondition: bool,
+}
+
+impl Default for PiMpcSettings {
+    fn default() -> Self {
+        Self { rho: 1.0, max_iter: 200, eps: 1e-3, accelerate: true, restart_eta: 0.999, precondition: true }
+    }
+}
+
+impl PiMpcSettings {
+    /// Checks ranges; errors name the field.
+    pub fn validate(&self) -> Result<(), MpcError> {
+        if !(self.rho.is_finite() && self.rho > 0.0) {
+            return Err(MpcError::Config { field: "rho", reason: format!("expected finite > 0, got {}", self.rho) });
+        }
+        if self.max_iter == 0 {
+            return Err(MpcError::Config { field: "max_iter", reason: "expected >= 1, got 0".into() });
+        }
+        if !(self.eps.is_finite() && self.eps >= 0.0) {
+            return Err(MpcError::Config { field: "eps", reason: format!("expected finite >= 0, got {}", self.eps) });
+        }
+        if !(self.restart_eta > 0.0 && self.restart_eta <= 1.0) {
+            return Err(MpcError::Config { field: "restart_eta", reason: format!("expected in (0, 1], got {}", self.restart_eta) });
+        }
+        Ok(())
+    }
+}
+
+/// How to initialise the ADMM iterates of a solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WarmStart {
+    /// All iterates start at zero.
+    Cold,
+    /// Previous solution of the env shifted by one stage (last stage repeated); envs without a
+    /// previous solution start cold.
+    Shifted,
+    /// Previous solution of the env, not shifted (re-solving the same problem).
+    Unshifted,
+}
+
+/// Problem dimensions shared by a solver and its batches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Dims {
+    nx: usize,
+    nu: usize,
+    n: usize,
+}
+
+impl Dims {
+    fn nb(&self) -> usize {
+        self.nx + self.nu
+    }
+}
+
+/// Iterate slots inside one iterate set: z, v, θ, β, λ, each `n * nb` lanes.
+const SLOT_Z: usize = 0;
+const SLOT_V: usize = 1;
+const SLOT_TH: usize = 2;
+const SLOT_BE: usize = 3;
+const SLOT_LA: usize = 4;
+const SLOTS: usize = 5;
+
+/// Persistent per-block warm start.
+#[derive(Clone, Debug)]
+struct WarmBlock<T: Real> {
+    /// Scaled iterates z, v, θ, β, λ of the last solve.
+    y: Vec<Lane<T>>,
+    /// Lane has a stored solution.
+    valid: [bool; LANES],
+}
+
+/// The batched π^n MPC solver for `num_envs` problems of fixed dimensions, in precision `T`.
+///
+/// Keeps per-env warm starts between calls. `solve` validates the batch (dimension errors are
+/// `Err`); non-convergence and NaN are per-env statuses.
+#[derive(Debug)]
+pub struct PiMpcSolver<T: Real> {
+    settings: PiMpcSettings,
+    dims: Dims,
+    num_envs: usize,
+    warm: Vec<WarmBlock<T>>,
+    solutions: Vec<EnvSolution>,
+}
+
+impl<T: Real> PiMpcSolver<T> {
+    /// Creates a solver for `num_envs` problems with state dim `nx`, input dim `nu`, horizon
+    /// `horizon_steps`.
+    pub fn new(settings: PiMpcSettings, num_envs: usize, nx: usize, nu: usize, horizon_steps: usize) -> Result<Self, MpcError> {
+        settings.validate()?;
+        for (field, v) in [("nx", nx), ("nu", nu), ("horizon_steps", horizon_steps)] {
+            if v == 0 {
+                return Err(MpcError::Config { field, reason: "expected >= 1, got 0".into() });
+            }
+        }
+        let dims = Dims { nx, nu, n: horizon_steps };
+        let blocks = num_envs.div_ceil(LANES);
+        let warm = (0..blocks)
+            .map(|_| WarmBlock { y: vec![[T::ZERO; LANES]; SLOTS * horizon_steps * dims.nb()], valid: [false; LANES] })
+            .collect();
+        let solutions = (0..num_envs)
+            .map(|_| EnvSolution {
+                status: SolveStatus::MaxIterations,
+                iterations: 0,
+                residual: 0.0,
+                u: vec![vec![0.0; nu]; horizon_steps],
+                x: vec![vec![0.0; nx]; horizon_steps],
+            })
+            .collect();
+        Ok(Self { settings, dims, num_envs, warm, solutions })
+    }
+
+    /// Number of envs.
+    pub fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+
+    /// Current settings.
+    pub fn settings(&self) -> &PiMpcSettings {
+        &self.settings
+    }
+
+    /// Replaces the settings (warm starts are kept).
+    pub fn set_settings(&mut self, settings: PiMpcSettings) -> Result<(), MpcError> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// Forgets the warm start of env `env`.
+    pub fn reset_env(&mut self, env: usize) -> Result<(), MpcError> {
+        if env >= self.num_envs {
+            return Err(MpcError::EnvIndex { index: env, num_envs: self.num_envs });
+        }
+        if let Some(w) = self.warm.get_mut(env / LANES) {
+            if let Some(v) = w.valid.get_mut(env % LANES) {
+                *v = false;
+            }
+            for y in &mut w.y {
+                if let Some(slot) = y.get_mut(env % LANES) {
+                    *slot = T::ZERO;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Forgets all warm starts.
+    pub fn reset_all(&mut self) {
+        for w in &mut self.warm {
+            w.valid = [false; LANES];
+        }
+    }
+
+    /// Solutions of the last solve.
+    pub fn solutions(&self) -> &[EnvSolution] {
+        &self.solutions
+    }
+
+    /// Solves all problems (one per env) and returns the per-env solutions.
+    ///
+    /// Errors: wrong env count, dims differing from the solver's, or invalid problems (the
+    /// message names the field, env and stage).
+    pub fn solve(&mut self, problems: &[MpcProblem], warm: WarmStart) -> Result<&[EnvSolution], MpcError> {
+        if problems.len() != self.num_envs {
+            return Err(MpcError::EnvCount { what: "PiMpcSolver::solve", expected: self.num_envs, got: problems.len() });
+        }
+        if let Some(p0) = problems.first() {
+            for (field, expected, got) in [
+                ("nx", self.dims.nx, p0.nx),
+                ("nu", self.dims.nu, p0.nu),
+                ("horizon_steps", self.dims.n, p0.horizon_steps),
+            ] {
+                if expected != got {
+                    return Err(MpcError::BatchMismatch { env: 0, field, expected, got });
+                }
+            }
+        }
+        validate_slice(problems)?;
+        check_cone_layout(problems)?;
+        let dims = self.dims;
+        let settings = self.settings;
+        let groups: Vec<usize> = problems
+            .first()
+            .and_then(|p| p.cones.as_ref())
+            .map(|c| c.groups.iter().map(|g| g.first_input).collect())
+            .unwrap_or_default();
+        let cone_kind = problems.first().and_then(|p| p.cones.as_ref()).map(|c| c.kind);
+        self.warm
+            .par_iter_mut()
+            .zip(self.solutions.par_chunks_mut(LANES))
+            .zip(problems.par_chunks(LANES))
+            .for_each_init(
+                || Scratch::<T>::new(dims, groups.len()),
+                |scratch, ((wb, out), probs)| {
+                    scratch.solve_block(&settings, &groups, cone_kind, probs, wb, warm, out);
+                },
+            );
+        Ok(&self.solutions)
+    }
+}
+
+/// All envs of a batch must share the cone kind and group layout (μ may differ).
+fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
+    let Some(first) = problems.first() else {
+        return Ok(());
+    };
+    let layout = |p: &MpcProblem| p.cones.as_ref().map(|c| (c.kind, c.groups.iter().map(|g| g.first_input).collect::<Vec<_>>()));
+    let l0 = layout(first);
+    for (env, p) in problems.iter().enumerate().skip(1) {
+        if layout(p) != l0 {
+            return Err(MpcError::Value {
+                env,
+                field: "cones",
+                stage: None,
+                index: 0,
+                reason: "all envs of a batch must share the cone kind and group layout (first_input); mu may differ".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Packed lower-triangle length.
+fn tri(n: usize) -> usize {
+    n * (n + 1) / 2
+}
+
+/// Per-worker working set of one block.
+struct Scratch<T: Real> {
+    d: Dims,
+    ngroups: usize,
+    // scaling
+    sx: Vec<Lane<T>>, // nb: x̄ = s ∘ x̃
+    // data (scaled)
+    a: Vec<Lane<T>>,     // n * nx * nx
+    b: Vec<Lane<T>>,     // n * nx * nu
+    e: Vec<Lane<T>>,     // n * nx
+    qlin: Vec<Lane<T>>,  // n * nb, linear cost of x̄_{s+1}
+    qdiag: Vec<Lane<T>>, // n * nb, diagonal cost of x̄_{s+1}
+    wrate: Vec<Lane<T>>, // nu
+    lh: Vec<Lane<T>>,    // (n-1) * tri(nb)
+    dh: Vec<Lane<T>>,    // (n-1) * nb (inverse diagonal of the factor)
+    hn: Vec<Lane<T>>,    // nb, inverse of the terminal diagonal
+    lm: Vec<Lane<T>>,    // n * tri(nu)
+    dm: Vec<Lane<T>>,    // n * nu
+    lo: Vec<Lane<T>>,    // n * nb
+    hi: Vec<Lane<T>>,    // n * nb
+    mu: Vec<Lane<T>>,    // ngroups
+    xbar0: Vec<Lane<T>>, // nb
+    // iterates
+    cur: Vec<Lane<T>>,
+    prev: Vec<Lane<T>>,
+    hat: Vec<Lane<T>>,
+    xbar: Vec<Lane<T>>, // n * nb: x̄_{s+1}
+    du: Vec<Lane<T>>,   // n * nu
+    t1: Vec<Lane<T>>,   // nb
+    t2: Vec<Lane<T>>,   // nb
+    t3: Vec<Lane<T>>,   // nb
+    mat: Vec<Lane<T>>,  // nb * nb (setup)
+}
+
+#[inline(always)]
+fn splat<T: Real>(v: T) -> Lane<T> {
+    [v; LANES]
+}
+
+/// y[i] += Σ_j m[i*cols + j] · x[j]
+#[inline(always)]
+fn gemv_acc<T: Real>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
+    for (yi, row) in y.iter_mut().zip(m.chunks_exact(cols)) {
+        let mut acc = *yi;
+        for (mij, xj) in row.iter().zip(x) {
+            for l in 0..LANES {
+                acc[l] += mij[l] * xj[l];
+            }
+        }
+        *yi = acc;
+    }
+}
+
+/// y[j] += Σ_i m[i*cols + j] · x[i]
+#[inline(always)]
+fn gemv_t_acc<T: Real>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
+    for (row, xi) in m.chunks_exact(cols).zip(x) {
+        for (yj, mij) in y.iter_mut().zip(row) {
+            for l in 0..LANES {
+                yj[l] += mij[l] * xi[l];
+            }
+        }
+    }
+}
+
+/// Solves (L Lᵀ) x = b in place; `lp` packed row-major lower triangle, `dinv` = 1/diag(L).
+#[inline(always)]
+fn chol_solve<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<T>]) {
+    let n = x.len();
+    // forward: L y = b
+    let mut off = 0;
+    for i in 0..n {
+        let (head, tail) = x.split_at_mut(i);
+        let Some(xi) = tail.first_mut() else { return };
+        let row = lp.get(off..off + i).unwrap_or(&[]);
+        let mut acc = *xi;
+        for (lij, xj) in row.iter().zip(head.iter()) {
+            for l in 0..LANES {
+                acc[l] -= lij[l] * xj[l];
+            }
+        }
+        if let Some(d) = dinv.get(i) {
+            for l in 0..LANES {
+                acc[l] *= d[l];
+            }
+        }
+        *xi = acc;
+        off += i + 1;
+    }
+    // backward: Lᵀ x = y, column-oriented (row i of L is column i of Lᵀ)
+    for i in (0..n).rev() {
+        off -= i + 1;
+        let (head, tail) = x.split_at_mut(i);
+        let Some(xi) = tail.first_mut() else { return };
+        if let Some(d) = dinv.get(i) {
+            for l in 0..LANES {
+                xi[l] *= d[l];
+            }
+        }
+        let xv = *xi;
+        let row = lp.get(off..off + i).unwrap_or(&[]);
+        for (lij, xj) in row.iter().zip(head.iter_mut()) {
+            for l in 0..LANES {
+                xj[l] -= lij[l] * xv[l];
+            }
+        }
+    }
+}
+
+/// Cholesky of the dense symmetric `m` (n×n, row-major) into packed `lp` and `dinv`.
+fn chol_factor<T: Real>(m: &[Lane<T>], n: usize, lp: &mut [Lane<T>], dinv: &mut [Lane<T>]) {
+    let mut off_i = 0;
+    for i in 0..n {
+        let mut off_j = 0;
+        for j in 0..=i {
+            let mut s = m.get(i * n + j).copied().unwrap_or([T::ZERO; LANES]);
+            for k in 0..j {
+                let (Some(a), Some(b)) = (lp.get(off_i + k), lp.get(off_j + k)) else { continue };
+                for l in 0..LANES {
+                    s[l] -= a[l] * b[l];
+                }
+            }
+            if j == i {
+                let mut d = [T::ZERO; LANES];
+                let mut di = [T::ZERO; LANES];
+                for l in 0..LANES {
+                    // a non-positive pivot gives NaN: a numerical-error status for that lane
+                    d[l] = s[l].sqrt();
+                    di[l] = T::ONE / d[l];
+                }
+                if let Some(slot) = lp.get_mut(off_i + i) {
+                    *slot = d;
+                }
+                if let Some(slot) = dinv.get_mut(i) {
+                    *slot = di;
+                }
+            } else {
+                let dj = dinv.get(j).copied().unwrap_or([T::ZERO; LANES]);
+                if let Some(slot) = lp.get_mut(off_i + j) {
+                    for l in 0..LANES {
+                        slot[l] = s[l] * dj[l];
+                    }
+                }
+            }
+            off_j += j + 1;
+        }
+        off_i += i + 1;
+    }
+}
+
+/// Exact projection of (px, py, pz) onto {|f_t| ≤ μ f_z (pyramid) or ‖f_t‖ ≤ μ f_z (SOC),
+/// tlo ≤ f_z ≤ thi}: for fixed f_z = t the tangential part is a clip, and the remaining 1-D
+/// function of t is convex and piecewise quadratic, so its minimiser is found in closed form
+/// and clipped to [tlo, thi].
+#[inline(always)]
+fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi: T) -> (T, T, T) {
+    let two = T::ONE + T::ONE;
+    match kind {
+        ConeKind::SecondOrder => {
+            let r = (px * px + py * py).sqrt();
+            let tstar = if mu * pz >= r { pz } else { (pz + mu * r) / (T::ONE + mu * mu) };
+            let t = tstar.max(tlo).min(thi);
+            let lim = mu * t;
+            if r > lim && r > T::ZERO {
+                let s = lim / r;
+                (px * s, py * s, t)
+            } else {
+                (px, py, t)
+            }
+        }
+        ConeKind::Pyramid => {
+            let (ax, ay) = (if px < T::ZERO { -px } else { px }, if py < T::ZERO { -py } else { py });
+            let (a1, a2) = if ax >= ay { (ax, ay) } else { (ay, ax) };
+            let t_both = (pz + mu * (a1 + a2)) / (T::ONE + two * mu * mu);
+            let tstar = if mu * t_both < a2 {
+                t_both
+            } else {
+                let t_one = (pz + mu * a1) / (T::ONE + mu * mu);
+                if mu * t_one < a1 { t_one } else { pz }
+            };
+            let t = tstar.max(tlo).min(thi);
+            let lim = mu * t;
+            (px.max(-lim).min(lim), py.max(-lim).min(lim), t)
+        }
+    }
+}
+
+impl<T: Real> Scratch<T> {
+    fn new(d: Dims, ngroups: usize) -> Self {
+        let (nx, nu, n, nb) = (d.nx, d.nu, d.n, d.nb());
+        let z = || [T::ZERO; LANES];
+        let v = |len: usize| vec![z(); len];
+        Self {
+            d,
+            ngroups,
+            sx: v(nb),
+            a: v(n * nx * nx),
+            b: v(n * nx * nu),
+            e: v(n * nx),
+            qlin: v(n * nb),
+            qdiag: v(n * nb),
+            wrate: v(nu),
+            lh: v(n.saturating_sub(1) * tri(nb)),
+            dh: v(n.saturating_sub(1) * nb),
+            hn: v(nb),
+            lm: v(n * tri(nu)),
+            dm: v(n * nu),
+            lo: v(n * nb),
+            hi: v(n * nb),
+            mu: v(ngroups),
+            xbar0: v(nb),
+            cur: v(SLOTS * n * nb),
+            prev: v(SLOTS * n * nb),
+            hat: v(SLOTS * n * nb),
+            xbar: v(n * nb),
+            du: v(n * nu),
+            t1: v(nb),
+            t2: v(nb),
+            t3: v(nb),
+            mat: v(nb * nb),
+        }
+    }
+
+    /// Loads lane data (scaled), returns which lanes hold a finite problem.
+    fn load(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[MpcProblem]) -> [bool; LANES] {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        let mut ok = [false; LANES];
+        let inf = T::from_f64(f64::INFINITY);
+        for l in 0..LANES {
+            let p = probs.get(l).filter(|p| p.is_finite());
+            ok[l] = p.is_some();
+            // scaling
+            let mut s = vec![1.0f64; nb];
+            if let (Some(p), true) = (p, settings.precondition) {
+                let w = &p.weights;
+                for i in 0..nx {
+                    let q = w.q_diag.get(i).copied().unwrap_or(0.0);
+                    let qf = w.qf_diag.get(i).copied().unwrap_or(0.0);
+                    let wt = if q > 0.0 { q } else if qf > 0.0 { qf } else { 1.0 };
+                    s[i] = 1.0 / wt.sqrt();
+                }
+                for j in 0..nu {
+                    let r = w.r_diag.get(j).copied().unwrap_or(0.0);
+                    let rr = w.r_rate_diag.get(j).copied().unwrap_or(1.0);
+                    let wt = if r > 0.0 { r } else { rr };
+                    s[nx + j] = 1.0 / wt.sqrt();
+                }
+                // a cone triple shares one scale so the cone keeps its shape
+                for &g in groups {
+                    let idx = [nx + g, nx + g + 1, nx + g + 2];
+                    let mean_w: f64 = idx.iter().map(|&i| 1.0 / (s[i] * s[i])).sum::<f64>() / 3.0;
+                    for i in idx {
+                        s[i] = 1.0 / mean_w.sqrt();
+                    }
+                }
+            }
+            for i in 0..nb {
+                self.sx[i][l] = T::from_f64(s[i]);
+            }
+            let (sxs, sus) = s.split_at(nx);
+            for k in 0..n {
+                for i in 0..nx {
+                    for c in 0..nx {
+                        let v = p.map(|p| p.a_k(k).get(i * nx + c).copied().unwrap_or(0.0) * sxs[c] / sxs[i]).unwrap_or(0.0);
+                        self.a[(k * nx + i) * nx + c][l] = T::from_f64(v);
+                    }
+                    for j in 0..nu {
+                        let v = p
+                            .and_then(|p| p.b.get(k))
+                            .map(|b| b.get(i * nu + j).copied().unwrap_or(0.0) * sus[j] / sxs[i])
+                            .unwrap_or(0.0);
+                        self.b[(k * nx + i) * nu + j][l] = T::from_f64(v);
+                    }
+                    let v = p.map(|p| p.e_k(k).get(i).copied().unwrap_or(0.0) / sxs[i]).unwrap_or(0.0);
+                    self.e[k * nx + i][l] = T::from_f64(v);
+                }
+                // cost of x̄_{k+1} = [x_{k+1}; u_k]
+                for i in 0..nx {
+                    let (wq, r) = match p {
+                        Some(p) => {
+                            let wv = if k + 1 == n { &p.weights.qf_diag } else { &p.weights.q_diag };
+                            (wv.get(i).copied().unwrap_or(0.0), p.x_ref.get(k).and_then(|r| r.get(i)).copied().unwrap_or(0.0))
+                        }
+                        None => (1.0, 0.0),
+                    };
+                    self.qdiag[k * nb + i][l] = T::from_f64(wq * sxs[i] * sxs[i]);
+                    self.qlin[k * nb + i][l] = T::from_f64(wq * sxs[i] * r);
+                }
+                for j in 0..nu {
+                    let (wr, r) = match p {
+                        Some(p) => (
+                            p.weights.r_diag.get(j).copied().unwrap_or(0.0),
+                            p.u_ref.get(k).and_then(|r| r.get(j)).copied().unwrap_or(0.0),
+                        ),
+                        None => (1.0, 0.0),
+                    };
+                    self.qdiag[k * nb + nx + j][l] = T::from_f64(wr * sus[j] * sus[j]);
+                    self.qlin[k * nb + nx + j][l] = T::from_f64(wr * sus[j] * r);
+                }
+                // bounds of z_{k+1}
+                for i in 0..nb {
+                    let (lo, hi) = match p {
+                        Some(p) if i < nx => (
+                            p.x_min.get(k).and_then(|v| v.get(i)).copied().unwrap_or(f64::NEG_INFINITY),
+                            p.x_max.get(k).and_then(|v| v.get(i)).copied().unwrap_or(f64::INFINITY),
+                        ),
+                        Some(p) => (
+                            p.u_min.get(k).and_then(|v| v.get(i - nx)).copied().unwrap_or(f64::NEG_INFINITY),
+                            p.u_max.get(k).and_then(|v| v.get(i - nx)).copied().unwrap_or(f64::INFINITY),
+                        ),
+                        None => (f64::NEG_INFINITY, f64::INFINITY),
+                    };
+                    self.lo[k * nb + i][l] = if lo <= -crate::problem::NO_BOUND { -inf } else { T::from_f64(lo / s[i]) };
+                    self.hi[k * nb + i][l] = if hi >= crate::problem::NO_BOUND { inf } else { T::from_f64(hi / s[i]) };
+                }
+            }
+            for j in 0..nu {
+                let w = p.map(|p| p.weights.r_rate_diag.get(j).copied().unwrap_or(1.0)).unwrap_or(1.0);
+                self.wrate[j][l] = T::from_f64(w * sus[j] * sus[j]);
+            }
+            for i in 0..nb {
+                let v = match p {
+                    Some(p) if i < nx => p.x0.get(i).copied().unwrap_or(0.0),
+                    Some(p) => p.u_prev.get(i - nx).copied().unwrap_or(0.0),
+                    None => 0.0,
+                };
+                self.xbar0[i][l] = T::from_f64(v / s[i]);
+            }
+            for (gi, m) in self.mu.iter_mut().enumerate() {
+                let v = p.and_then(|p| p.cones.as_ref()).and_then(|c| c.groups.get(gi)).map(|g| g.mu).unwrap_or(0.0);
+                m[l] = T::from_f64(v);
+            }
+        }
+        ok
+    }
+
+    /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1), the terminal diagonal
+    /// (Q̄_N + ρI)⁻¹, and Cholesky of W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1).
+    fn factor(&mut self, rho: T) {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        let zero = [T::ZERO; LANES];
+        // input factors
+        for k in 0..n {
+            let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
+            let m = &mut self.mat[..nu * nu];
+            for i in 0..nu {
+                for j in 0..nu {
+                    let mut s = zero;
+                    for r in 0..nx {
+                        let (x, y) = (bk[r * nu + i], bk[r * nu + j]);
+                        for l in 0..LANES {
+                            s[l] += x[l] * y[l];
+                        }
+                    }
+                    for l in 0..LANES {
+                        s[l] = rho * s[l];
+                        if i == j {
+                            s[l] += rho + self.wrate[i][l];
+                        }
+                    }
+                    m[i * nu + j] = s;
+                }
+            }
+            chol_factor(&self.mat[..nu * nu], nu, &mut self.lm[k * tri(nu)..(k + 1) * tri(nu)], &mut self.dm[k * nu..(k + 1) * nu]);
+        }
+        // state factors, stage k = s + 1 uses Ā_k (data index k) and the cost of x̄_k (index s)
+        for s in 0..n.saturating_sub(1) {
+            let k = s + 1;
+            let ak = &self.a[k * nx * nx..(k + 1) * nx * nx];
+            let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
+            // column c of Ā: c < nx → [A[:,c]; 0], else [B[:,c-nx]; e_{c-nx}]
+            let col = |c: usize, r: usize| -> Lane<T> { if c < nx { ak[r * nx + c] } else { bk[r * nu + (c - nx)] } };
+            let m = &mut self.mat[..nb * nb];
+            for i in 0..nb {
+                for j in 0..=i {
+                    let mut acc = zero;
+                    for r in 0..nx {
+                        let (x, y) = (col(i, r), col(j, r));
+                        for l in 0..LANES {
+                            acc[l] += x[l] * y[l];
+                        }
+                    }
+                    for l in 0..LANES {
+                        acc[l] = rho * acc[l];
+                        if i == j {
+                            let extra = if i >= nx { rho } else { T::ZERO };
+                            acc[l] += extra + rho + self.qdiag[s * nb + i][l];
+                        }
+                    }
+                    m[i * nb + j] = acc;
+                    m[j * nb + i] = acc;
+                }
+            }
+            chol_factor(&self.mat[..nb * nb], nb, &mut self.lh[s * tri(nb)..(s + 1) * tri(nb)], &mut self.dh[s * nb..(s + 1) * nb]);
+        }
+        for i in 0..nb {
+            for l in 0..LANES {
+                self.hn[i][l] = T::ONE / (self.qdiag[(n - 1) * nb + i][l] + rho);
+            }
+        }
+    }
+
+    /// One ADMM iteration from `hat` into `prev` (which then holds the new iterate); returns
+    /// the per-lane residual sum ρ Σ(‖Δθ‖² + ‖Δβ‖² + ‖Δλ‖² + ‖Δz‖² + ‖Δv‖² + ‖Δz − Δv‖²).
+    fn iterate(&mut self, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        let zero = [T::ZERO; LANES];
+        let third = T::ONE / T::from_f64(3.0);
+        let half = T::from_f64(0.5);
+        let two = T::from_f64(2.0);
+        let sl = |slot: usize, s: usize| (slot * n + s) * nb;
+        let hat = &self.hat;
+        // block 1a: Δu_s = ρ M_s⁻¹ B̄_sᵀ (v̂_s − β̂_s)
+        for s in 0..n {
+            let w = &mut self.t1[..nb];
+            let (v, be) = (&hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb], &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb]);
+            for i in 0..nb {
+                for l in 0..LANES {
+                    w[i][l] = v[i][l] - be[i][l];
+                }
+            }
+            let du = &mut self.du[s * nu..(s + 1) * nu];
+            du.copy_from_slice(&w[nx..nb]);
+            gemv_t_acc(du, &self.b[s * nx * nu..(s + 1) * nx * nu], &w[..nx], nu);
+            chol_solve(&self.lm[s * tri(nu)..(s + 1) * tri(nu)], &self.dm[s * nu..(s + 1) * nu], du);
+            for d in du.iter_mut() {
+                for l in 0..LANES {
+                    d[l] *= rho;
+                }
+            }
+        }
+        // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
+        for s in 0..n {
+            let k = s + 1;
+            let xb = &mut self.xbar[s * nb..(s + 1) * nb];
+            let (z, th) = (&hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb], &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb]);
+            let q = &self.qlin[s * nb..(s + 1) * nb];
+            for i in 0..nb {
+                for l in 0..LANES {
+                    xb[i][l] = q[i][l] + rho * (z[i][l] - th[i][l]);
+                }
+            }
+            if k < n {
+                let y = &mut self.t1[..nb];
+                let (z1, v, la) = (
+                    &hat[sl(SLOT_Z, k)..sl(SLOT_Z, k) + nb],
+                    &hat[sl(SLOT_V, k)..sl(SLOT_V, k) + nb],
+                    &hat[sl(SLOT_LA, k)..sl(SLOT_LA, k) + nb],
+                );
+                let e = &self.e[k * nx..(k + 1) * nx];
+                for i in 0..nb {
+                    let ei = if i < nx { e[i] } else { zero };
+                    for l in 0..LANES {
+                        y[i][l] = rho * (z1[i][l] - v[i][l] + la[i][l] - ei[l]);
+                    }
+                }
+                let (xbx, xbu) = xb.split_at_mut(nx);
+                for (o, yi) in xbu.iter_mut().zip(&y[nx..nb]) {
+                    for l in 0..LANES {
+                        o[l] += yi[l];
+                    }
+                }
+                gemv_t_acc(xbx, &self.a[k * nx * nx..(k + 1) * nx * nx], &y[..nx], nx);
+                gemv_t_acc(xbu, &self.b[k * nx * nu..(k + 1) * nx * nu], &y[..nx], nu);
+                chol_solve(&self.lh[s * tri(nb)..(s + 1) * tri(nb)], &self.dh[s * nb..(s + 1) * nb], xb);
+            } else {
+                for (o, h) in xb.iter_mut().zip(&self.hn) {
+                    for l in 0..LANES {
+                        o[l] *= h[l];
+                    }
+                }
+            }
+        }
+        // block 2 (z, v), duals, residual
+        let mut res = zero;
+        let out = &mut self.prev;
+        for s in 0..n {
+            // c = Ā_s x̄_s + ē_s − λ̂_s
+            let c = &mut self.t1[..nb];
+            let xs: &[Lane<T>] = if s == 0 { &self.xbar0 } else { &self.xbar[(s - 1) * nb..s * nb] };
+            let e = &self.e[s * nx..(s + 1) * nx];
+            let la = &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb];
+            c[..nx].copy_from_slice(e);
+            c[nx..nb].copy_from_slice(&xs[nx..nb]);
+            gemv_acc(&mut c[..nx], &self.a[s * nx * nx..(s + 1) * nx * nx], &xs[..nx], nx);
+            gemv_acc(&mut c[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], &xs[nx..nb], nu);
+            for (ci, li) in c.iter_mut().zip(la) {
+                for l in 0..LANES {
+                    ci[l] -= li[l];
+                }
+            }
+            // b = B̄_s Δu_s + β̂_s
+            let bv = &mut self.t2[..nb];
+            let du = &self.du[s * nu..(s + 1) * nu];
+            let be = &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb];
+            for i in 0..nx {
+                bv[i] = zero;
+            }
+            bv[nx..nb].copy_from_slice(du);
+            gemv_acc(&mut bv[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], du, nu);
+            for (bi, bei) in bv.iter_mut().zip(be) {
+                for l in 0..LANES {
+                    bi[l] += bei[l];
+                }
+            }
+            // a = x̄_{s+1} + θ̂_{s+1}; z = Π((2a + b + c)/3)
+            let th = &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb];
+            let xb = &self.xbar[s * nb..(s + 1) * nb];
+            let av = &mut self.t3[..nb];
+            for i in 0..nb {
+                for l in 0..LANES {
+                    av[i][l] = xb[i][l] + th[i][l];
+                }
+            }
+            let (lo, hi) = (&self.lo[s * nb..(s + 1) * nb], &self.hi[s * nb..(s + 1) * nb]);
+            let zo = sl(SLOT_Z, s);
+            for i in 0..nb {
+                for l in 0..LANES {
+                    let p = (two * av[i][l] + bv[i][l] + c[i][l]) * third;
+                    out[zo + i][l] = p.max(lo[i][l]).min(hi[i][l]);
+                }
+            }
+            if let Some(kind) = cone_kind {
+                for (gi, &g) in groups.iter().enumerate() {
+                    let (ix, iy, iz) = (nx + g, nx + g + 1, nx + g + 2);
+                    let Some(mu) = self.mu.get(gi) else { continue };
+                    for l in 0..LANES {
+                        let p = |i: usize| (two * av[i][l] + bv[i][l] + c[i][l]) * third;
+                        let tlo = lo[iz][l].max(T::ZERO);
+                        let (fx, fy, fz) = project_cone(kind, p(ix), p(iy), p(iz), mu[l], tlo, hi[iz][l]);
+                        out[zo + ix][l] = fx;
+                        out[zo + iy][l] = fy;
+                        out[zo + iz][l] = fz;
+                    }
+                }
+            }
+            let (vo, tho, beo, lao) = (sl(SLOT_V, s), sl(SLOT_TH, s), sl(SLOT_BE, s), sl(SLOT_LA, s));
+            for i in 0..nb {
+                for l in 0..LANES {
+                    let z = out[zo + i][l];
+                    let v = (z + bv[i][l] - c[i][l]) * half;
+                    let th_new = av[i][l] - z;
+                    let be_new = bv[i][l] - v;
+                    let la_new = z - v - c[i][l];
+                    let dz = z - hat[zo + i][l];
+                    let dv = v - hat[vo + i][l];
+                    let dth = th_new - hat[tho + i][l];
+                    let dbe = be_new - hat[beo + i][l];
+                    let dla = la_new - hat[lao + i][l];
+                    let dzv = dz - dv;
+                    res[l] += dth * dth + dbe * dbe + dla * dla + dz * dz + dv * dv + dzv * dzv;
+                    out[vo + i][l] = v;
+                    out[tho + i][l] = th_new;
+                    out[beo + i][l] = be_new;
+                    out[lao + i][l] = la_new;
+                }
+            }
+        }
+        for r in res.iter_mut() {
+            *r *= rho;
+        }
+        res
+    }
+
+    /// Writes lane `l` of the current iterate as an unscaled solution.
+    fn extract(&self, l: usize, sol: &mut EnvSolution) {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        sol.u.resize(n, Vec::new());
+        sol.x.resize(n, Vec::new());
+        for s in 0..n {
+            let z = &self.cur[s * nb..(s + 1) * nb];
+            if let Some(x) = sol.x.get_mut(s) {
+                x.clear();
+                x.extend((0..nx).map(|i| (z[i][l] * self.sx[i][l]).to_f64()));
+            }
+            if let Some(u) = sol.u.get_mut(s) {
+                u.clear();
+                u.extend((nx..nb).map(|i| (z[i][l] * self.sx[i][l]).to_f64()));
+            }
+        }
+        debug_assert_eq!(sol.u.first().map(Vec::len).unwrap_or(nu), nu);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn solve_block(
+        &mut self,
+        settings: &PiMpcSettings,
+        groups: &[usize],
+        cone_kind: Option<ConeKind>,
+        probs: &[MpcProblem],
+        warm: &mut WarmBlock<T>,
+        mode: WarmStart,
+        out: &mut [EnvSolution],
+    ) {
+        debug_assert_eq!(groups.len(), self.ngroups);
+        let (n, nb) = (self.d.n, self.d.nb());
+        let rho = T::from_f64(settings.rho);
+        let ok = self.load(settings, groups, probs);
+        self.factor(rho);
+        // initial iterate
+        let slot_len = n * nb;
+        for (dst, src) in self.cur.chunks_exact_mut(slot_len).zip(warm.y.chunks_exact(slot_len)) {
+            for s in 0..n {
+                let from = match mode {
+                    WarmStart::Shifted => (s + 1).min(n - 1),
+                    _ => s,
+                };
+                for i in 0..nb {
+                    let v = src[from * nb + i];
+                    let d = &mut dst[s * nb + i];
+                    for l in 0..LANES {
+                        d[l] = if mode != WarmStart::Cold && warm.valid[l] && ok[l] { v[l] } else { T::ZERO };
+                    }
+                }
+            }
+        }
+        self.prev.copy_from_slice(&self.cur);
+        self.hat.copy_from_slice(&self.cur);
+        let lanes_used = probs.len().min(LANES);
+        let mut done = [true; LANES];
+        let mut status = [SolveStatus::NumericalError; LANES];
+        for l in 0..lanes_used {
+            done[l] = !ok[l];
+        }
+        let mut alpha = splat(T::ONE);
+        let mut r_prev = splat(T::from_f64(f64::INFINITY));
+        let eta = T::from_f64(settings.restart_eta);
+        let eps = settings.eps;
+        let denom = (n * nb) as f64;
+        let mut iters = [0u32; LANES];
+        let mut resid = [f64::NAN; LANES];
+        for it in 1..=settings.max_iter {
+            let r = self.iterate(rho, groups, cone_kind);
+            std::mem::swap(&mut self.cur, &mut self.prev); // cur = new, prev = old
+            let mut coef = splat(T::ZERO);
+            for l in 0..LANES {
+                if settings.accelerate && r[l] < eta * r_prev[l] {
+                    let a = alpha[l].to_f64();
+                    let a_next = (1.0 + (1.0 + 4.0 * a * a).sqrt()) / 2.0;
+                    coef[l] = T::from_f64((a - 1.0) / a_next);
+                    alpha[l] = T::from_f64(a_next);
+                    r_prev[l] = r[l];
+                } else {
+                    alpha[l] = T::ONE;
+                    r_prev[l] = r_prev[l] / eta;
+                }
+            }
+            for ((h, c), p) in self.hat.iter_mut().zip(&self.cur).zip(&self.prev) {
+                for l in 0..LANES {
+                    h[l] = c[l] + coef[l] * (c[l] - p[l]);
+                }
+            }
+            let mut all_done = true;
+            for l in 0..lanes_used {
+                if done[l] {
+                    continue;
+                }
+                let rms = (r[l].to_f64() / denom).sqrt();
+                iters[l] = it;
+                resid[l] = rms;
+                if !rms.is_finite() {
+                    done[l] = true;
+                    status[l] = SolveStatus::NumericalError;
+                } else if rms <= eps {
+                    done[l] = true;
+                    status[l] = SolveStatus::Solved;
+                    self.finish_lane(l, warm, out, status[l], it, rms);
+                } else {
+                    all_done = false;
+                }
+            }
+            if all_done {
+                break;
+            }
+        }
+        for l in 0..lanes_used {
+            if !done[l] {
+                self.finish_lane(l, warm, out, SolveStatus::MaxIterations, iters[l], resid[l]);
+            } else if status[l] == SolveStatus::NumericalError {
+                if let Some(sol) = out.get_mut(l) {
+                    *sol = crate::reference::nan_solution(self.d.nx, self.d.nu, n);
+                    sol.iterations = iters[l];
+                }
+                warm.valid[l] = false;
+            }
+        }
+    }
+
+    fn finish_lane(&self, l: usize, warm: &mut WarmBlock<T>, out: &mut [EnvSolution], status: SolveStatus, it: u32, rms: f64) {
+        if let Some(sol) = out.get_mut(l) {
+            self.extract(l, sol);
+            sol.status = status;
+            sol.iterations = it;
+            sol.residual = rms;
+        }
+        for (w, c) in warm.y.iter_mut().zip(&self.cur) {
+            w[l] = c[l];
+        }
+        warm.valid[l] = true;
+    }
+}
