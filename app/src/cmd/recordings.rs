@@ -1,22 +1,77 @@
-//! Subcommands of this area (being built).
+//! `mpcrl compare` and `mpcrl inspect`: thin shells over `mpcrl_recordings`.
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
+use mpcrl_recordings::{Tolerances, compare, inspect};
 
+/// `mpcrl compare a.mcap b.mcap [--tolerances tol.toml]`.
 #[derive(Debug, Args)]
-pub struct CompareArgs {}
+pub struct CompareArgs {
+    /// First recording (e.g. the golden one).
+    pub a: PathBuf,
+    /// Second recording.
+    pub b: PathBuf,
+    /// Tolerances TOML (per topic and field, `abs`/`rel`); default: exact.
+    #[arg(long, value_name = "TOL.toml")]
+    pub tolerances: Option<PathBuf>,
+    /// Print only the verdict line.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 impl CompareArgs {
+    /// Exit 0 within tolerance, 1 not within, 2 when a file cannot be read.
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl compare` is not built yet")
+        let tolerances = match &self.tolerances {
+            Some(path) => match Tolerances::from_file(path) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return Ok(ExitCode::from(2));
+                }
+            },
+            None => Tolerances::exact(),
+        };
+        let report = match compare(&self.a, &self.b, &tolerances) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::from(2));
+            }
+        };
+        if self.quiet {
+            match report.first_divergence() {
+                None if report.within_tolerance() => println!("within tolerance"),
+                None => println!("NOT within tolerance"),
+                Some((topic, field, d)) => println!("NOT within tolerance: {topic} {field} {d}"),
+            }
+        } else {
+            print!("{report}");
+        }
+        Ok(ExitCode::from(if report.within_tolerance() { 0 } else { 1 }))
     }
 }
 
+/// `mpcrl inspect run.mcap`.
 #[derive(Debug, Args)]
-pub struct InspectArgs {}
+pub struct InspectArgs {
+    /// Recording to summarise.
+    pub file: PathBuf,
+}
 
 impl InspectArgs {
+    /// Prints channels, counts, time range, config and truncation; exit 2 when unreadable.
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl inspect` is not built yet")
+        match inspect(&self.file) {
+            Ok(report) => {
+                print!("{report}");
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                Ok(ExitCode::from(2))
+            }
+        }
     }
 }
