@@ -863,7 +863,8 @@ impl MpcTermConfig {
         }
         let solve_period = self.run_every_n_steps.max(1) as f32 * step_dt_secs;
         let horizon = self.horizon_steps as f32 * self.dt_secs;
-        let n = (horizon / solve_period.max(1e-6)).ceil();
+        // The small offset keeps an exact ratio (0.7 s / 0.1 s) from rounding up in f32.
+        let n = (horizon / solve_period.max(1e-6) - 1e-4).ceil();
         if n.is_finite() && n >= 1.0 { n as usize + 1 } else { 2 }
     }
 }
