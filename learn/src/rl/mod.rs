@@ -1,2 +1,11 @@
 //! Robot-agnostic RL: the vectorised-env contract, networks, PPO, storage, checkpoints, export.
+pub mod classic;
+pub mod config;
+pub mod error;
+pub mod nn;
+pub mod normalizer;
+pub mod ppo;
+pub mod rng;
+pub mod runner;
+pub mod storage;
 pub mod vec_env;

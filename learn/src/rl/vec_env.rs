@@ -62,4 +62,14 @@ pub trait VecEnv {
     fn drain_log(&mut self) -> Vec<(String, f64)> {
         Vec::new()
     }
+    /// The env's complete dynamic state (bodies, RNGs, episode counters, observation buffers)
+    /// as opaque bytes, for checkpoints that resume bit-identically; `None` (the default) when
+    /// the env does not support it, in which case a resumed run re-seeds the env instead.
+    fn save_state(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Restores what [`VecEnv::save_state`] returned; the error text says what did not match.
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), String> {
+        Err("this env cannot restore a saved state".to_string())
+    }
 }

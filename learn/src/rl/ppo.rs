@@ -1,0 +1,495 @@
+//! PPO (rsl_rl 5.0.1 semantics): the Gaussian actor-critic, the clipped surrogate / clipped value
+//! / entropy loss with its hand-written gradient, the KL-adaptive learning rate and the
+//! epochs × mini-batches update.
+
+use crate::rl::config::{AlgorithmConfig, LrSchedule, PpoConfig};
+use crate::rl::error::{RlResult, shape_err};
+use crate::rl::nn::{Adam, Mlp, MlpShape, Network, clip_grad_norm};
+use crate::rl::normalizer::EmpiricalNormalizer;
+use crate::rl::rng::Rng;
+use crate::rl::storage::{RolloutStorage, normalize};
+
+/// `0.5·ln(2π)`.
+const HALF_LN_TAU: f32 = 0.918_938_5;
+/// Floor applied to the std parameter inside the loss (its gradient is 0 below it).
+pub const MIN_STD: f32 = 1e-6;
+
+/// Actor MLP (obs → action mean), state-independent std parameter, critic MLP (obs → value)
+/// and the optional observation normalisers.
+#[derive(Debug, Clone)]
+pub struct ActorCritic {
+    /// Actor network, `actor_obs_dim → action_dim`.
+    pub actor: Mlp,
+    /// Critic network, `critic_obs_dim → 1`.
+    pub critic: Mlp,
+    /// Per-action standard deviation (the parameter itself, rsl_rl "scalar" type).
+    pub std: Vec<f32>,
+    /// Actor observation normaliser, when enabled.
+    pub actor_normalizer: Option<EmpiricalNormalizer>,
+    /// Critic observation normaliser, when enabled.
+    pub critic_normalizer: Option<EmpiricalNormalizer>,
+}
+
+/// Gradient buffers matching an [`ActorCritic`]'s parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActorCriticGrads {
+    /// `∂L/∂actor params`.
+    pub actor: Vec<f32>,
+    /// `∂L/∂critic params`.
+    pub critic: Vec<f32>,
+    /// `∂L/∂std`.
+    pub std: Vec<f32>,
+}
+
+impl ActorCriticGrads {
+    /// Sets all gradients to 0.
+    pub fn zero(&mut self) {
+        self.actor.iter_mut().for_each(|v| *v = 0.0);
+        self.critic.iter_mut().for_each(|v| *v = 0.0);
+        self.std.iter_mut().for_each(|v| *v = 0.0);
+    }
+}
+
+/// One mini-batch of `size` samples (observations already normalised).
+#[derive(Debug, Clone, Copy)]
+pub struct MiniBatch<'a> {
+    /// Samples.
+    pub size: usize,
+    /// `[B × actor_obs_dim]`.
+    pub actor_obs: &'a [f32],
+    /// `[B × critic_obs_dim]`.
+    pub critic_obs: &'a [f32],
+    /// `[B × A]` actions taken.
+    pub actions: &'a [f32],
+    /// `[B]` log-probabilities at collection time.
+    pub old_log_probs: &'a [f32],
+    /// `[B × A]` means at collection time.
+    pub old_mu: &'a [f32],
+    /// `[B × A]` stds at collection time.
+    pub old_sigma: &'a [f32],
+    /// `[B]` values at collection time.
+    pub target_values: &'a [f32],
+    /// `[B]` GAE returns.
+    pub returns: &'a [f32],
+    /// `[B]` advantages.
+    pub advantages: &'a [f32],
+}
+
+/// The loss terms of one mini-batch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LossTerms {
+    /// Clipped surrogate loss (mean).
+    pub surrogate: f32,
+    /// (Clipped) value loss (mean).
+    pub value: f32,
+    /// Mean entropy of the current policy.
+    pub entropy: f32,
+    /// `surrogate + value_loss_coef·value − entropy_coef·entropy`.
+    pub total: f32,
+}
+
+/// Gradient share of `max(a, b)` going to `a` (PyTorch: ½ each on ties).
+fn max_share(a: f32, b: f32) -> f32 {
+    if a > b {
+        1.0
+    } else if a < b {
+        0.0
+    } else {
+        0.5
+    }
+}
+
+impl ActorCritic {
+    /// Builds the networks for the given input widths, drawing initial weights from `rng`
+    /// (actor first, then critic).
+    pub fn new(
+        config: &PpoConfig,
+        actor_obs_dim: usize,
+        critic_obs_dim: usize,
+        action_dim: usize,
+        rng: &mut Rng,
+    ) -> Self {
+        let actor = Mlp::new(
+            MlpShape {
+                input_dim: actor_obs_dim,
+                hidden_dims: config.actor.hidden_dims.clone(),
+                output_dim: action_dim,
+                activation: config.actor.activation,
+            },
+            rng,
+        );
+        let critic = Mlp::new(
+            MlpShape {
+                input_dim: critic_obs_dim,
+                hidden_dims: config.critic.hidden_dims.clone(),
+                output_dim: 1,
+                activation: config.critic.activation,
+            },
+            rng,
+        );
+        Self {
+            actor,
+            critic,
+            std: vec![config.actor.init_noise_std; action_dim],
+            actor_normalizer: config
+                .actor
+                .obs_normalization
+                .then(|| EmpiricalNormalizer::new(actor_obs_dim)),
+            critic_normalizer: config
+                .critic
+                .obs_normalization
+                .then(|| EmpiricalNormalizer::new(critic_obs_dim)),
+        }
+    }
+
+    /// Action width.
+    pub fn action_dim(&self) -> usize {
+        self.std.len()
+    }
+
+    /// Zeroed gradient buffers.
+    pub fn zero_grads(&self) -> ActorCriticGrads {
+        ActorCriticGrads {
+            actor: vec![0.0; self.actor.params().len()],
+            critic: vec![0.0; self.critic.params().len()],
+            std: vec![0.0; self.std.len()],
+        }
+    }
+
+    /// Total parameter count (actor + critic + std).
+    pub fn num_params(&self) -> usize {
+        self.actor.params().len() + self.critic.params().len() + self.std.len()
+    }
+
+    /// Normalised copy of raw actor observations.
+    pub fn normalize_actor_obs(&self, obs: &[f32]) -> Vec<f32> {
+        let mut x = obs.to_vec();
+        if let Some(n) = &self.actor_normalizer {
+            n.normalize_in_place(&mut x);
+        }
+        x
+    }
+
+    /// Normalised copy of raw critic observations.
+    pub fn normalize_critic_obs(&self, obs: &[f32]) -> Vec<f32> {
+        let mut x = obs.to_vec();
+        if let Some(n) = &self.critic_normalizer {
+            n.normalize_in_place(&mut x);
+        }
+        x
+    }
+
+    /// Deterministic action (the Gaussian mean) for raw actor observations `[batch × dim]`.
+    pub fn act_inference(&self, actor_obs: &[f32], batch: usize) -> RlResult<Vec<f32>> {
+        let x = self.normalize_actor_obs(actor_obs);
+        let mut out = Vec::new();
+        self.actor.forward(&x, batch, &mut out)?;
+        Ok(out)
+    }
+
+    /// Values `[batch]` for raw critic observations.
+    pub fn evaluate(&self, critic_obs: &[f32], batch: usize) -> RlResult<Vec<f32>> {
+        let x = self.normalize_critic_obs(critic_obs);
+        let mut out = Vec::new();
+        self.critic.forward(&x, batch, &mut out)?;
+        Ok(out)
+    }
+
+    /// Loss of one mini-batch and its gradient, added to `grads` (zero them first). The
+    /// adaptive-KL step is not part of this (see [`Ppo::update`]).
+    pub fn loss_and_grad(
+        &mut self,
+        mb: &MiniBatch<'_>,
+        algo: &AlgorithmConfig,
+        grads: &mut ActorCriticGrads,
+    ) -> RlResult<LossTerms> {
+        let b = mb.size;
+        let a_dim = self.action_dim();
+        let checks = [
+            ("minibatch actions", mb.actions.len(), b * a_dim),
+            ("minibatch old_log_probs", mb.old_log_probs.len(), b),
+            ("minibatch target_values", mb.target_values.len(), b),
+            ("minibatch returns", mb.returns.len(), b),
+            ("minibatch advantages", mb.advantages.len(), b),
+        ];
+        for (what, got, expected) in checks {
+            if got != expected {
+                return Err(shape_err(what, expected, got));
+            }
+        }
+        let inv_b = 1.0 / b.max(1) as f32;
+        let sigma: Vec<f32> = self.std.iter().map(|s| s.max(MIN_STD)).collect();
+        let log_sigma_sum: f32 = sigma.iter().map(|s| s.ln()).sum();
+        let entropy = a_dim as f32 * (0.5 + HALF_LN_TAU) + log_sigma_sum;
+
+        // Actor: surrogate gradient w.r.t. mu and sigma.
+        let mu = self.actor.forward_train(mb.actor_obs, b)?.to_vec();
+        let mut grad_mu = vec![0.0f32; b * a_dim];
+        let mut grad_sigma = vec![0.0f64; a_dim];
+        let eps = algo.clip_param;
+        let mut surrogate_sum = 0.0f64;
+        for i in 0..b {
+            let (Some(mu_i), Some(act_i), Some(gmu_i)) = (
+                mu.get(i * a_dim..(i + 1) * a_dim),
+                mb.actions.get(i * a_dim..(i + 1) * a_dim),
+                grad_mu.get_mut(i * a_dim..(i + 1) * a_dim),
+            ) else {
+                return Err(shape_err("minibatch rows", b, i));
+            };
+            let mut sq = 0.0f32;
+            for ((&m, &a), &s) in mu_i.iter().zip(act_i).zip(&sigma) {
+                let z = (a - m) / s;
+                sq += z * z;
+            }
+            let logp = -0.5 * sq - log_sigma_sum - a_dim as f32 * HALF_LN_TAU;
+            let old = mb.old_log_probs.get(i).copied().unwrap_or(0.0);
+            let adv = mb.advantages.get(i).copied().unwrap_or(0.0);
+            let ratio = (logp - old).exp();
+            let clipped = ratio.clamp(1.0 - eps, 1.0 + eps);
+            let s1 = -adv * ratio;
+            let s2 = -adv * clipped;
+            surrogate_sum += s1.max(s2) as f64;
+            let w1 = max_share(s1, s2);
+            let inside = if ratio >= 1.0 - eps && ratio <= 1.0 + eps { 1.0 } else { 0.0 };
+            let d_ratio = -adv * (w1 + (1.0 - w1) * inside);
+            let d_logp = inv_b * d_ratio * ratio;
+            for (((g, &m), &a), (s, gs)) in gmu_i
+                .iter_mut()
+                .zip(mu_i)
+                .zip(act_i)
+                .zip(sigma.iter().zip(grad_sigma.iter_mut()))
+            {
+                let diff = a - m;
+                *g = d_logp * diff / (s * s);
+                *gs += (d_logp * (diff * diff / (s * s * s) - 1.0 / s)) as f64;
+            }
+        }
+        self.actor.backward(&grad_mu, &mut grads.actor)?;
+        for ((g, &gs), (&raw, &s)) in grads
+            .std
+            .iter_mut()
+            .zip(&grad_sigma)
+            .zip(self.std.iter().zip(&sigma))
+        {
+            if raw >= MIN_STD {
+                *g += gs as f32 - algo.entropy_coef / s;
+            }
+        }
+
+        // Critic: (clipped) value loss.
+        let values = self.critic.forward_train(mb.critic_obs, b)?.to_vec();
+        let mut grad_v = vec![0.0f32; b];
+        let mut value_sum = 0.0f64;
+        for (i, gv) in grad_v.iter_mut().enumerate() {
+            let (Some(&v), Some(&ret), Some(&old_v)) =
+                (values.get(i), mb.returns.get(i), mb.target_values.get(i))
+            else {
+                return Err(shape_err("minibatch values", b, i));
+            };
+            let l1 = (v - ret) * (v - ret);
+            let dl1 = 2.0 * (v - ret);
+            let (loss, dloss) = if algo.use_clipped_value_loss {
+                let delta = v - old_v;
+                let vc = old_v + delta.clamp(-eps, eps);
+                let l2 = (vc - ret) * (vc - ret);
+                let inside = if delta >= -eps && delta <= eps { 1.0 } else { 0.0 };
+                let dl2 = 2.0 * (vc - ret) * inside;
+                let w1 = max_share(l1, l2);
+                (l1.max(l2), w1 * dl1 + (1.0 - w1) * dl2)
+            } else {
+                (l1, dl1)
+            };
+            value_sum += loss as f64;
+            *gv = algo.value_loss_coef * inv_b * dloss;
+        }
+        self.critic.backward(&grad_v, &mut grads.critic)?;
+
+        let surrogate = (surrogate_sum / b.max(1) as f64) as f32;
+        let value = (value_sum / b.max(1) as f64) as f32;
+        Ok(LossTerms {
+            surrogate,
+            value,
+            entropy,
+            total: surrogate + algo.value_loss_coef * value - algo.entropy_coef * entropy,
+        })
+    }
+}
+
+/// rsl_rl's KL estimate between the stored and current diagonal Gaussians, per sample:
+/// `Σ_a ln(σ/σ_old + 1e-5) + (σ_old² + (μ_old − μ)²) / (2σ²) − ½`. Returns the batch mean.
+pub fn mean_kl(mu: &[f32], sigma: &[f32], old_mu: &[f32], old_sigma: &[f32], a_dim: usize) -> f32 {
+    if a_dim == 0 || mu.is_empty() {
+        return 0.0;
+    }
+    let b = mu.len() / a_dim;
+    let mut sum = 0.0f64;
+    for i in 0..b {
+        let mut kl = 0.0f32;
+        for a in 0..a_dim {
+            let j = i * a_dim + a;
+            let (Some(&m), Some(&s), Some(&mo), Some(&so)) =
+                (mu.get(j), sigma.get(a), old_mu.get(j), old_sigma.get(j))
+            else {
+                continue;
+            };
+            kl += (s / so + 1e-5).ln() + (so * so + (mo - m) * (mo - m)) / (2.0 * s * s) - 0.5;
+        }
+        sum += kl as f64;
+    }
+    (sum / b.max(1) as f64) as f32
+}
+
+/// What one PPO update reports (means over all mini-batch steps).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct UpdateStats {
+    /// Mean value loss.
+    pub value_loss: f32,
+    /// Mean surrogate loss.
+    pub surrogate_loss: f32,
+    /// Mean policy entropy.
+    pub entropy: f32,
+    /// Mean KL between collection-time and current policy (adaptive schedule only, else 0).
+    pub kl: f32,
+    /// Learning rate after the update.
+    pub learning_rate: f32,
+    /// Mean gradient norm before clipping.
+    pub grad_norm: f32,
+    /// Gradient steps taken.
+    pub num_updates: u32,
+}
+
+/// The PPO learner: policy, optimiser and settings.
+#[derive(Debug, Clone)]
+pub struct Ppo {
+    /// Actor, critic, std and normalisers.
+    pub policy: ActorCritic,
+    /// Adam over `[actor params, critic params, std]` in that order.
+    pub optimizer: Adam,
+    /// PPO settings.
+    pub algo: AlgorithmConfig,
+}
+
+fn gather(src: &[f32], idx: &[usize], dim: usize, dst: &mut Vec<f32>) -> RlResult<()> {
+    dst.clear();
+    for &i in idx {
+        let row = src
+            .get(i * dim..(i + 1) * dim)
+            .ok_or_else(|| shape_err("rollout gather", (i + 1) * dim, src.len()))?;
+        dst.extend_from_slice(row);
+    }
+    Ok(())
+}
+
+impl Ppo {
+    /// A learner around `policy` with a fresh Adam at `algo.learning_rate`.
+    pub fn new(policy: ActorCritic, algo: AlgorithmConfig) -> Self {
+        let optimizer = Adam::new(policy.num_params(), algo.learning_rate);
+        Self {
+            policy,
+            optimizer,
+            algo,
+        }
+    }
+
+    /// Runs `num_learning_epochs × num_mini_batches` gradient steps on a full storage whose
+    /// returns were computed. One random permutation of the batch is drawn from `rng` and reused
+    /// by every epoch (as rsl_rl's `mini_batch_generator` does); samples beyond
+    /// `num_mini_batches · ⌊batch / num_mini_batches⌋` are skipped.
+    pub fn update(&mut self, storage: &RolloutStorage, rng: &mut Rng) -> RlResult<UpdateStats> {
+        let algo = self.algo.clone();
+        let batch = storage.batch_size();
+        let mb_size = batch / algo.num_mini_batches.max(1);
+        if mb_size == 0 {
+            return Err(shape_err(
+                "rollout batch (≥ num_mini_batches samples)",
+                algo.num_mini_batches,
+                batch,
+            ));
+        }
+        let a_dim = storage.action_dim;
+        let da = storage.actor_obs_dim;
+        let dc = storage.critic_obs_dim;
+        // Normalise the whole rollout once with the current (frozen) statistics.
+        let actor_obs = self.policy.normalize_actor_obs(&storage.actor_obs);
+        let critic_obs = self.policy.normalize_critic_obs(&storage.critic_obs);
+        let perm = rng.permutation(mb_size * algo.num_mini_batches);
+        let mut grads = self.policy.zero_grads();
+        let mut stats = UpdateStats::default();
+        let (mut ao, mut co, mut act, mut mu_old, mut sig_old) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut lp_old, mut v_old, mut ret, mut adv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut sum_v, mut sum_s, mut sum_e, mut sum_kl, mut sum_gn) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for _epoch in 0..algo.num_learning_epochs {
+            for m in 0..algo.num_mini_batches {
+                let idx = perm
+                    .get(m * mb_size..(m + 1) * mb_size)
+                    .ok_or_else(|| shape_err("minibatch indices", (m + 1) * mb_size, perm.len()))?;
+                gather(&actor_obs, idx, da, &mut ao)?;
+                gather(&critic_obs, idx, dc, &mut co)?;
+                gather(&storage.actions, idx, a_dim, &mut act)?;
+                gather(&storage.mu, idx, a_dim, &mut mu_old)?;
+                gather(&storage.sigma, idx, a_dim, &mut sig_old)?;
+                gather(&storage.log_probs, idx, 1, &mut lp_old)?;
+                gather(&storage.values, idx, 1, &mut v_old)?;
+                gather(&storage.returns, idx, 1, &mut ret)?;
+                gather(&storage.advantages, idx, 1, &mut adv)?;
+                if algo.normalize_advantage_per_mini_batch {
+                    normalize(&mut adv);
+                }
+                // Adaptive learning rate from the KL of the current policy on this mini-batch.
+                if algo.schedule == LrSchedule::Adaptive {
+                    let mut mu_now = Vec::new();
+                    self.policy.actor.forward(&ao, mb_size, &mut mu_now)?;
+                    let sigma: Vec<f32> = self.policy.std.iter().map(|s| s.max(MIN_STD)).collect();
+                    let kl = mean_kl(&mu_now, &sigma, &mu_old, &sig_old, a_dim);
+                    sum_kl += kl as f64;
+                    let lr = &mut self.optimizer.lr;
+                    if kl > algo.desired_kl * 2.0 {
+                        *lr = (*lr / 1.5).max(algo.min_learning_rate);
+                    } else if kl < algo.desired_kl / 2.0 && kl > 0.0 {
+                        *lr = (*lr * 1.5).min(algo.max_learning_rate);
+                    }
+                }
+                let mb = MiniBatch {
+                    size: mb_size,
+                    actor_obs: &ao,
+                    critic_obs: &co,
+                    actions: &act,
+                    old_log_probs: &lp_old,
+                    old_mu: &mu_old,
+                    old_sigma: &sig_old,
+                    target_values: &v_old,
+                    returns: &ret,
+                    advantages: &adv,
+                };
+                grads.zero();
+                let terms = self.policy.loss_and_grad(&mb, &algo, &mut grads)?;
+                let norm = clip_grad_norm(
+                    &mut [&mut grads.actor, &mut grads.critic, &mut grads.std],
+                    algo.max_grad_norm,
+                );
+                let ActorCritic {
+                    actor, critic, std, ..
+                } = &mut self.policy;
+                self.optimizer.step(&mut [
+                    (actor.params_mut(), &grads.actor),
+                    (critic.params_mut(), &grads.critic),
+                    (std.as_mut_slice(), &grads.std),
+                ])?;
+                sum_v += terms.value as f64;
+                sum_s += terms.surrogate as f64;
+                sum_e += terms.entropy as f64;
+                sum_gn += norm as f64;
+                stats.num_updates += 1;
+            }
+        }
+        let n = stats.num_updates.max(1) as f64;
+        stats.value_loss = (sum_v / n) as f32;
+        stats.surrogate_loss = (sum_s / n) as f32;
+        stats.entropy = (sum_e / n) as f32;
+        stats.kl = (sum_kl / n) as f32;
+        stats.grad_norm = (sum_gn / n) as f32;
+        stats.learning_rate = self.optimizer.lr;
+        Ok(stats)
+    }
+}
