@@ -810,10 +810,6 @@ pub struct MpcTermConfig {
     pub enabled: bool,
     /// Solve every this many policy steps (global counter). Default 5 → 10 Hz.
     pub run_every_n_steps: u32,
-    /// Horizon N. Default 10.
-    pub horizon_steps: usize,
-    /// MPC step. Default 0.07 s.
-    pub dt_secs: f32,
     /// Landmark matching mode. Default `plan`.
     pub landmark_mode: LandmarkMode,
     /// Landmark fractions of the horizon. Default (0, 0.25, 0.5, 0.75, 1).
@@ -822,17 +818,13 @@ pub struct MpcTermConfig {
     pub landmark_alphas: Vec<f32>,
     /// Plans kept per env for time-aligned mode; 0 = ⌈N·dt / (run_every·step_dt)⌉ + 1.
     pub plan_history: usize,
-    /// Lateral hip offset of the Raibert footholds. Default 0.15 m (spec's Themis value);
-    /// biped presets use 0.1.
-    pub hip_offset_m: f32,
-    /// Nominal CoM height of the reference; 0 = the robot's standing CoM height.
-    pub nominal_com_height_m: f32,
-    /// Friction coefficient of the box bounds. Default 0.6.
-    pub friction_mu: f32,
-    /// Normal force bound per foot; 0 = 2.2 × the robot weight (800 N for Themis' 37 kg).
-    pub max_normal_force_n: f32,
-    /// ADMM iterations per solve. Default 200 (spec §8.3).
-    pub max_iterations: u32,
+    /// Replace `params.mass_kg` and `params.nominal_com_height_m` by the robot's nominal mass
+    /// and standing CoM height when the env is built. Default true.
+    pub sync_to_robot: bool,
+    /// The centroidal MPC (`mpcrl-mpc`): horizon, dt, weights, bounds, solver settings.
+    /// Default: Themis values (spec §1); biped presets use `CentroidalParams::compact_biped()`.
+    /// Its gait period and duty factor must equal `env.commands.gait`'s.
+    pub params: mpcrl_mpc::CentroidalParams,
 }
 
 impl Default for MpcTermConfig {
@@ -840,17 +832,12 @@ impl Default for MpcTermConfig {
         Self {
             enabled: true,
             run_every_n_steps: 5,
-            horizon_steps: 10,
-            dt_secs: 0.07,
             landmark_mode: LandmarkMode::Plan,
             landmark_fractions: vec![0.0, 0.25, 0.5, 0.75, 1.0],
             landmark_alphas: vec![0.5, 0.25, 0.15, 0.07, 0.03],
             plan_history: 0,
-            hip_offset_m: 0.15,
-            nominal_com_height_m: 0.0,
-            friction_mu: 0.6,
-            max_normal_force_n: 0.0,
-            max_iterations: 200,
+            sync_to_robot: true,
+            params: mpcrl_mpc::CentroidalParams::themis(),
         }
     }
 }
@@ -862,7 +849,7 @@ impl MpcTermConfig {
             return self.plan_history;
         }
         let solve_period = self.run_every_n_steps.max(1) as f32 * step_dt_secs;
-        let horizon = self.horizon_steps as f32 * self.dt_secs;
+        let horizon = self.params.horizon_steps as f32 * self.params.dt_secs as f32;
         // The small offset keeps an exact ratio (0.7 s / 0.1 s) from rounding up in f32.
         let n = (horizon / solve_period.max(1e-6) - 1e-4).ceil();
         if n.is_finite() && n >= 1.0 { n as usize + 1 } else { 2 }
@@ -1144,10 +1131,6 @@ impl TaskConfig {
         if m.run_every_n_steps == 0 {
             return Err(invalid("env.mpc.run_every_n_steps", 0, "at least 1"));
         }
-        if m.horizon_steps < 2 {
-            return Err(invalid("env.mpc.horizon_steps", m.horizon_steps, "at least 2"));
-        }
-        check_pos("env.mpc.dt_secs", m.dt_secs)?;
         if m.landmark_fractions.is_empty() || m.landmark_fractions.len() != m.landmark_alphas.len()
         {
             return Err(invalid(
@@ -1165,12 +1148,27 @@ impl TaskConfig {
         for (i, a) in m.landmark_alphas.iter().enumerate() {
             check_nonneg(&format!("env.mpc.landmark_alphas[{i}]"), *a)?;
         }
-        check_nonneg("env.mpc.hip_offset_m", m.hip_offset_m)?;
-        check_nonneg("env.mpc.nominal_com_height_m", m.nominal_com_height_m)?;
-        check_pos("env.mpc.friction_mu", m.friction_mu)?;
-        check_nonneg("env.mpc.max_normal_force_n", m.max_normal_force_n)?;
-        if m.max_iterations == 0 {
-            return Err(invalid("env.mpc.max_iterations", 0, "at least 1"));
+        if m.params.horizon_steps < 2 {
+            return Err(invalid("env.mpc.params.horizon_steps", m.params.horizon_steps, "at least 2"));
+        }
+        if let Err(err) = m.params.validate() {
+            return Err(invalid("env.mpc.params", err.to_string(), "valid centroidal MPC parameters"));
+        }
+        if m.enabled {
+            if (m.params.gait_period_secs as f32 - g.period_secs).abs() > 1e-6 {
+                return Err(invalid(
+                    "env.mpc.params.gait_period_secs",
+                    m.params.gait_period_secs,
+                    &format!("env.commands.gait.period_secs = {}", g.period_secs),
+                ));
+            }
+            if (m.params.duty_factor as f32 - g.duty_factor).abs() > 1e-6 {
+                return Err(invalid(
+                    "env.mpc.params.duty_factor",
+                    m.params.duty_factor,
+                    &format!("env.commands.gait.duty_factor = {}", g.duty_factor),
+                ));
+            }
         }
         let a = &self.agent;
         if a.max_iterations == 0 {

@@ -1,6 +1,6 @@
-//! The gait phase clock and the MPC contact schedule with Raibert-style footholds (spec §1.7).
+//! The gait phase clock (spec §1.7) and the stance/swing rules of the reward terms. The MPC
+//! contact schedule and footholds are built by `mpcrl-mpc` from the same phase.
 use super::config::GaitConfig;
-use super::math::rotate_z;
 
 /// Feet are indexed `LEFT = 0`, `RIGHT = 1` everywhere in this module tree.
 pub const LEFT: usize = 0;
@@ -61,20 +61,6 @@ impl GaitClock {
     }
 }
 
-/// Stance flags (left, right) over the horizon k = 0…N−1: φ_k = φ + 2π·dt·k/T;
-/// right in stance iff sin φ_k < cos(π·duty), left iff sin(φ_k + π) < cos(π·duty).
-pub fn stance_schedule(phase_rad: f32, cfg: &GaitConfig, mpc_dt_secs: f32, n: usize) -> Vec<[bool; 2]> {
-    let theta = (std::f32::consts::PI * cfg.duty_factor).cos();
-    (0..n)
-        .map(|k| {
-            let phi = phase_rad + 2.0 * std::f32::consts::PI * mpc_dt_secs * k as f32 / cfg.period_secs;
-            let right = phi.sin() < theta;
-            let left = (phi + std::f32::consts::PI).sin() < theta;
-            [left, right]
-        })
-        .collect()
-}
-
 /// Stance flags (left, right) of the *reward* clock at phase φ (spec §4.2 `foot_gait`):
 /// stance iff sin(φ + 2π·offset) < threshold.
 pub fn desired_stance(phase_rad: f32, offsets: [f32; 2], threshold: f32) -> [bool; 2] {
@@ -86,63 +72,6 @@ pub fn desired_stance(phase_rad: f32, offsets: [f32; 2], threshold: f32) -> [boo
 /// right iff sin φ ≥ 0.
 pub fn mpc_swing(phase_rad: f32) -> [bool; 2] {
     [(phase_rad + std::f32::consts::PI).sin() >= 0.0, phase_rad.sin() >= 0.0]
-}
-
-/// Foot positions per stage and the first touchdown of each foot.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Footholds {
-    /// `[N][foot]` planned contact position (world) per stage.
-    pub positions_m: Vec<[[f32; 3]; 2]>,
-    /// Per foot: the position at its first touchdown stage, if the horizon has one.
-    pub landing_targets_m: [Option<[f32; 3]>; 2],
-}
-
-/// Raibert footholds (spec §1.7): at a touchdown stage k ≥ 1 the foot moves to
-/// a_k + v_k·T/4 + s·h·(−sin ψ_k, cos ψ_k), s = +1 left, −1 right; z = max(z_now, 0).
-#[allow(clippy::too_many_arguments)]
-pub fn footholds(
-    schedule: &[[bool; 2]],
-    com_xy_m: [f32; 2],
-    yaw_rad: f32,
-    cmd_body: [f32; 3],
-    feet_now_m: [[f32; 3]; 2],
-    period_secs: f32,
-    hip_offset_m: f32,
-    mpc_dt_secs: f32,
-) -> Footholds {
-    let mut current = feet_now_m;
-    let mut positions = Vec::with_capacity(schedule.len());
-    let mut landing: [Option<[f32; 3]>; 2] = [None, None];
-    let mut arc = com_xy_m;
-    let mut prev: Option<[bool; 2]> = None;
-    for (k, stance) in schedule.iter().enumerate() {
-        let yaw_k = yaw_rad + cmd_body[2] * k as f32 * mpc_dt_secs;
-        let v_k = rotate_z(yaw_k, [cmd_body[0], cmd_body[1]]);
-        arc = [arc[0] + v_k[0] * mpc_dt_secs, arc[1] + v_k[1] * mpc_dt_secs];
-        if let Some(prev) = prev {
-            for foot in [LEFT, RIGHT] {
-                let (Some(&st), Some(&was)) = (stance.get(foot), prev.get(foot)) else { continue };
-                if st && !was {
-                    let side = if foot == LEFT { 1.0 } else { -1.0 };
-                    let (s, c) = yaw_k.sin_cos();
-                    let lead = 0.5 * period_secs * 0.5;
-                    let z = feet_now_m[foot][2].max(0.0);
-                    let p = [
-                        arc[0] + v_k[0] * lead - side * hip_offset_m * s,
-                        arc[1] + v_k[1] * lead + side * hip_offset_m * c,
-                        z,
-                    ];
-                    current[foot] = p;
-                    if landing[foot].is_none() {
-                        landing[foot] = Some(p);
-                    }
-                }
-            }
-        }
-        positions.push(current);
-        prev = Some(*stance);
-    }
-    Footholds { positions_m: positions, landing_targets_m: landing }
 }
 
 #[cfg(test)]
@@ -163,33 +92,11 @@ mod tests {
     }
 
     #[test]
-    fn duty_half_schedule_alternates_single_support() {
-        let cfg = GaitConfig::default();
-        // φ = 0.1: sin > 0 → right swing, left stance.
-        let s = stance_schedule(0.1, &cfg, 0.07, 10);
-        assert_eq!(s[0], [true, false]);
-        for st in &s {
-            assert!(st[0] != st[1], "duty 0.5 has no double support: {st:?}");
-        }
-        // After half a period (0.45 s ≈ stage 6.4) the feet swap.
-        assert_eq!(s[7], [false, true]);
-    }
-
-    #[test]
-    fn touchdown_footholds_follow_raibert_rule() {
-        // Standing still at yaw 0, zero command: right foot touches down at the first stage
-        // where it is in stance after swing; the target is the CoM arc ± hip offset.
-        let sched = vec![[true, false], [true, false], [false, true], [false, true]];
-        let feet = [[0.0, 0.1, 0.02], [0.0, -0.1, 0.03]];
-        let f = footholds(&sched, [1.0, 2.0], 0.0, [0.0, 0.0, 0.0], feet, 0.9, 0.1, 0.07);
-        assert_eq!(f.landing_targets_m[LEFT], None);
-        let r = f.landing_targets_m[RIGHT].unwrap();
-        assert!((r[0] - 1.0).abs() < 1e-6 && (r[1] - 1.9).abs() < 1e-6 && (r[2] - 0.03).abs() < 1e-6);
-        assert_eq!(f.positions_m[1][RIGHT], feet[RIGHT]);
-        assert_eq!(f.positions_m[2][RIGHT], r);
-        // Walking forward at 1 m/s: touchdown at stage 2 → arc = 3 dt, lead T/4.
-        let f = footholds(&sched, [0.0, 0.0], 0.0, [1.0, 0.0, 0.0], feet, 0.9, 0.1, 0.07);
-        let r = f.landing_targets_m[RIGHT].unwrap();
-        assert!((r[0] - (3.0 * 0.07 + 0.225)).abs() < 1e-6, "{r:?}");
+    fn reward_and_mpc_clocks() {
+        // φ = 0.3: sin φ > 0 → right swings in the MPC clock, left is in stance.
+        assert_eq!(mpc_swing(0.3), [false, true]);
+        // Reward clock, offsets (left 0.5, right 0): right stance iff sin φ < 0.5.
+        assert_eq!(desired_stance(0.3, [0.5, 0.0], 0.5), [true, true]);
+        assert_eq!(desired_stance(1.2, [0.5, 0.0], 0.5), [true, false]);
     }
 }

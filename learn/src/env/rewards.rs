@@ -157,11 +157,11 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             let mut acc = 0.0;
             for (j, q) in f.joint_pos_rad.iter().enumerate() {
                 let q0 = c.joints.default_pos_rad.get(j).copied().unwrap_or(0.0);
-                let name = c.joints.names.get(j).map(String::as_str).unwrap_or("");
+                let name = c.joints.names.get(j).map(|n| n.to_ascii_lowercase()).unwrap_or_default();
                 let sig = p
                     .sigma_rad
                     .iter()
-                    .find(|(pat, _)| name.contains(*pat))
+                    .find(|(pat, _)| name.contains(&pat.to_ascii_lowercase()))
                     .map(|(_, s)| *s)
                     .unwrap_or(p.default_sigma_rad);
                 let s = sig.get(regime).copied().unwrap_or(1.0);

@@ -134,7 +134,8 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             // 8k samples per iteration, 2 minibatches of 4096, a 256-128-64 network, and a
             // wall-clock budget that ends the run with a checkpoint before 60 minutes).
             cfg.env.scene.num_envs = 256;
-            cfg.env.mpc.hip_offset_m = 0.1;
+            cfg.env.mpc.params = mpcrl_mpc::CentroidalParams::compact_biped();
+            cfg.env.commands.gait.period_secs = cfg.env.mpc.params.gait_period_secs as f32;
             cfg.agent.num_steps_per_env = 32;
             cfg.agent.max_iterations = 1200;
             cfg.agent.save_interval = 100;
