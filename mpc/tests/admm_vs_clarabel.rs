@@ -1,0 +1,175 @@
+//! π^n MPC against the Clarabel reference and against hand-computed solutions.
+mod common;
+use common::*;
+use mpcrl_mpc::centroidal::build_centroidal_problem;
+use mpcrl_mpc::*;
+
+fn tight<T: Real>(n_env: usize, nx: usize, nu: usize, n: usize, rho: f64, eps: f64, iters: u32) -> PiMpcSolver<T> {
+    PiMpcSolver::<T>::new(PiMpcSettings { rho, eps, max_iter: iters, ..Default::default() }, n_env, nx, nu, n).unwrap()
+}
+
+fn rel_u0(a: &EnvSolution, r: &EnvSolution) -> f64 {
+    let n: f64 = r.u[0].iter().map(|v| v * v).sum::<f64>().sqrt();
+    let d: f64 = a.u[0].iter().zip(&r.u[0]).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+    d / n.max(1.0)
+}
+
+fn com_err(a: &EnvSolution, r: &EnvSolution) -> f64 {
+    a.x.iter().zip(&r.x).map(|(p, q)| (0..3).map(|i| (p[i] - q[i]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max)
+}
+
+#[test]
+fn random_ltv_matches_clarabel_f64_and_f32() {
+    let mut rng = Rng(11);
+    let (nx, nu, n, envs) = (4, 2, 8, 12);
+    let probs: Vec<MpcProblem> = (0..envs).map(|_| random_ltv(&mut rng, nx, nu, n)).collect();
+    let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
+    assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
+    // some boxes must be active, or the test would not exercise the projection
+    let active = refs.iter().flat_map(|r| r.u.iter().flatten()).filter(|u| (u.abs() - 0.5).abs() < 1e-6).count();
+    assert!(active > 10, "only {active} active bounds");
+    let mut s64 = tight::<f64>(envs, nx, nu, n, 1.0, 1e-10, 20_000);
+    let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
+    for (a, r) in sols.iter().zip(&refs) {
+        assert_eq!(a.status, SolveStatus::Solved);
+        assert!(max_abs_diff(&a.u, &r.u) < 1e-5, "u diff {}", max_abs_diff(&a.u, &r.u));
+        assert!(max_abs_diff(&a.x, &r.x) < 1e-5, "x diff {}", max_abs_diff(&a.x, &r.x));
+    }
+    let mut s32 = tight::<f32>(envs, nx, nu, n, 1.0, 1e-5, 20_000);
+    let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
+    for (a, r) in sols.iter().zip(&refs) {
+        assert!(max_abs_diff(&a.u, &r.u) < 2e-3, "f32 u diff {}", max_abs_diff(&a.u, &r.u));
+        assert!(max_abs_diff(&a.x, &r.x) < 2e-3, "f32 x diff {}", max_abs_diff(&a.x, &r.x));
+    }
+}
+
+#[test]
+fn centroidal_matches_clarabel_f64_and_f32() {
+    let params = CentroidalParams::themis();
+    let mut rng = Rng(5);
+    let envs = 16;
+    let probs: Vec<MpcProblem> =
+        (0..envs).map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0).collect();
+    let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
+    assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
+    // f64 at residual 1e-7: first input within 1e-4 (relative), CoM trajectory within 0.1 mm
+    let mut s64 = tight::<f64>(envs, 9, 12, 10, 30.0, 1e-7, 30_000);
+    let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
+    for (a, r) in sols.iter().zip(&refs) {
+        assert_eq!(a.status, SolveStatus::Solved, "residual {}", a.residual);
+        assert!(rel_u0(a, r) < 1e-4, "rel u0 {}", rel_u0(a, r));
+        assert!(com_err(a, r) < 1e-4, "com {}", com_err(a, r));
+    }
+    // f32 at residual 1e-5: first input within 5e-3 (relative), CoM within 1 mm
+    let mut s32 = tight::<f32>(envs, 9, 12, 10, 30.0, 1e-5, 30_000);
+    let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
+    for (a, r) in sols.iter().zip(&refs) {
+        assert!(rel_u0(a, r) < 5e-3, "f32 rel u0 {} (status {:?}, residual {})", rel_u0(a, r), a.status, a.residual);
+        assert!(com_err(a, r) < 1e-3, "f32 com {}", com_err(a, r));
+    }
+}
+
+/// One stage, one state, one input: u* = clip([q b (r − a x0 − e) + w up] / (q b² + r_u + w)).
+#[test]
+fn scalar_problem_has_the_hand_computed_solution() {
+    let (a, b, e, x0, up, r, q, ru, w) = (0.9, 2.0, 0.1, 1.0, 0.2, 3.0, 4.0, 0.5, 0.25);
+    let mk = |umax: f64| MpcProblem {
+        nx: 1,
+        nu: 1,
+        horizon_steps: 1,
+        a: vec![vec![a]],
+        b: vec![vec![b]],
+        e: vec![vec![e]],
+        x0: vec![x0],
+        u_prev: vec![up],
+        x_ref: vec![vec![r]],
+        u_ref: vec![vec![0.0]],
+        weights: Weights { q_diag: vec![0.0], qf_diag: vec![q], r_diag: vec![ru], r_rate_diag: vec![w] },
+        x_min: vec![],
+        x_max: vec![],
+        u_min: vec![vec![-10.0]],
+        u_max: vec![vec![umax]],
+        cones: None,
+    };
+    let u_free = (q * b * (r - a * x0 - e) + w * up) / (q * b * b + ru + w);
+    // 4·2·(3 − 0.9 − 0.1) + 0.25·0.2 = 16.05 over 4·4 + 0.5 + 0.25 = 16.75
+    assert!((u_free - 16.05 / 16.75).abs() < 1e-12);
+    for umax in [10.0, 0.5] {
+        let p = mk(umax);
+        let expect_u = u_free.min(umax);
+        let expect_x = a * x0 + b * expect_u + e;
+        let c = solve_clarabel(&p, 0, &ClarabelSettings::default()).unwrap();
+        assert!((c.u[0][0] - expect_u).abs() < 1e-7, "clarabel {} vs {expect_u}", c.u[0][0]);
+        let mut s = tight::<f64>(1, 1, 1, 1, 1.0, 1e-12, 10_000);
+        let sol = &s.solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0];
+        assert!((sol.u[0][0] - expect_u).abs() < 1e-8, "admm {} vs {expect_u}", sol.u[0][0]);
+        assert!((sol.x[0][0] - expect_x).abs() < 1e-8);
+    }
+}
+
+/// A double integrator pushed sideways: the unconstrained force leaves the friction cone.
+fn cone_problem(kind: ConeKind) -> MpcProblem {
+    // state: (px, py, vx, vy, vz); input: (fx, fy, fz) with gravity on vz
+    let (nx, nu, n, dt) = (5, 3, 6, 0.1);
+    let mut a = vec![0.0; nx * nx];
+    for i in 0..nx {
+        a[i * nx + i] = 1.0;
+    }
+    a[2] = dt; // px += dt vx
+    a[nx + 3] = dt; // py += dt vy
+    let mut b = vec![0.0; nx * nu];
+    b[2 * nu] = dt;
+    b[3 * nu + 1] = dt;
+    b[4 * nu + 2] = dt;
+    MpcProblem {
+        nx,
+        nu,
+        horizon_steps: n,
+        a: vec![a],
+        b: vec![b; n],
+        e: vec![vec![0.0, 0.0, 0.0, 0.0, -9.81 * dt]],
+        x0: vec![0.0; 5],
+        u_prev: vec![0.0, 0.0, 9.81],
+        x_ref: (1..=n).map(|_| vec![1.0, -0.5, 0.0, 0.0, 0.0]).collect(),
+        u_ref: vec![vec![0.0; 3]; n],
+        weights: Weights { q_diag: vec![10.0, 10.0, 1.0, 1.0, 10.0], qf_diag: vec![50.0, 50.0, 5.0, 5.0, 50.0], r_diag: vec![1e-3; 3], r_rate_diag: vec![1e-2; 3] },
+        x_min: vec![],
+        x_max: vec![],
+        u_min: vec![vec![-20.0, -20.0, 0.0]; n],
+        u_max: vec![vec![20.0, 20.0, 30.0]; n],
+        cones: Some(FrictionCones { kind, groups: vec![ConeGroup { first_input: 0, mu: 0.5 }] }),
+    }
+}
+
+#[test]
+fn friction_cones_are_satisfied_and_match_clarabel() {
+    for kind in [ConeKind::SecondOrder, ConeKind::Pyramid] {
+        let p = cone_problem(kind);
+        let mut free = p.clone();
+        free.cones = None;
+        let c_free = solve_clarabel(&free, 0, &ClarabelSettings::default()).unwrap();
+        let violates = c_free.u.iter().any(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() > 0.5 * u[2] + 1e-3);
+        assert!(violates, "the box-only solution must leave the cone, or the test proves nothing");
+        let c = solve_clarabel(&p, 0, &ClarabelSettings::default()).unwrap();
+        assert_eq!(c.status, SolveStatus::Solved);
+        for precision in ["f64", "f32"] {
+            let sol = if precision == "f64" {
+                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000).solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0].clone()
+            } else {
+                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000).solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0].clone()
+            };
+            let tol = if precision == "f64" { 1e-5 } else { 2e-3 };
+            let slack = if precision == "f64" { 1e-9 } else { 1e-5 };
+            for u in &sol.u {
+                let ok = match kind {
+                    ConeKind::SecondOrder => (u[0] * u[0] + u[1] * u[1]).sqrt() <= 0.5 * u[2] + slack,
+                    ConeKind::Pyramid => u[0].abs() <= 0.5 * u[2] + slack && u[1].abs() <= 0.5 * u[2] + slack,
+                };
+                assert!(ok, "{kind:?} {precision}: {u:?} outside the cone");
+                assert!(u[2] <= 30.0 + slack && u[2] >= -slack);
+            }
+            let d = max_abs_diff(&sol.u, &c.u) / 30.0;
+            assert!(d < tol, "{kind:?} {precision}: relative input diff {d} (status {:?})", sol.status);
+        }
+    }
+}
