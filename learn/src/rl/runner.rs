@@ -183,6 +183,11 @@ impl OnPolicyRunner {
         self.ppo.optimizer.lr
     }
 
+    /// The rollout storage of the last iteration (returns and advantages included).
+    pub fn storage(&self) -> &RolloutStorage {
+        &self.storage
+    }
+
     /// Episode statistics.
     pub fn episodes(&self) -> &EpisodeTracker {
         &self.episodes
