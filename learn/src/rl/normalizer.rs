@@ -100,12 +100,13 @@ mod tests {
     #[test]
     fn merged_moments_equal_whole_sample_moments() {
         // Two batches of one feature: {1, 2, 3} and {10, 20}; whole sample mean 7.2,
-        // population variance ((1-7.2)²+(2-7.2)²+(3-7.2)²+(10-7.2)²+(20-7.2)²)/5 = 237.8/5 = 47.56.
+        // population variance (6.2² + 5.2² + 4.2² + 2.8² + 12.8²)/5
+        // = (38.44 + 27.04 + 17.64 + 7.84 + 163.84)/5 = 254.8/5 = 50.96.
         let mut n = EmpiricalNormalizer::new(1);
         n.update(&[1.0, 2.0, 3.0]);
         n.update(&[10.0, 20.0]);
         assert_eq!(n.count, 5);
         assert!((n.mean[0] - 7.2).abs() < 1e-5);
-        assert!((n.var[0] - 47.56).abs() < 1e-4);
+        assert!((n.var[0] - 50.96).abs() < 1e-4);
     }
 }
