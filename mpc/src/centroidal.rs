@@ -452,13 +452,16 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
         x_ref.push(r);
     }
     // schedule
-    let omega_gait = 2.0 * std::f64::consts::PI / params.gait_period_secs;
-    let theta = (std::f64::consts::PI * params.duty_factor).cos();
-    let phi = input.gait_phase_rad as f64;
+    // Evaluated in f32 like the reference implementation: at φ = 0, sin(φ + π) = −8.7e-8 < 0,
+    // so a standing robot (φ decays to 0) keeps its left foot in stance.
+    let omega_gait = (2.0 * std::f64::consts::PI / params.gait_period_secs) as f32;
+    let theta = (std::f64::consts::PI * params.duty_factor).cos() as f32;
+    let phi = input.gait_phase_rad;
+    let dt32 = dt as f32;
     let stance: Vec<[bool; 2]> = (0..n)
         .map(|k| {
-            let pk = phi + omega_gait * dt * k as f64;
-            [(pk + std::f64::consts::PI).sin() < theta, pk.sin() < theta]
+            let pk = phi + omega_gait * dt32 * k as f32;
+            [(pk + std::f32::consts::PI).sin() < theta, pk.sin() < theta]
         })
         .collect();
     // footholds

@@ -1,0 +1,162 @@
+//! Warm start, NaN isolation, validation errors, JSON round trip, determinism.
+mod common;
+use common::*;
+use mpcrl_mpc::centroidal::build_centroidal_problem;
+use mpcrl_mpc::*;
+
+fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
+    let params = CentroidalParams::themis();
+    let mut rng = Rng(seed);
+    (0..envs).map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0).collect()
+}
+
+#[test]
+fn warm_start_cuts_iterations() {
+    let probs = centroidal_batch(2, 16);
+    let settings = PiMpcSettings { eps: 1e-4, max_iter: 5000, rho: 30.0, ..Default::default() };
+    let mut s = PiMpcSolver::<f32>::new(settings, 16, 9, 12, 10).unwrap();
+    let cold: Vec<u32> = s.solve(&probs, WarmStart::Cold).unwrap().iter().map(|x| x.iterations).collect();
+    let warm: Vec<u32> = s.solve(&probs, WarmStart::Unshifted).unwrap().iter().map(|x| x.iterations).collect();
+    let (c, w): (u32, u32) = (cold.iter().sum(), warm.iter().sum());
+    assert!(w * 2 < c, "warm {w} vs cold {c} iterations");
+
+    // Closed loop with the planner: shifted warm start vs cold, same inputs.
+    let params = CentroidalParams { solver: settings, ..CentroidalParams::themis() };
+    let mut rng = Rng(9);
+    let mut inputs: Vec<CentroidalInput> = (0..8).map(|_| random_centroidal_input(&mut rng, &params)).collect();
+    let mut warm_p = CentroidalPlanner::new(params.clone(), 8).unwrap();
+    let mut cold_p = CentroidalPlanner::new(CentroidalParams { warm_start: false, ..params.clone() }, 8).unwrap();
+    let (mut wsum, mut csum) = (0u32, 0u32);
+    for step in 0..6 {
+        let wi: u32 = warm_p.plan(&inputs).unwrap().iter().map(|p| p.iterations).sum();
+        let ci: u32 = cold_p.plan(&inputs).unwrap().iter().map(|p| p.iterations).sum();
+        if step > 0 {
+            wsum += wi;
+            csum += ci;
+        }
+        // advance each env along its own plan by one MPC step
+        let plans = warm_p.plans().to_vec();
+        for (inp, plan) in inputs.iter_mut().zip(&plans) {
+            let x = plan.states[0];
+            inp.com_world_m = [x[0], x[1], x[2]];
+            inp.lin_mom_world_kgmps = [x[3], x[4], x[5]];
+            inp.ang_mom_world_kgm2ps = [x[6], x[7], x[8]];
+            inp.gait_phase_rad += (std::f64::consts::TAU * params.dt_secs / params.gait_period_secs) as f32;
+            inp.base_yaw_rad += inp.command_body[2] * params.dt_secs as f32;
+        }
+    }
+    assert!(wsum < csum, "closed loop warm {wsum} vs cold {csum}");
+}
+
+#[test]
+fn nan_input_fails_only_that_env() {
+    let mut probs = centroidal_batch(3, 12);
+    let reference = {
+        let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 12, 9, 12, 10).unwrap();
+        s.solve(&probs, WarmStart::Cold).unwrap().to_vec()
+    };
+    probs[5].x0[3] = f64::NAN;
+    probs[9].b[2][7] = f64::INFINITY;
+    for warm in [WarmStart::Cold, WarmStart::Shifted] {
+        let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 12, 9, 12, 10).unwrap();
+        let sols = s.solve(&probs, warm).unwrap();
+        for (i, (a, r)) in sols.iter().zip(&reference).enumerate() {
+            if i == 5 || i == 9 {
+                assert_eq!(a.status, SolveStatus::NumericalError);
+                assert!(a.u[0][0].is_nan());
+            } else {
+                assert_eq!(a, r, "env {i} changed by a NaN neighbour");
+            }
+        }
+    }
+    let c = solve_clarabel(&probs[5], 5, &ClarabelSettings::default()).unwrap();
+    assert_eq!(c.status, SolveStatus::NumericalError);
+    // Planner: NaN measurement → that env's plan is a numerical error, the others are fine.
+    let params = CentroidalParams::themis();
+    let mut planner = CentroidalPlanner::new(params.clone(), 4).unwrap();
+    let mut inputs = vec![CentroidalInput::standing(&params); 4];
+    inputs[2].com_world_m[0] = f32::NAN;
+    let plans = planner.plan(&inputs).unwrap();
+    assert_eq!(plans[2].status, SolveStatus::NumericalError);
+    assert!(plans.iter().enumerate().filter(|(i, _)| *i != 2).all(|(_, p)| p.status != SolveStatus::NumericalError && p.states[0][0].is_finite()));
+}
+
+#[test]
+fn bad_dimensions_name_field_env_and_stage() {
+    let mut probs = centroidal_batch(4, 3);
+    probs[1].b[4].pop();
+    let mut s = PiMpcSolver::<f64>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
+    let msg = s.solve(&probs, WarmStart::Cold).unwrap_err().to_string();
+    assert_eq!(msg, "env 1: field `b` stage 4: expected length 108, got 107");
+
+    let mut probs = centroidal_batch(4, 3);
+    probs[2].u_min[3][2] = 5.0;
+    probs[2].u_max[3][2] = 1.0;
+    let msg = ProblemBatch::new(probs).unwrap_err().to_string();
+    assert!(msg.starts_with("env 2: field `u_min` stage 3 index 2: lower bound 5 exceeds upper bound 1"), "{msg}");
+
+    let mut probs = centroidal_batch(4, 2);
+    probs[0].weights.r_rate_diag[0] = 0.0;
+    let msg = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap_err().to_string();
+    assert!(msg.contains("env 0: field `weights.r_rate_diag` index 0: expected > 0"), "{msg}");
+
+    let mut probs = centroidal_batch(4, 2);
+    probs[1].x_ref.pop();
+    let msg = ProblemBatch::new(probs).unwrap_err().to_string();
+    assert_eq!(msg, "env 1: field `x_ref`: expected length 10, got 9");
+
+    let probs = centroidal_batch(4, 2);
+    let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
+    assert!(s.solve(&probs, WarmStart::Cold).unwrap_err().to_string().contains("expected 3 envs, got 2"));
+    let bad = PiMpcSettings { rho: -1.0, ..Default::default() };
+    assert!(PiMpcSolver::<f32>::new(bad, 1, 9, 12, 10).unwrap_err().to_string().contains("`rho`"));
+}
+
+#[test]
+fn json_round_trip() {
+    let mut probs = centroidal_batch(6, 3);
+    let params = CentroidalParams { friction_cone: FrictionConeMode::SecondOrderCone, ..CentroidalParams::themis() };
+    probs.push(build_centroidal_problem(&params, &CentroidalInput::standing(&params), &[0.0; 12]).0);
+    let batch = ProblemBatch::new(probs).unwrap();
+    let text = batch.to_json().unwrap();
+    let back = ProblemBatch::from_json(&text).unwrap();
+    assert_eq!(batch, back);
+    // unknown field is rejected with its name
+    let bad = text.replacen("\"horizon_steps\"", "\"horizon\": 3, \"horizon_steps\"", 1);
+    let err = ProblemBatch::from_json(&bad).unwrap_err().to_string();
+    assert!(err.contains("unknown field `horizon`"), "{err}");
+    // solutions too
+    let mut s = PiMpcSolver::<f64>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
+    let sols = SolutionBatch { solver: "pimpc-f64".into(), solutions: s.solve(&batch.problems[..3], WarmStart::Cold).unwrap().to_vec() };
+    assert_eq!(SolutionBatch::from_json(&sols.to_json().unwrap()).unwrap(), sols);
+    // params
+    let p = CentroidalParams::compact_biped();
+    let t = serde_json::to_string(&p).unwrap();
+    assert_eq!(serde_json::from_str::<CentroidalParams>(&t).unwrap(), p);
+    assert!(serde_json::from_str::<CentroidalParams>(r#"{"mass":3}"#).is_err());
+}
+
+#[test]
+fn bit_identical_for_repeat_and_thread_count() {
+    let probs = centroidal_batch(7, 37); // not a multiple of the lane count
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 37, 9, 12, 10).unwrap();
+            let a = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+            let b = s.solve(&probs, WarmStart::Shifted).unwrap().to_vec();
+            (a, b)
+        })
+    };
+    let (a1, b1) = run(1);
+    let (a2, b2) = run(2);
+    let (a3, _) = run(2);
+    let bits = |v: &[EnvSolution]| v.iter().flat_map(|s| s.u.iter().chain(&s.x).flatten().map(|x| x.to_bits())).collect::<Vec<_>>();
+    assert_eq!(bits(&a1), bits(&a2));
+    assert_eq!(bits(&b1), bits(&b2));
+    assert_eq!(bits(&a2), bits(&a3));
+    // a solve of env 3 alone gives the same bits as inside the batch
+    let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 1, 9, 12, 10).unwrap();
+    let alone = s.solve(&probs[3..4], WarmStart::Cold).unwrap().to_vec();
+    assert_eq!(bits(&alone), bits(&a1[3..4]));
+}
