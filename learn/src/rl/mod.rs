@@ -1,4 +1,5 @@
 //! Robot-agnostic RL: the vectorised-env contract, networks, PPO, storage, checkpoints, export.
+pub mod checkpoint;
 pub mod classic;
 pub mod config;
 pub mod error;
