@@ -90,6 +90,16 @@ pub enum RecordingError {
         /// The limit.
         limit: u64,
     },
+    /// A chunk does not decompress to what its header promises (size, CRC, compression).
+    #[error("{path}: chunk #{chunk_index} is corrupt: {problem}")]
+    CorruptChunk {
+        /// The file.
+        path: PathBuf,
+        /// Index of the chunk (0-based) in the file.
+        chunk_index: u64,
+        /// What is wrong, with the expected value.
+        problem: String,
+    },
     /// A message references a channel that was never declared.
     #[error("{path}: message at log time {log_time_ns} ns references undeclared channel id {channel_id}")]
     UnknownChannel {

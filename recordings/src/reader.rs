@@ -258,13 +258,16 @@ impl Reader {
             .metadata()
             .map_err(|source| RecordingError::Io { path: path.clone(), action: "stat", source })?
             .len();
-        let limit = usize::try_from(file_bytes.min(MAX_CHUNK_UNCOMPRESSED_BYTES)).unwrap_or(usize::MAX);
+        // A record longer than the rest of the file reads as truncation (UnexpectedEof); the limit
+        // only stops absurd lengths. The buffer grows with what is actually read, never with the
+        // declared length.
+        let limit = usize::try_from(MAX_CHUNK_UNCOMPRESSED_BYTES).unwrap_or(usize::MAX);
         let options = LinearReaderOptions::default()
             .with_emit_chunks(true)
             .with_validate_chunk_crcs(true)
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true)
-            .with_record_length_limit(limit.max(64));
+            .with_record_length_limit(limit);
         let mut reader = Self {
             path,
             file,
@@ -322,6 +325,8 @@ impl Reader {
             let event = match self.linear.next_event() {
                 None => return Ok(Step::End),
                 Some(Err(McapError::UnexpectedEof)) => return Ok(Step::Truncated),
+                // A seeking MCAP writer that was killed mid-chunk leaves its placeholder length.
+                Some(Err(McapError::RecordTooLarge { len: u64::MAX, .. })) => return Ok(Step::Truncated),
                 Some(Err(McapError::BadMagic)) if self.survival.messages == 0 && self.run.schema_version.is_empty() => {
                     return Err(RecordingError::NotMcap { path: self.path.clone() });
                 }
@@ -439,7 +444,37 @@ impl Reader {
             });
         }
         let (start, end) = (header.message_start_time, header.message_end_time);
-        let chunk = mcap::read::ChunkReader::new(header, &data).map_err(|e| self.mcap_err("open chunk", e))?;
+        let chunk_index = self.survival.complete_chunks;
+        let corrupt = |problem: String| RecordingError::CorruptChunk { path: self.path.clone(), chunk_index, problem };
+        let compressed_len = usize::try_from(header.compressed_size).unwrap_or(usize::MAX);
+        let Some(compressed) = data.get(..compressed_len) else {
+            return Err(corrupt(format!("compressed size {} exceeds the record ({} bytes)", header.compressed_size, data.len())));
+        };
+        // Decompress and check the CRC ourselves, under our size limit, before parsing any record:
+        // record lengths inside an unchecked chunk are untrusted.
+        let expected_len = usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX);
+        let plain: Vec<u8> = match header.compression.as_str() {
+            "" => compressed.to_vec(),
+            "zstd" => zstd::bulk::decompress(compressed, expected_len)
+                .map_err(|e| corrupt(format!("zstd: {e}")))?,
+            other => return Err(corrupt(format!("compression `{other}` is not supported (expected `zstd` or none)"))),
+        };
+        if plain.len() != expected_len {
+            return Err(corrupt(format!("decompressed to {} bytes, header says {}", plain.len(), expected_len)));
+        }
+        if header.uncompressed_crc != 0 {
+            let crc = crc32fast::hash(&plain);
+            if crc != header.uncompressed_crc {
+                return Err(corrupt(format!("CRC {crc:08X}, header says {:08X}", header.uncompressed_crc)));
+            }
+        }
+        let plain_header = mcap::records::ChunkHeader {
+            compression: String::new(),
+            compressed_size: header.uncompressed_size,
+            uncompressed_crc: 0,
+            ..header
+        };
+        let chunk = mcap::read::ChunkReader::new(plain_header, &plain).map_err(|e| self.mcap_err("open chunk", e))?;
         let mut records = Vec::new();
         for record in chunk {
             records.push(record.map_err(|e| self.mcap_err("read chunk", e))?.into_owned());
@@ -626,11 +661,11 @@ impl std::fmt::Display for InspectReport {
         if let Some((a, b)) = s.time_range_ns {
             writeln!(f, "  time {:.3} s .. {:.3} s", secs(a), secs(b))?;
         }
-        writeln!(f, "  {:<26} {:<30} {:>9} {:>12} {:>21}", "topic", "schema", "messages", "bytes", "time (s)")?;
+        writeln!(f, "  {:<30} {:<28} {:>9} {:>12} {:>21}", "topic", "schema", "messages", "bytes", "time (s)")?;
         for t in &self.topics {
             let range = t.time_range_ns.map_or("-".to_string(), |(a, b)| format!("{:.3} .. {:.3}", secs(a), secs(b)));
             let name = if t.latched { format!("{} (latched)", t.topic) } else { t.topic.clone() };
-            writeln!(f, "  {:<26} {:<30} {:>9} {:>12} {:>21}", name, t.schema_name, t.messages, t.payload_bytes, range)?;
+            writeln!(f, "  {:<30} {:<28} {:>9} {:>12} {:>21}", name, t.schema_name, t.messages, t.payload_bytes, range)?;
         }
         if !self.run.config_toml.is_empty() {
             writeln!(f, "  config:")?;
