@@ -4,6 +4,7 @@ pub mod classic;
 pub mod config;
 pub mod error;
 pub mod nn;
+pub mod onnx;
 pub mod normalizer;
 pub mod ppo;
 pub mod rng;
