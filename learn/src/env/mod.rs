@@ -5,10 +5,14 @@
 //!   [`overrides`]: dotted command-line overrides applied before deserialisation.
 //! - [`gait`], [`plan`], [`rewards`]: the gait clock and MPC schedule, stored plans with
 //!   landmark sampling in plan and time-aligned modes, and the reward manager with every term.
+pub mod commands;
 pub mod config;
 pub mod error;
 pub mod gait;
+pub mod manager_env;
 pub mod math;
+pub mod mpc_term;
+pub mod observations;
 pub mod overrides;
 pub mod plan;
 pub mod rewards;

@@ -1,0 +1,101 @@
+//! The manager-based env end to end on the real simulator and planner (4 envs, short runs):
+//! observation layout, MPC solve cadence and plan history, time-out truncation, live reward
+//! weights, and bit-identical determinism for a seed.
+use mpcrl_learn::env::manager_env::ManagerEnv;
+use mpcrl_learn::env::tasks;
+use mpcrl_learn::rl::vec_env::VecEnv;
+
+fn args(s: &[&str]) -> Vec<String> {
+    s.iter().map(|x| x.to_string()).collect()
+}
+
+fn small(task: &str, extra: &[&str]) -> ManagerEnv {
+    let mut a = args(&["--env.scene.num-envs", "4", "--agent.algorithm.num-mini-batches", "1"]);
+    a.extend(args(extra));
+    let cfg = tasks::resolve(task, &a).unwrap();
+    ManagerEnv::new(&cfg).unwrap()
+}
+
+#[test]
+fn observation_layout_matches_the_spec_groups() {
+    let env = small("MPC-Guided-Locomotion-Biped", &[]);
+    let s = env.spec();
+    let j = s.action_dim;
+    assert_eq!(j, 12, "biped has 12 joints");
+    // Actor: gyro 3 + gravity 3 + q 12 + q̇ 12 + action 12 + command 3 + clock 2 = 47.
+    assert_eq!(s.group("actor").unwrap().dim, 3 + 3 + 3 * j + 3 + 2);
+    // Critic: + lin vel 3, foot heights 2, air 2, contact 2, forces 6, MPC refs 6, no noise.
+    assert_eq!(s.group("critic").unwrap().dim, 3 + 3 + 3 + 3 * j + 3 + 2 + 2 + 2 + 6 + 2 + 3 + 3);
+    assert_eq!(env.observations("actor").unwrap().len(), 4 * s.group("actor").unwrap().dim);
+    assert_eq!(s.max_episode_steps, 1000);
+    // Gravity at rest points down in the base frame (critic has no noise).
+    let c = env.observations("critic").unwrap();
+    assert!((c[8] + 1.0).abs() < 0.05, "projected gravity z = {}", c[8]);
+}
+
+#[test]
+fn mpc_solves_every_five_steps_and_keeps_plans() {
+    let mut env = small("MPC-Guided-Locomotion-Biped", &["--env.events.push-robot.enabled", "False"]);
+    let a = vec![0.0; 4 * env.spec().action_dim];
+    // Construction solved once (step 0); steps 1…11 solve at 5 and 10.
+    for _ in 0..11 {
+        let r = env.step(&a);
+        assert!(r.rewards.iter().all(|x| x.is_finite()));
+    }
+    let m = env.mpc().unwrap();
+    for e in 0..4 {
+        let h = m.history(e).unwrap();
+        if env.episode_step(e) == 11 {
+            assert_eq!(h.len(), 3, "env {e}: solves at steps 0, 5, 10");
+            let times: Vec<f64> = h.iter().map(|p| p.solved_at_secs).collect();
+            assert!((times[1] - 0.1).abs() < 1e-6 && (times[2] - 0.2).abs() < 1e-6, "{times:?}");
+            assert_eq!(h.latest().unwrap().horizon(), 10);
+        }
+    }
+    let log = env.drain_log();
+    let names: Vec<&str> = log.iter().map(|(n, _)| n.as_str()).collect();
+    assert!(names.contains(&"Mpc/failure_rate"), "{names:?}");
+    // The critic's MPC reference is the plan CoM relative to the CoM: small for a standing robot.
+    let t = env.reward_terms();
+    assert_eq!(t.names.first().map(String::as_str), Some("mpc_com"));
+    let v = t.raw_value(0, 0).unwrap();
+    assert!(v > 0.0 && v <= 1.0, "mpc_com raw = {v}");
+}
+
+#[test]
+fn episodes_time_out_as_truncations_and_weights_change_live() {
+    let mut env = small("Locomotion-Biped", &["--env.episode-length-secs", "0.1", "--env.events.push-robot.enabled", "False"]);
+    let a = vec![0.0; 4 * env.spec().action_dim];
+    let mut truncated = 0;
+    for _ in 0..5 {
+        let r = env.step(&a);
+        truncated += r.truncated.iter().filter(|t| **t).count();
+        assert!(r.terminated.iter().zip(r.truncated).all(|(a, b)| !(*a && *b)));
+    }
+    // 0.1 s = 5 policy steps → every standing env times out at step 5 (none fell).
+    assert_eq!(truncated, 4);
+    assert_eq!(env.episode_step(0), 0, "auto-reset");
+    let log = env.drain_log();
+    assert!(log.iter().any(|(n, v)| n == "Episode_Termination/time_out" && (*v - 1.0).abs() < 1e-9), "{log:?}");
+    assert!(log.iter().any(|(n, _)| n == "Episode_Reward/upright"));
+    assert!(env.set_reward_weight("upright", 0.0));
+    let i = env.reward_terms().names.iter().position(|n| n == "upright").unwrap();
+    assert_eq!(env.reward_terms().weights[i], 0.0);
+}
+
+#[test]
+fn same_seed_is_bit_identical() {
+    let run = || {
+        let mut env = small("MPC-Guided-Locomotion-Biped", &["--seed", "3"]);
+        let n = env.spec().action_dim * 4;
+        let mut out = Vec::new();
+        for k in 0..12 {
+            let a: Vec<f32> = (0..n).map(|i| (0.1 * (i + k) as f32).sin() * 0.3).collect();
+            let r = env.step(&a);
+            out.extend(r.rewards.iter().map(|x| x.to_bits()));
+        }
+        out.extend(env.observations("critic").unwrap().iter().map(|x| x.to_bits()));
+        out
+    };
+    assert_eq!(run(), run());
+}
