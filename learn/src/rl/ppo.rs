@@ -86,6 +86,9 @@ pub struct LossTerms {
     pub entropy: f32,
     /// `surrogate + value_loss_coef·value − entropy_coef·entropy`.
     pub total: f32,
+    /// Mean KL between the collection-time policy (`old_mu`, `old_sigma`) and the current one,
+    /// from the same forward pass (as rsl_rl computes it for the adaptive schedule).
+    pub kl: f32,
 }
 
 /// Gradient share of `max(a, b)` going to `a` (PyTorch: ½ each on ties).
@@ -224,6 +227,11 @@ impl ActorCritic {
 
         // Actor: surrogate gradient w.r.t. mu and sigma.
         let mu = self.actor.forward_train(mb.actor_obs, b)?.to_vec();
+        let kl = if mb.old_mu.len() == b * a_dim && mb.old_sigma.len() == b * a_dim {
+            mean_kl(&mu, &sigma, mb.old_mu, mb.old_sigma, a_dim)
+        } else {
+            0.0
+        };
         let mut grad_mu = vec![0.0f32; b * a_dim];
         let mut grad_sigma = vec![0.0f64; a_dim];
         let eps = algo.clip_param;
@@ -252,7 +260,8 @@ impl ActorCritic {
             let w1 = max_share(s1, s2);
             let inside = if ratio >= 1.0 - eps && ratio <= 1.0 + eps { 1.0 } else { 0.0 };
             let d_ratio = -adv * (w1 + (1.0 - w1) * inside);
-            let d_logp = inv_b * d_ratio * ratio;
+            // (A zero upstream gradient stays zero even when the ratio overflowed to ∞.)
+            let d_logp = if d_ratio == 0.0 { 0.0 } else { inv_b * d_ratio * ratio };
             for (((g, &m), &a), (s, gs)) in gmu_i
                 .iter_mut()
                 .zip(mu_i)
@@ -311,6 +320,7 @@ impl ActorCritic {
             value,
             entropy,
             total: surrogate + algo.value_loss_coef * value - algo.entropy_coef * entropy,
+            kl,
         })
     }
 }
@@ -337,6 +347,44 @@ pub fn mean_kl(mu: &[f32], sigma: &[f32], old_mu: &[f32], old_sigma: &[f32], a_d
         sum += kl as f64;
     }
     (sum / b.max(1) as f64) as f32
+}
+
+/// rsl_rl's adaptive rule: `lr / 1.5` when `kl > 2·desired_kl`, `lr · 1.5` when
+/// `0 < kl < desired_kl / 2`, else unchanged; clamped to `[min_learning_rate, max_learning_rate]`.
+pub fn adapt_learning_rate(lr: f32, kl: f32, algo: &AlgorithmConfig) -> f32 {
+    if kl > algo.desired_kl * 2.0 {
+        (lr / 1.5).max(algo.min_learning_rate)
+    } else if kl < algo.desired_kl / 2.0 && kl > 0.0 {
+        (lr * 1.5).min(algo.max_learning_rate)
+    } else {
+        lr
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adaptive_learning_rate_rule() {
+        let algo = AlgorithmConfig::default(); // desired 0.01, clamp [1e-5, 1e-2]
+        assert_eq!(adapt_learning_rate(1e-3, 0.03, &algo), 1e-3 / 1.5); // 0.03 > 0.02
+        assert_eq!(adapt_learning_rate(1e-3, 0.001, &algo), 1e-3 * 1.5); // 0.001 < 0.005
+        assert_eq!(adapt_learning_rate(1e-3, 0.01, &algo), 1e-3); // inside the band
+        assert_eq!(adapt_learning_rate(1e-3, 0.0, &algo), 1e-3); // kl = 0: unchanged
+        assert_eq!(adapt_learning_rate(1.2e-5, 0.5, &algo), 1e-5); // 8e-6 clamped up
+        assert_eq!(adapt_learning_rate(9e-3, 1e-4, &algo), 1e-2); // 1.35e-2 clamped down
+    }
+
+    #[test]
+    fn kl_of_identical_policies_is_zero_and_matches_closed_form() {
+        // Same Gaussians: Σ ln(1 + 1e-5) ≈ 2e-5 for two dims (rsl_rl's 1e-5 guard).
+        let kl = mean_kl(&[0.1, 0.2], &[0.5, 2.0], &[0.1, 0.2], &[0.5, 2.0], 2);
+        assert!((kl - 2.0 * (1.0f32 + 1e-5).ln()).abs() < 1e-7);
+        // One dim, σ = 1, σ_old = 2, μ − μ_old = 1: ln(0.5 + 1e-5) + (4 + 1)/2 − 0.5 = 1.30686.
+        let kl = mean_kl(&[1.0], &[1.0], &[0.0], &[2.0], 1);
+        assert!((kl - ((0.5f32 + 1e-5).ln() + 2.0)).abs() < 1e-6, "{kl}");
+    }
 }
 
 /// What one PPO update reports (means over all mini-batch steps).
@@ -436,20 +484,6 @@ impl Ppo {
                 if algo.normalize_advantage_per_mini_batch {
                     normalize(&mut adv);
                 }
-                // Adaptive learning rate from the KL of the current policy on this mini-batch.
-                if algo.schedule == LrSchedule::Adaptive {
-                    let mut mu_now = Vec::new();
-                    self.policy.actor.forward(&ao, mb_size, &mut mu_now)?;
-                    let sigma: Vec<f32> = self.policy.std.iter().map(|s| s.max(MIN_STD)).collect();
-                    let kl = mean_kl(&mu_now, &sigma, &mu_old, &sig_old, a_dim);
-                    sum_kl += kl as f64;
-                    let lr = &mut self.optimizer.lr;
-                    if kl > algo.desired_kl * 2.0 {
-                        *lr = (*lr / 1.5).max(algo.min_learning_rate);
-                    } else if kl < algo.desired_kl / 2.0 && kl > 0.0 {
-                        *lr = (*lr * 1.5).min(algo.max_learning_rate);
-                    }
-                }
                 let mb = MiniBatch {
                     size: mb_size,
                     actor_obs: &ao,
@@ -464,6 +498,12 @@ impl Ppo {
                 };
                 grads.zero();
                 let terms = self.policy.loss_and_grad(&mb, &algo, &mut grads)?;
+                // Adaptive learning rate from the KL of this mini-batch's forward pass; it only
+                // affects the step below, as in rsl_rl.
+                if algo.schedule == LrSchedule::Adaptive {
+                    sum_kl += terms.kl as f64;
+                    self.optimizer.lr = adapt_learning_rate(self.optimizer.lr, terms.kl, &algo);
+                }
                 let norm = clip_grad_norm(
                     &mut [&mut grads.actor, &mut grads.critic, &mut grads.std],
                     algo.max_grad_norm,
