@@ -1,0 +1,117 @@
+#!/usr/bin/env python3
+"""PyTorch CPU reference for the PPO update benchmark (learn/benches/ppo_update.rs).
+
+Runs rsl_rl 5.0.1's PPO mini-batch step with the same shapes as the Rust benchmark:
+actor MLP (obs -> hidden... -> actions, ELU) with a "scalar" std parameter, critic MLP
+(-> 1), Gaussian log-prob and entropy, KL for the adaptive schedule (inference mode, from the
+same forward pass), clipped surrogate, clipped value loss, entropy bonus, backward,
+clip_grad_norm_(1.0) over all parameters and one Adam step. Mini-batches are drawn from a
+random permutation of a synthetic rollout, as rsl_rl's mini_batch_generator does.
+
+Prints one JSON line: {"wall_secs_per_step": ..., "cpu_secs_per_step": ..., ...}.
+Not a test dependency: `pip install torch` (CPU) to run it.
+"""
+import argparse
+import json
+import time
+
+import torch
+from torch import nn
+
+
+def mlp(inp, hidden, out):
+    layers, d = [], inp
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.ELU()]
+        d = h
+    layers.append(nn.Linear(d, out))
+    return nn.Sequential(*layers)
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--steps", type=int, default=4)
+    p.add_argument("--warmup", type=int, default=1)
+    p.add_argument("--minibatch", type=int, default=24576)
+    p.add_argument("--num-mini-batches", type=int, default=4)
+    p.add_argument("--actor-obs", type=int, default=95)
+    p.add_argument("--critic-obs", type=int, default=116)
+    p.add_argument("--actions", type=int, default=28)
+    p.add_argument("--hidden", type=str, default="512,256,128")
+    a = p.parse_args()
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(0)
+    hidden = [int(h) for h in a.hidden.split(",")]
+    actor = mlp(a.actor_obs, hidden, a.actions)
+    critic = mlp(a.critic_obs, hidden, 1)
+    std = nn.Parameter(torch.ones(a.actions))
+    params = list(actor.parameters()) + list(critic.parameters()) + [std]
+    opt = torch.optim.Adam(params, lr=1e-3)
+    lr, desired_kl, clip, vcoef, ecoef = 1e-3, 0.01, 0.2, 1.0, 0.01
+
+    n = a.minibatch * a.num_mini_batches
+    obs = torch.randn(n, a.actor_obs)
+    cobs = torch.randn(n, a.critic_obs)
+    with torch.no_grad():
+        old_mu = actor(obs)
+        old_v = critic(cobs).squeeze(-1)
+    old_sigma = torch.ones(n, a.actions)
+    actions = old_mu + torch.randn_like(old_mu)
+    old_logp = torch.distributions.Normal(old_mu, old_sigma).log_prob(actions).sum(-1)
+    returns = old_v + torch.randn(n)
+    adv = torch.randn(n)
+    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    perm = torch.randperm(n)
+
+    def step(i):
+        nonlocal lr
+        idx = perm[(i % a.num_mini_batches) * a.minibatch:(i % a.num_mini_batches + 1) * a.minibatch]
+        ob, cb, ab = obs[idx], cobs[idx], actions[idx]
+        mu = actor(ob)
+        sigma = std.expand_as(mu)
+        dist = torch.distributions.Normal(mu, sigma)
+        logp = dist.log_prob(ab).sum(-1)
+        entropy = dist.entropy().sum(-1)
+        value = critic(cb).squeeze(-1)
+        with torch.inference_mode():
+            kl = torch.sum(torch.log(sigma / old_sigma[idx] + 1e-5)
+                           + (old_sigma[idx].pow(2) + (old_mu[idx] - mu).pow(2)) / (2.0 * sigma.pow(2)) - 0.5, dim=-1)
+            kl_mean = kl.mean()
+            if kl_mean > desired_kl * 2.0:
+                lr = max(1e-5, lr / 1.5)
+            elif 0.0 < kl_mean < desired_kl / 2.0:
+                lr = min(1e-2, lr * 1.5)
+            for g in opt.param_groups:
+                g["lr"] = lr
+        ratio = torch.exp(logp - old_logp[idx])
+        surr = -adv[idx] * ratio
+        surr_c = -adv[idx] * torch.clamp(ratio, 1.0 - clip, 1.0 + clip)
+        surrogate_loss = torch.max(surr, surr_c).mean()
+        tv = old_v[idx]
+        v_clipped = tv + (value - tv).clamp(-clip, clip)
+        value_loss = torch.max((value - returns[idx]).pow(2), (v_clipped - returns[idx]).pow(2)).mean()
+        loss = surrogate_loss + vcoef * value_loss - ecoef * entropy.mean()
+        opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(params, 1.0)
+        opt.step()
+
+    for i in range(a.warmup):
+        step(i)
+    w0, c0 = time.perf_counter(), time.process_time()
+    for i in range(a.steps):
+        step(i)
+    w1, c1 = time.perf_counter(), time.process_time()
+    print(json.dumps({
+        "torch_version": torch.__version__,
+        "threads": a.threads,
+        "steps": a.steps,
+        "minibatch": a.minibatch,
+        "wall_secs_per_step": (w1 - w0) / a.steps,
+        "cpu_secs_per_step": (c1 - c0) / a.steps,
+    }))
+
+
+if __name__ == "__main__":
+    main()
