@@ -355,6 +355,13 @@ impl OnPolicyRunner {
         Ok(())
     }
 
+    /// Resumes training: reads a checkpoint, rebuilds the runner for `env` (its spec) and
+    /// restores the env's saved state when the file has one.
+    pub fn resume_from_checkpoint(path: &Path, env: &mut dyn VecEnv) -> RlResult<Self> {
+        let spec = env.spec().clone();
+        Checkpoint::read(path)?.into_runner(&spec, Some(env))
+    }
+
     /// Reads a checkpoint and rebuilds the runner (see [`Checkpoint::into_runner`]).
     pub fn load_checkpoint(
         path: &Path,
