@@ -145,7 +145,7 @@ def themis():
         w(f'      <position kp="{kp}" kv="{kd}" forcelimited="true" forcerange="-{tmax} {tmax}"/>')
         w('    </default>')
     w('    <default class="contact">')
-    w('      <geom type="sphere" size="0.005" contype="1" conaffinity="1" rgba="0.9 0.1 0.1 1" friction="0.6 0.005 0.0001"/>')
+    w('      <geom type="sphere" size="0.005" contype="1" conaffinity="1" rgba="0.9 0.1 0.1 1" friction="1.0 0.005 0.0001"/>')
     w('    </default>')
     w('  </default>')
     w('  <worldbody>')

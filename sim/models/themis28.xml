@@ -25,7 +25,7 @@
       <position kp="10" kv="1" forcelimited="true" forcerange="-10.5 10.5"/>
     </default>
     <default class="contact">
-      <geom type="sphere" size="0.005" contype="1" conaffinity="1" rgba="0.9 0.1 0.1 1" friction="0.6 0.005 0.0001"/>
+      <geom type="sphere" size="0.005" contype="1" conaffinity="1" rgba="0.9 0.1 0.1 1" friction="1.0 0.005 0.0001"/>
     </default>
   </default>
   <worldbody>

@@ -15,7 +15,8 @@ pub struct SimConfig {
     /// rapier `num_solver_iterations`. Default 1 (multibody: each iteration rebuilds the mass
     /// matrix; 1 held the stand at a quarter of the default's cost).
     pub solver_iterations: usize,
-    /// rapier `num_internal_pgs_iterations`. Default 1.
+    /// rapier `num_internal_pgs_iterations`. Default 2 (1 let feet creep ~10 cm in a 5 s
+    /// stand; 2 cut it to < 2 cm at no measurable cost, see README).
     pub internal_pgs_iterations: usize,
     /// Gravity magnitude along −z, m/s². Default 9.81.
     pub gravity_mps2: f32,
@@ -42,7 +43,7 @@ impl Default for SimConfig {
             physics_dt_secs: 0.005,
             decimation: 4,
             solver_iterations: 1,
-            internal_pgs_iterations: 1,
+            internal_pgs_iterations: 2,
             gravity_mps2: 9.81,
             action_scale: 0.5,
             friction: None,
