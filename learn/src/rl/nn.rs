@@ -25,13 +25,38 @@ pub enum Activation {
     Identity,
 }
 
+/// `exp(x)` for `x ≤ 0` (inputs below −87 give ≈ 1.6e-38): Cody–Waite reduction
+/// `x = n·ln2 + r`, `|r| ≤ ln2/2`, degree-7 Taylor polynomial (truncation error < 1e-8
+/// relative) and `2^n` by exponent bits. Branch-free, so the ELU loops vectorise; `libm`'s
+/// `expm1f` was 25 % of a PPO update's time.
+#[inline(always)]
+pub fn exp_nonpositive(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // 1.5·2^23: adding and subtracting it rounds to the nearest integer (ties to even).
+    const ROUND: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 0.0);
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
+    // The low mantissa bits of `t` hold n as an integer: no (scalarised) float→int cast.
+    let n_int = (t.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+    let scale = f32::from_bits((n_int.wrapping_add(127) as u32) << 23);
+    p * scale
+}
+
 impl Activation {
     fn apply(self, x: &mut [f32]) {
         match self {
             Activation::Elu => x.iter_mut().for_each(|v| {
-                if *v <= 0.0 {
-                    *v = v.exp_m1();
-                }
+                let e = exp_nonpositive(*v) - 1.0;
+                *v = if *v > 0.0 { *v } else { e };
             }),
             Activation::Relu => x.iter_mut().for_each(|v| *v = v.max(0.0)),
             Activation::Tanh => x.iter_mut().for_each(|v| *v = v.tanh()),
@@ -44,14 +69,10 @@ impl Activation {
         match self {
             // y > 0 ⇔ x > 0 (derivative 1); otherwise dy/dx = exp(x) = y + 1.
             Activation::Elu => grad.iter_mut().zip(y).for_each(|(g, &y)| {
-                if y <= 0.0 {
-                    *g *= y + 1.0;
-                }
+                *g *= if y > 0.0 { 1.0 } else { y + 1.0 };
             }),
             Activation::Relu => grad.iter_mut().zip(y).for_each(|(g, &y)| {
-                if y <= 0.0 {
-                    *g = 0.0;
-                }
+                *g = if y > 0.0 { *g } else { 0.0 };
             }),
             Activation::Tanh => grad
                 .iter_mut()
@@ -474,4 +495,28 @@ pub fn clip_grad_norm(grads: &mut [&mut [f32]], max_norm: f32) -> f32 {
             .for_each(|g| g.iter_mut().for_each(|v| *v *= coef));
     }
     norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_matches_f64_exp() {
+        // Relative error against f64 exp over [−87, 0] on a fine grid, and absolute error of
+        // exp(x) − 1 (what ELU uses) against f64 expm1.
+        let mut worst_rel = 0.0f64;
+        let mut worst_abs = 0.0f64;
+        for i in 0..=870_000 {
+            let x = -(i as f32) * 1e-4;
+            let got = exp_nonpositive(x) as f64;
+            let want = (x as f64).exp();
+            worst_rel = worst_rel.max(((got - want) / want).abs());
+            worst_abs = worst_abs.max(((got - 1.0) - (x as f64).exp_m1()).abs());
+        }
+        assert!(worst_rel < 3e-7, "relative error {worst_rel}");
+        assert!(worst_abs < 1.2e-7, "absolute error of expm1 {worst_abs}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert!(exp_nonpositive(-1000.0) < 2e-38);
+    }
 }
