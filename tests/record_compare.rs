@@ -8,7 +8,9 @@ use mpcrl_recordings::synthetic::{Perturbation, SyntheticSpec, write_synthetic};
 use mpcrl_recordings::{Reader, Tolerances, compare, inspect, topic};
 
 fn golden(file: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden").join(file)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("golden")
+        .join(file)
 }
 
 fn temp(file: &str) -> PathBuf {
@@ -27,7 +29,12 @@ fn golden_synthetic_recording_is_reproduced_within_tolerance() {
     assert!(report.survival_a.complete);
     let summary = inspect(golden("synthetic.mcap")).expect("inspect");
     assert_eq!(summary.run.schema_version, mpcrl_recordings::SCHEMA_VERSION);
-    assert!(summary.topics.iter().any(|t| t.topic == topic::MPC_PLAN && t.messages == 24));
+    assert!(
+        summary
+            .topics
+            .iter()
+            .any(|t| t.topic == topic::MPC_PLAN && t.messages == 24)
+    );
     let _ = std::fs::remove_file(&fresh);
 }
 
@@ -35,14 +42,34 @@ fn golden_synthetic_recording_is_reproduced_within_tolerance() {
 fn golden_compare_catches_a_behaviour_change() {
     let tolerances = Tolerances::from_file(golden("tolerances.toml")).expect("tolerances.toml");
     let moved = temp("moved.mcap");
-    let p = Perturbation { step: 64, env: 3, body: 0, delta_m: 1e-3 };
-    write_synthetic(&moved, &SyntheticSpec { perturbation: Some(p), ..SyntheticSpec::default() }).expect("record");
+    let p = Perturbation {
+        step: 64,
+        env: 3,
+        body: 0,
+        delta_m: 1e-3,
+    };
+    write_synthetic(
+        &moved,
+        &SyntheticSpec {
+            perturbation: Some(p),
+            ..SyntheticSpec::default()
+        },
+    )
+    .expect("record");
     let report = compare(golden("synthetic.mcap"), &moved, &tolerances).expect("compare");
     assert!(!report.within_tolerance());
     let (t, field, d) = report.first_divergence().expect("divergence");
-    assert_eq!((t, field, d.env, d.message_index), (topic::BODIES, "position_m", Some(3), 64));
+    assert_eq!(
+        (t, field, d.env, d.message_index),
+        (topic::BODIES, "position_m", Some(3), 64)
+    );
     let _ = std::fs::remove_file(&moved);
     // The golden file itself reads cleanly, chunk by chunk.
-    let (messages, _, survival) = Reader::open(golden("synthetic.mcap")).expect("open").read_all().expect("read");
-    assert!(survival.complete && !survival.truncated && messages.len() == survival.messages as usize);
+    let (messages, _, survival) = Reader::open(golden("synthetic.mcap"))
+        .expect("open")
+        .read_all()
+        .expect("read");
+    assert!(
+        survival.complete && !survival.truncated && messages.len() == survival.messages as usize
+    );
 }

@@ -7,7 +7,8 @@ use std::time::Instant;
 
 use mpcrl_recordings::synthetic::{SyntheticSpec, body_poses, step_time_ns};
 use mpcrl_recordings::{
-    IterationMetrics, PlanBatch, Recorder, RecorderOptions, RunHeader, SolveStatus, Tolerances, compare,
+    IterationMetrics, PlanBatch, Recorder, RecorderOptions, RunHeader, SolveStatus, Tolerances,
+    compare,
 };
 
 const ENVS: u32 = 256;
@@ -32,10 +33,15 @@ struct StepData {
 
 fn wave(i: usize, step: u64, salt: usize) -> f32 {
     let ph = ((i * 2_654_435_761 + salt * 40_503) % 6283) as f32 * 1e-3;
-    (0.02 * step as f32 * 6.283 + ph).sin()
+    (0.02 * step as f32 * std::f32::consts::TAU + ph).sin()
 }
 
-fn run(path: &std::path::Path, steps: u64, data: &[StepData], options: RecorderOptions) -> (f64, u64) {
+fn run(
+    path: &std::path::Path,
+    steps: u64,
+    data: &[StepData],
+    options: RecorderOptions,
+) -> (f64, u64) {
     let envs = ENVS as usize;
     let header = RunHeader {
         task: "humanoid-bench".into(),
@@ -49,8 +55,12 @@ fn run(path: &std::path::Path, steps: u64, data: &[StepData], options: RecorderO
         ..Default::default()
     };
     let all_envs: Vec<u32> = (0..ENVS).collect();
-    let states: Vec<f32> = (0..envs * (HORIZON + 1) * NX).map(|i| wave(i, 0, 3)).collect();
-    let inputs: Vec<f32> = (0..envs * HORIZON * NU).map(|i| 300.0 * wave(i, 0, 4)).collect();
+    let states: Vec<f32> = (0..envs * (HORIZON + 1) * NX)
+        .map(|i| wave(i, 0, 3))
+        .collect();
+    let inputs: Vec<f32> = (0..envs * HORIZON * NU)
+        .map(|i| 300.0 * wave(i, 0, 4))
+        .collect();
     let lm: Vec<f32> = (0..envs * LANDMARKS * NX).map(|i| wave(i, 0, 5)).collect();
     let status = vec![SolveStatus::Solved; envs];
     let iterations: Vec<u32> = (0..ENVS).map(|e| 10 + e % 7).collect();
@@ -63,7 +73,8 @@ fn run(path: &std::path::Path, steps: u64, data: &[StepData], options: RecorderO
         let t = step_time_ns(step, 0.02);
         rec.log_bodies(t, &d.pos, &d.quat).expect("bodies");
         rec.log_reward_terms(t, &d.raw, &weights).expect("terms");
-        rec.log_landmark_rewards(t, LANDMARKS as u32, &d.landmarks).expect("landmarks");
+        rec.log_landmark_rewards(t, LANDMARKS as u32, &d.landmarks)
+            .expect("landmarks");
         if step % MPC_EVERY == 0 {
             let batch = PlanBatch {
                 horizon: HORIZON as u32,
@@ -82,8 +93,14 @@ fn run(path: &std::path::Path, steps: u64, data: &[StepData], options: RecorderO
             rec.log_mpc_plans(t, &batch).expect("plans");
         }
         if (step + 1) % STEPS_PER_ITERATION == 0 {
-            rec.log_iteration(t, &IterationMetrics { iteration: step / STEPS_PER_ITERATION, ..Default::default() })
-                .expect("iteration");
+            rec.log_iteration(
+                t,
+                &IterationMetrics {
+                    iteration: step / STEPS_PER_ITERATION,
+                    ..Default::default()
+                },
+            )
+            .expect("iteration");
             rec.flush().expect("flush");
         }
     }
@@ -92,10 +109,17 @@ fn run(path: &std::path::Path, steps: u64, data: &[StepData], options: RecorderO
 }
 
 fn main() {
-    let steps: u64 = std::env::args().skip(1).find_map(|a| a.parse().ok()).unwrap_or(250);
+    let steps: u64 = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(250);
     let dir = std::env::temp_dir().join(format!("mpcrl-rec-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let spec = SyntheticSpec { num_envs: ENVS, bodies_per_env: BODIES, ..SyntheticSpec::default() };
+    let spec = SyntheticSpec {
+        num_envs: ENVS,
+        bodies_per_env: BODIES,
+        ..SyntheticSpec::default()
+    };
     let envs = ENVS as usize;
     let data: Vec<StepData> = (0..steps)
         .map(|step| {
@@ -103,7 +127,12 @@ fn main() {
             // Full quaternions (all four components moving), as a real humanoid's links have.
             let quat: Vec<f32> = (0..envs * BODIES as usize)
                 .flat_map(|row| {
-                    let q = [wave(row, step, 6), wave(row, step, 7), wave(row, step, 8), 2.0 + wave(row, step, 9)];
+                    let q = [
+                        wave(row, step, 6),
+                        wave(row, step, 7),
+                        wave(row, step, 8),
+                        2.0 + wave(row, step, 9),
+                    ];
                     let n = q.iter().map(|x| x * x).sum::<f32>().sqrt();
                     q.map(|x| x / n)
                 })
@@ -112,18 +141,46 @@ fn main() {
                 pos,
                 quat,
                 raw: (0..envs * TERMS).map(|i| wave(i, step, 1)).collect(),
-                landmarks: (0..envs * LANDMARKS).map(|i| (-wave(i, step, 2).abs()).exp()).collect(),
+                landmarks: (0..envs * LANDMARKS)
+                    .map(|i| (-wave(i, step, 2).abs()).exp())
+                    .collect(),
             }
         })
         .collect();
     let env_steps = (steps * ENVS as u64) as f64;
-    println!("256 envs x 30 bodies, {steps} control steps at 50 Hz; MPC N=10 every 5 steps; {TERMS} reward terms");
+    println!(
+        "256 envs x 30 bodies, {steps} control steps at 50 Hz; MPC N=10 every 5 steps; {TERMS} reward terms"
+    );
     let configs: Vec<(&str, RecorderOptions)> = vec![
         ("default (zstd 3, 1 MiB chunks)", RecorderOptions::default()),
-        ("zstd 1", RecorderOptions { zstd_level: 1, ..RecorderOptions::default() }),
-        ("zstd 9", RecorderOptions { zstd_level: 9, ..RecorderOptions::default() }),
-        ("256 KiB chunks", RecorderOptions { chunk_size_bytes: 256 << 10, ..RecorderOptions::default() }),
-        ("+ /tf for all 256 envs", RecorderOptions { tf_envs: (0..ENVS).collect(), ..RecorderOptions::default() }),
+        (
+            "zstd 1",
+            RecorderOptions {
+                zstd_level: 1,
+                ..RecorderOptions::default()
+            },
+        ),
+        (
+            "zstd 9",
+            RecorderOptions {
+                zstd_level: 9,
+                ..RecorderOptions::default()
+            },
+        ),
+        (
+            "256 KiB chunks",
+            RecorderOptions {
+                chunk_size_bytes: 256 << 10,
+                ..RecorderOptions::default()
+            },
+        ),
+        (
+            "+ /tf for all 256 envs",
+            RecorderOptions {
+                tf_envs: (0..ENVS).collect(),
+                ..RecorderOptions::default()
+            },
+        ),
     ];
     let mut default_file = None;
     for (name, options) in configs {
@@ -145,7 +202,9 @@ fn main() {
             let _ = std::fs::remove_file(&path);
         }
     }
-    let Some((path, bytes)) = default_file else { return };
+    let Some((path, bytes)) = default_file else {
+        return;
+    };
     let copy = dir.join("copy.mcap");
     std::fs::copy(&path, &copy).expect("copy");
     for _ in 0..2 {

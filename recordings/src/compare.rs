@@ -16,7 +16,8 @@ use foxglove::messages as fg;
 use crate::error::RecordingError;
 use crate::reader::{ReadFilter, Reader, RecordedMessage, Survival};
 use crate::schema::{
-    BodyNames, BodyStates, Event, IterationMetrics, LandmarkRewards, MpcPlans, RewardTerms, TermNames,
+    BodyNames, BodyStates, Event, IterationMetrics, LandmarkRewards, MpcPlans, RewardTerms,
+    TermNames,
 };
 
 /// Absolute and relative tolerance of one field. Defaults: exact (`abs = 0`, `rel = 0`).
@@ -107,14 +108,20 @@ impl Tolerances {
 
     /// Parses TOML text; `path` names the source in errors.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, RecordingError> {
-        toml::from_str(text).map_err(|source| RecordingError::Tolerances { path: path.to_path_buf(), source })
+        toml::from_str(text).map_err(|source| RecordingError::Tolerances {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
     /// Reads a TOML file.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, RecordingError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| RecordingError::Io { path: path.to_path_buf(), action: "read", source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| RecordingError::Io {
+            path: path.to_path_buf(),
+            action: "read",
+            source,
+        })?;
         Self::from_toml_str(&text, path)
     }
 
@@ -132,8 +139,14 @@ impl Tolerances {
         if f.is_some_and(|f| f.ignore) {
             return None;
         }
-        let abs = f.and_then(|f| f.abs).or_else(|| t.and_then(|t| t.abs)).unwrap_or(self.abs);
-        let rel = f.and_then(|f| f.rel).or_else(|| t.and_then(|t| t.rel)).unwrap_or(self.rel);
+        let abs = f
+            .and_then(|f| f.abs)
+            .or_else(|| t.and_then(|t| t.abs))
+            .unwrap_or(self.abs);
+        let rel = f
+            .and_then(|f| f.rel)
+            .or_else(|| t.and_then(|t| t.rel))
+            .unwrap_or(self.rel);
         Some(Tolerance { abs, rel })
     }
 }
@@ -224,7 +237,8 @@ pub struct TopicReport {
 impl TopicReport {
     /// Whether counts match and every field is within tolerance.
     pub fn within(&self) -> bool {
-        self.ignored || (self.messages_a == self.messages_b && self.fields.iter().all(FieldReport::within))
+        self.ignored
+            || (self.messages_a == self.messages_b && self.fields.iter().all(FieldReport::within))
     }
 
     /// The earliest divergence over all fields (by log time, then field order).
@@ -292,11 +306,26 @@ struct Field<'m> {
 }
 
 fn f<'m>(name: &'static str, values: Values<'m>) -> Field<'m> {
-    Field { name, values, row_len: 0, row_envs: None }
+    Field {
+        name,
+        values,
+        row_len: 0,
+        row_envs: None,
+    }
 }
 
-fn per_env<'m>(name: &'static str, values: &'m [f32], row_len: usize, row_envs: Option<&'m [u32]>) -> Field<'m> {
-    Field { name, values: Values::F32(values), row_len, row_envs }
+fn per_env<'m>(
+    name: &'static str,
+    values: &'m [f32],
+    row_len: usize,
+    row_envs: Option<&'m [u32]>,
+) -> Field<'m> {
+    Field {
+        name,
+        values: Values::F32(values),
+        row_len,
+        row_envs,
+    }
 }
 
 /// A decoded message of a known schema, owning its data.
@@ -330,33 +359,60 @@ fn decode(msg: RecordedMessage, path: &Path) -> Result<Decoded, RecordingError> 
 
 fn fields(d: &Decoded) -> Vec<Field<'_>> {
     match d {
-        Decoded::BodyNames(m) => vec![f("names", Values::Text(m.names.iter().map(String::as_str).collect()))],
+        Decoded::BodyNames(m) => vec![f(
+            "names",
+            Values::Text(m.names.iter().map(String::as_str).collect()),
+        )],
         Decoded::Bodies(m) => {
             let b = m.bodies_per_env as usize;
             vec![
-                f("bodies_per_env", Values::U32(std::slice::from_ref(&m.bodies_per_env))),
+                f(
+                    "bodies_per_env",
+                    Values::U32(std::slice::from_ref(&m.bodies_per_env)),
+                ),
                 per_env("position_m", &m.position_m, b * 3, None),
                 per_env("orientation_xyzw", &m.orientation_xyzw, b * 4, None),
             ]
         }
         Decoded::TermNames(m) => vec![
-            f("names", Values::Text(m.names.iter().map(String::as_str).collect())),
+            f(
+                "names",
+                Values::Text(m.names.iter().map(String::as_str).collect()),
+            ),
             f("weights", Values::F32(&m.weights)),
         ],
         Decoded::RewardTerms(m) => {
-            vec![per_env("raw", &m.raw, m.weights.len(), None), f("weights", Values::F32(&m.weights))]
+            vec![
+                per_env("raw", &m.raw, m.weights.len(), None),
+                f("weights", Values::F32(&m.weights)),
+            ]
         }
         Decoded::Landmarks(m) => vec![per_env("reward", &m.reward, m.num_landmarks as usize, None)],
         Decoded::Plans(m) => {
-            let (n, nx, nu, nl) = (m.horizon as usize, m.state_dim as usize, m.input_dim as usize, m.num_landmarks as usize);
+            let (n, nx, nu, nl) = (
+                m.horizon as usize,
+                m.state_dim as usize,
+                m.input_dim as usize,
+                m.num_landmarks as usize,
+            );
             let ids = Some(m.env_ids.as_slice());
             vec![
                 f("env_ids", Values::U32(&m.env_ids)),
                 per_env("predicted_states", &m.predicted_states, (n + 1) * nx, ids),
                 per_env("predicted_inputs", &m.predicted_inputs, n * nu, ids),
                 per_env("landmarks", &m.landmarks, nl * nx, ids),
-                Field { name: "status", values: Values::I32(&m.status), row_len: 1, row_envs: ids },
-                Field { name: "iterations", values: Values::U32(&m.iterations), row_len: 1, row_envs: ids },
+                Field {
+                    name: "status",
+                    values: Values::I32(&m.status),
+                    row_len: 1,
+                    row_envs: ids,
+                },
+                Field {
+                    name: "iterations",
+                    values: Values::U32(&m.iterations),
+                    row_len: 1,
+                    row_envs: ids,
+                },
                 per_env("primal_residual", &m.primal_residual, 1, ids),
                 per_env("dual_residual", &m.dual_residual, 1, ids),
             ]
@@ -365,22 +421,41 @@ fn fields(d: &Decoded) -> Vec<Field<'_>> {
             let mut out = vec![
                 f("iteration", Values::F64(vec![m.iteration as f64])),
                 f("env_steps", Values::F64(vec![m.env_steps as f64])),
-                f("mean_episode_return", Values::F64(vec![m.mean_episode_return])),
-                f("mean_episode_length", Values::F64(vec![m.mean_episode_length])),
+                f(
+                    "mean_episode_return",
+                    Values::F64(vec![m.mean_episode_return]),
+                ),
+                f(
+                    "mean_episode_length",
+                    Values::F64(vec![m.mean_episode_length]),
+                ),
                 f("policy_loss", Values::F64(vec![m.policy_loss])),
                 f("value_loss", Values::F64(vec![m.value_loss])),
                 f("entropy", Values::F64(vec![m.entropy])),
                 f("approx_kl", Values::F64(vec![m.approx_kl])),
                 f("learning_rate", Values::F64(vec![m.learning_rate])),
             ];
-            out.push(f("extra.names", Values::Text(m.extra.iter().map(|s| s.name.as_str()).collect())));
-            out.push(f("extra.values", Values::F64(m.extra.iter().map(|s| s.value).collect())));
+            out.push(f(
+                "extra.names",
+                Values::Text(m.extra.iter().map(|s| s.name.as_str()).collect()),
+            ));
+            out.push(f(
+                "extra.values",
+                Values::F64(m.extra.iter().map(|s| s.value).collect()),
+            ));
             out
         }
         Decoded::Event(m) => vec![
             f("kind", Values::I32(std::slice::from_ref(&m.kind))),
             f("env_ids", Values::U32(&m.env_ids)),
-            f("text", Values::Text(vec![m.name.as_str(), m.value.as_str(), m.previous_value.as_str()])),
+            f(
+                "text",
+                Values::Text(vec![
+                    m.name.as_str(),
+                    m.value.as_str(),
+                    m.previous_value.as_str(),
+                ]),
+            ),
             f("vector", Values::F32(&m.vector)),
         ],
         Decoded::Tf(m) => {
@@ -393,7 +468,15 @@ fn fields(d: &Decoded) -> Vec<Field<'_>> {
                 rotation.extend([q.x, q.y, q.z, q.w]);
             }
             vec![
-                f("child_frame_id", Values::Text(m.transforms.iter().map(|t| t.child_frame_id.as_str()).collect())),
+                f(
+                    "child_frame_id",
+                    Values::Text(
+                        m.transforms
+                            .iter()
+                            .map(|t| t.child_frame_id.as_str())
+                            .collect(),
+                    ),
+                ),
                 f("translation", Values::F64(translation)),
                 f("rotation", Values::F64(rotation)),
             ]
@@ -410,7 +493,11 @@ struct TopicState {
     paired: u64,
 }
 
-fn field_report<'s>(state: &'s mut TopicState, name: &'static str, tolerances: &Tolerances) -> Option<&'s mut FieldReport> {
+fn field_report<'s>(
+    state: &'s mut TopicState,
+    name: &'static str,
+    tolerances: &Tolerances,
+) -> Option<&'s mut FieldReport> {
     let topic = state.report.topic.as_str();
     let tol = tolerances.for_field(topic, name)?;
     let i = match state.index.get(name) {
@@ -455,7 +542,15 @@ fn accumulate<T: Copy + Into<f64>>(
             max_abs = f64::INFINITY;
         }
         if !tol.accepts(x, y) {
-            r.diverge(Divergence { log_time_ns: time, message_index: index, env: env_of(i), element: i, a: x, b: y, note: String::new() });
+            r.diverge(Divergence {
+                log_time_ns: time,
+                message_index: index,
+                env: env_of(i),
+                element: i,
+                a: x,
+                b: y,
+                note: String::new(),
+            });
         }
     }
     r.max_abs = max_abs;
@@ -482,7 +577,15 @@ fn compare_pair(
         r.sum_sq += d * d;
         r.finite += 1;
         if !r.tolerance.accepts(x, y) {
-            r.diverge(Divergence { log_time_ns: time, message_index: index, env: None, element: 0, a: x, b: y, note: "log time differs".into() });
+            r.diverge(Divergence {
+                log_time_ns: time,
+                message_index: index,
+                env: None,
+                element: 0,
+                a: x,
+                b: y,
+                note: "log time differs".into(),
+            });
         }
     }
     let da = decode(a, paths.0)?;
@@ -490,7 +593,9 @@ fn compare_pair(
     let fa = fields(&da);
     let fb = fields(&db);
     for (x, y) in fa.iter().zip(&fb) {
-        let Some(r) = field_report(state, x.name, tolerances) else { continue };
+        let Some(r) = field_report(state, x.name, tolerances) else {
+            continue;
+        };
         let (row_len, row_envs) = (x.row_len, x.row_envs);
         let env_of = move |i: usize| -> Option<u32> {
             if row_len == 0 {
@@ -522,15 +627,35 @@ fn compare_pair(
             (Values::Text(p), Values::Text(q)) => {
                 r.compared += 1;
                 if let Some(i) = p.iter().zip(q).position(|(s, t)| s != t) {
-                    let note = format!("`{}` vs `{}`", p.get(i).unwrap_or(&""), q.get(i).unwrap_or(&""));
-                    r.diverge(Divergence { log_time_ns: time, message_index: index, env: None, element: i, a: f64::NAN, b: f64::NAN, note });
+                    let note = format!(
+                        "`{}` vs `{}`",
+                        p.get(i).unwrap_or(&""),
+                        q.get(i).unwrap_or(&"")
+                    );
+                    r.diverge(Divergence {
+                        log_time_ns: time,
+                        message_index: index,
+                        env: None,
+                        element: i,
+                        a: f64::NAN,
+                        b: f64::NAN,
+                        note,
+                    });
                 }
                 (p.len(), q.len())
             }
             (Values::Bytes(p), Values::Bytes(q)) => {
                 r.compared += 1;
                 if let Some(i) = p.iter().zip(q.iter()).position(|(s, t)| s != t) {
-                    r.diverge(Divergence { log_time_ns: time, message_index: index, env: None, element: i, a: f64::NAN, b: f64::NAN, note: "bytes differ".into() });
+                    r.diverge(Divergence {
+                        log_time_ns: time,
+                        message_index: index,
+                        env: None,
+                        element: i,
+                        a: f64::NAN,
+                        b: f64::NAN,
+                        note: "bytes differ".into(),
+                    });
                 }
                 (p.len(), q.len())
             }
@@ -548,17 +673,29 @@ fn compare_pair(
             });
         }
     }
-    if fa.len() != fb.len() {
-        if let Some(r) = field_report(state, "schema", tolerances) {
-            r.diverge(Divergence { log_time_ns: time, message_index: index, env: None, element: 0, a: fa.len() as f64, b: fb.len() as f64, note: "different schemas".into() });
-        }
+    if fa.len() != fb.len()
+        && let Some(r) = field_report(state, "schema", tolerances)
+    {
+        r.diverge(Divergence {
+            log_time_ns: time,
+            message_index: index,
+            env: None,
+            element: 0,
+            a: fa.len() as f64,
+            b: fb.len() as f64,
+            note: "different schemas".into(),
+        });
     }
     Ok(())
 }
 
 /// Compares two recordings within `tolerances`, streaming both (memory: a chunk of each plus any
 /// messages one file has ahead of the other on a topic).
-pub fn compare(a: impl AsRef<Path>, b: impl AsRef<Path>, tolerances: &Tolerances) -> Result<CompareReport, RecordingError> {
+pub fn compare(
+    a: impl AsRef<Path>,
+    b: impl AsRef<Path>,
+    tolerances: &Tolerances,
+) -> Result<CompareReport, RecordingError> {
     let (pa, pb) = (a.as_ref(), b.as_ref());
     let mut ra = Reader::open_filtered(pa, ReadFilter::default())?;
     let mut rb = Reader::open_filtered(pb, ReadFilter::default())?;
@@ -581,7 +718,11 @@ pub fn compare(a: impl AsRef<Path>, b: impl AsRef<Path>, tolerances: &Tolerances
     };
     while !(done_a && done_b) {
         for side in [0, 1] {
-            let (reader, done) = if side == 0 { (&mut ra, &mut done_a) } else { (&mut rb, &mut done_b) };
+            let (reader, done) = if side == 0 {
+                (&mut ra, &mut done_a)
+            } else {
+                (&mut rb, &mut done_b)
+            };
             if *done {
                 continue;
             }
@@ -591,7 +732,9 @@ pub fn compare(a: impl AsRef<Path>, b: impl AsRef<Path>, tolerances: &Tolerances
             };
             payload_bytes += msg.data.len() as u64;
             let topic = msg.channel.topic.clone();
-            let state = topics.entry(topic.clone()).or_insert_with(|| new_state(&topic, tolerances));
+            let state = topics
+                .entry(topic.clone())
+                .or_insert_with(|| new_state(&topic, tolerances));
             if side == 0 {
                 state.report.messages_a += 1;
             } else {
@@ -600,11 +743,18 @@ pub fn compare(a: impl AsRef<Path>, b: impl AsRef<Path>, tolerances: &Tolerances
             if state.report.ignored {
                 continue;
             }
-            let (mine, theirs) =
-                if side == 0 { (&mut state.queue_a, &mut state.queue_b) } else { (&mut state.queue_b, &mut state.queue_a) };
+            let (mine, theirs) = if side == 0 {
+                (&mut state.queue_a, &mut state.queue_b)
+            } else {
+                (&mut state.queue_b, &mut state.queue_a)
+            };
             match theirs.pop_front() {
                 Some(other) => {
-                    let (x, y) = if side == 0 { (msg, other) } else { (other, msg) };
+                    let (x, y) = if side == 0 {
+                        (msg, other)
+                    } else {
+                        (other, msg)
+                    };
                     compare_pair(state, x, y, tolerances, (pa, pb))?;
                 }
                 None => mine.push_back(msg),
@@ -633,7 +783,11 @@ pub fn compare(a: impl AsRef<Path>, b: impl AsRef<Path>, tolerances: &Tolerances
             state.report.fields.push(r);
         }
         for r in &mut state.report.fields {
-            r.rms = if r.finite == 0 { 0.0 } else { (r.sum_sq / r.finite as f64).sqrt() };
+            r.rms = if r.finite == 0 {
+                0.0
+            } else {
+                (r.sum_sq / r.finite as f64).sqrt()
+            };
         }
         reports.push(state.report);
     }
@@ -654,7 +808,12 @@ fn secs(ns: u64) -> f64 {
 
 impl std::fmt::Display for Divergence {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "t = {:.3} s (message {}", secs(self.log_time_ns), self.message_index)?;
+        write!(
+            f,
+            "t = {:.3} s (message {}",
+            secs(self.log_time_ns),
+            self.message_index
+        )?;
         if let Some(env) = self.env {
             write!(f, ", env {env}")?;
         }
@@ -673,21 +832,36 @@ impl std::fmt::Display for CompareReport {
         writeln!(f, "b: {}", self.b.display())?;
         for (name, s) in [("a", &self.survival_a), ("b", &self.survival_b)] {
             if s.truncated {
-                writeln!(f, "note: {name} is truncated ({} complete chunks, {} messages survived)", s.complete_chunks, s.messages)?;
+                writeln!(
+                    f,
+                    "note: {name} is truncated ({} complete chunks, {} messages survived)",
+                    s.complete_chunks, s.messages
+                )?;
             }
         }
         if self.config_differs {
             writeln!(f, "note: the resolved configs differ")?;
         }
-        writeln!(f, "{:<24} {:<20} {:>10} {:>12} {:>12} {:>10}  first divergence", "topic", "field", "compared", "max abs", "rms", "status")?;
+        writeln!(
+            f,
+            "{:<24} {:<20} {:>10} {:>12} {:>12} {:>10}  first divergence",
+            "topic", "field", "compared", "max abs", "rms", "status"
+        )?;
         for t in &self.topics {
             if t.ignored {
-                writeln!(f, "{:<24} {:<20} {:>10} {:>12} {:>12} {:>10}", t.topic, "*", "-", "-", "-", "ignored")?;
+                writeln!(
+                    f,
+                    "{:<24} {:<20} {:>10} {:>12} {:>12} {:>10}",
+                    t.topic, "*", "-", "-", "-", "ignored"
+                )?;
                 continue;
             }
             for r in &t.fields {
                 let status = if r.within() { "ok" } else { "DIFFERS" };
-                let first = r.first_divergence.as_ref().map_or(String::new(), ToString::to_string);
+                let first = r
+                    .first_divergence
+                    .as_ref()
+                    .map_or(String::new(), ToString::to_string);
                 writeln!(
                     f,
                     "{:<24} {:<20} {:>10} {:>12.4e} {:>12.4e} {:>10}  {first}",
@@ -697,7 +871,10 @@ impl std::fmt::Display for CompareReport {
         }
         match self.first_divergence() {
             None => writeln!(f, "within tolerance"),
-            Some((topic, field, d)) => writeln!(f, "NOT within tolerance: first divergence on {topic} field {field} at {d}"),
+            Some((topic, field, d)) => writeln!(
+                f,
+                "NOT within tolerance: first divergence on {topic} field {field} at {d}"
+            ),
         }
     }
 }
@@ -708,7 +885,10 @@ mod tests {
 
     #[test]
     fn tolerance_is_abs_plus_rel_of_larger_magnitude() {
-        let t = Tolerance { abs: 0.1, rel: 0.01 };
+        let t = Tolerance {
+            abs: 0.1,
+            rel: 0.01,
+        };
         assert!(t.accepts(10.0, 10.2)); // 0.2 <= 0.1 + 0.102
         assert!(!t.accepts(10.0, 10.25)); // 0.25 > 0.1 + 0.1025
         assert!(t.accepts(f64::NAN, f64::NAN));
@@ -734,12 +914,25 @@ mod tests {
             ignore = true
         "#;
         let t = Tolerances::from_toml_str(text, Path::new("t.toml")).expect("parses");
-        assert_eq!(t.for_field("/sim/bodies", "position_m"), Some(Tolerance { abs: 2.0, rel: 0.25 }));
-        assert_eq!(t.for_field("/sim/bodies", "bodies_per_env"), Some(Tolerance { abs: 2.0, rel: 0.5 }));
+        assert_eq!(
+            t.for_field("/sim/bodies", "position_m"),
+            Some(Tolerance {
+                abs: 2.0,
+                rel: 0.25
+            })
+        );
+        assert_eq!(
+            t.for_field("/sim/bodies", "bodies_per_env"),
+            Some(Tolerance { abs: 2.0, rel: 0.5 })
+        );
         assert_eq!(t.for_field("/sim/bodies", "orientation_xyzw"), None);
-        assert_eq!(t.for_field("/events", "kind"), Some(Tolerance { abs: 1.0, rel: 0.5 }));
+        assert_eq!(
+            t.for_field("/events", "kind"),
+            Some(Tolerance { abs: 1.0, rel: 0.5 })
+        );
         assert_eq!(t.for_field("/render/frame", "payload"), None);
-        let err = Tolerances::from_toml_str("absolute = 1", Path::new("bad.toml")).expect_err("unknown key");
+        let err = Tolerances::from_toml_str("absolute = 1", Path::new("bad.toml"))
+            .expect_err("unknown key");
         assert!(err.to_string().contains("bad.toml"), "{err}");
     }
 }

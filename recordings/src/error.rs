@@ -29,13 +29,17 @@ pub enum RecordingError {
         source: mcap::McapError,
     },
     /// The file does not start with the MCAP magic bytes.
-    #[error("{path}: not an MCAP file (expected the 8 magic bytes 89 4D 43 41 50 30 0D 0A at offset 0)")]
+    #[error(
+        "{path}: not an MCAP file (expected the 8 magic bytes 89 4D 43 41 50 30 0D 0A at offset 0)"
+    )]
     NotMcap {
         /// The file.
         path: PathBuf,
     },
     /// The file has no `run` metadata record before its first message.
-    #[error("{path}: no `run` metadata record before the first chunk (expected one written by mpcrl-recordings)")]
+    #[error(
+        "{path}: no `run` metadata record before the first chunk (expected one written by mpcrl-recordings)"
+    )]
     MissingRunHeader {
         /// The file.
         path: PathBuf,
@@ -64,7 +68,9 @@ pub enum RecordingError {
         supported: u32,
     },
     /// A message failed to decode as its schema.
-    #[error("{path}: message on `{topic}` at log time {log_time_ns} ns does not decode as {schema}: {source}")]
+    #[error(
+        "{path}: message on `{topic}` at log time {log_time_ns} ns does not decode as {schema}: {source}"
+    )]
     Decode {
         /// The file.
         path: PathBuf,
@@ -79,7 +85,9 @@ pub enum RecordingError {
         source: prost::DecodeError,
     },
     /// A chunk declares a size above the reader's limit (corrupt length field or a foreign file).
-    #[error("{path}: chunk #{chunk_index} declares {size} uncompressed bytes, above the limit of {limit}")]
+    #[error(
+        "{path}: chunk #{chunk_index} declares {size} uncompressed bytes, above the limit of {limit}"
+    )]
     ChunkTooLarge {
         /// The file.
         path: PathBuf,
@@ -101,7 +109,9 @@ pub enum RecordingError {
         problem: String,
     },
     /// A message references a channel that was never declared.
-    #[error("{path}: message at log time {log_time_ns} ns references undeclared channel id {channel_id}")]
+    #[error(
+        "{path}: message at log time {log_time_ns} ns references undeclared channel id {channel_id}"
+    )]
     UnknownChannel {
         /// The file.
         path: PathBuf,

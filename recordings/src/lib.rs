@@ -27,18 +27,22 @@ pub mod schema;
 pub mod synthetic;
 pub mod writer;
 
-pub use compare::{CompareReport, Divergence, FieldReport, Tolerance, Tolerances, TopicReport, compare};
+pub use compare::{
+    CompareReport, Divergence, FieldReport, Tolerance, Tolerances, TopicReport, compare,
+};
 pub use error::RecordingError;
 pub use reader::{
-    ChannelInfo, InspectReport, ReadFilter, Reader, RecordedMessage, RunInfo, Survival, TopicStats, inspect,
+    ChannelInfo, InspectReport, ReadFilter, Reader, RecordedMessage, RunInfo, Survival, TopicStats,
+    inspect,
 };
 pub use schema::{
-    BodyNames, BodyStates, Event, EventKind, IterationMetrics, LandmarkRewards, MpcPlans, RewardTerms, SCHEMA_VERSION,
-    Scalar, SolveStatus, TermNames, topic,
+    BodyNames, BodyStates, Event, EventKind, IterationMetrics, LandmarkRewards, MpcPlans,
+    RewardTerms, SCHEMA_VERSION, Scalar, SolveStatus, TermNames, topic,
 };
 pub use synthetic::{Perturbation, SyntheticSpec, write_synthetic};
 pub use writer::{
-    PlanBatch, Recorder, RecorderOptions, RecordingSummary, Rgba, RunHeader, SceneEntityInput, ScenePrimitive,
+    PlanBatch, Recorder, RecorderOptions, RecordingSummary, Rgba, RunHeader, SceneEntityInput,
+    ScenePrimitive,
 };
 
 /// Foxglove message types used on `/tf`, `/scene` and `/render/frame` (re-exported for readers).

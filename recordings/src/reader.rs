@@ -110,14 +110,21 @@ pub struct ReadFilter {
 
 impl Default for ReadFilter {
     fn default() -> Self {
-        Self { topics: None, start_ns: 0, end_ns: u64::MAX }
+        Self {
+            topics: None,
+            start_ns: 0,
+            end_ns: u64::MAX,
+        }
     }
 }
 
 impl ReadFilter {
     /// Only these topics.
     pub fn topics<S: AsRef<str>>(topics: &[S]) -> Self {
-        Self { topics: Some(topics.iter().map(|t| t.as_ref().to_string()).collect()), ..Self::default() }
+        Self {
+            topics: Some(topics.iter().map(|t| t.as_ref().to_string()).collect()),
+            ..Self::default()
+        }
     }
 
     /// Restricts to log times in `[start_ns, end_ns]`.
@@ -170,7 +177,10 @@ pub struct Reader {
 
 impl std::fmt::Debug for Reader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Reader").field("path", &self.path).field("survival", &self.survival).finish()
+        f.debug_struct("Reader")
+            .field("path", &self.path)
+            .field("survival", &self.survival)
+            .finish()
     }
 }
 
@@ -186,13 +196,15 @@ enum Step {
 }
 
 fn parse_version_major(path: &Path, version: &str) -> Result<u32, RecordingError> {
-    version.split('.').next().and_then(|m| m.trim().parse::<u32>().ok()).ok_or_else(|| {
-        RecordingError::BadRunHeader {
+    version
+        .split('.')
+        .next()
+        .and_then(|m| m.trim().parse::<u32>().ok())
+        .ok_or_else(|| RecordingError::BadRunHeader {
             path: path.to_path_buf(),
             field: "schema_version",
             problem: format!("`{version}` is not `MAJOR.MINOR`"),
-        }
-    })
+        })
 }
 
 fn parse_run(path: &Path, all: BTreeMap<String, String>) -> Result<RunInfo, RecordingError> {
@@ -202,8 +214,10 @@ fn parse_run(path: &Path, all: BTreeMap<String, String>) -> Result<RunInfo, Reco
         problem,
     };
     let get = |k: &str| all.get(k).cloned().unwrap_or_default();
-    let schema_version =
-        all.get("schema_version").cloned().ok_or_else(|| bad("schema_version", "missing (expected e.g. `1.0`)".into()))?;
+    let schema_version = all
+        .get("schema_version")
+        .cloned()
+        .ok_or_else(|| bad("schema_version", "missing (expected e.g. `1.0`)".into()))?;
     let major = parse_version_major(path, &schema_version)?;
     if major > SCHEMA_VERSION_MAJOR {
         return Err(RecordingError::NewerSchema {
@@ -216,19 +230,30 @@ fn parse_run(path: &Path, all: BTreeMap<String, String>) -> Result<RunInfo, Reco
     let seeds = seeds_text
         .split(',')
         .filter(|s| !s.trim().is_empty())
-        .map(|s| s.trim().parse::<u64>().map_err(|e| bad("seeds", format!("`{s}`: {e} (expected comma-separated u64)"))))
+        .map(|s| {
+            s.trim().parse::<u64>().map_err(|e| {
+                bad(
+                    "seeds",
+                    format!("`{s}`: {e} (expected comma-separated u64)"),
+                )
+            })
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let num_envs_text = get("num_envs");
     let num_envs = if num_envs_text.is_empty() {
         0
     } else {
-        num_envs_text.parse::<u32>().map_err(|e| bad("num_envs", format!("`{num_envs_text}`: {e} (expected u32)")))?
+        num_envs_text
+            .parse::<u32>()
+            .map_err(|e| bad("num_envs", format!("`{num_envs_text}`: {e} (expected u32)")))?
     };
     let dt_text = get("dt_secs");
     let dt_secs = if dt_text.is_empty() {
         0.0
     } else {
-        dt_text.parse::<f64>().map_err(|e| bad("dt_secs", format!("`{dt_text}`: {e} (expected seconds)")))?
+        dt_text
+            .parse::<f64>()
+            .map_err(|e| bad("dt_secs", format!("`{dt_text}`: {e} (expected seconds)")))?
     };
     Ok(RunInfo {
         schema_version,
@@ -250,13 +275,23 @@ impl Reader {
     }
 
     /// Opens `path` and reads up to the `run` metadata record; yields the messages `filter` accepts.
-    pub fn open_filtered(path: impl AsRef<Path>, filter: ReadFilter) -> Result<Self, RecordingError> {
+    pub fn open_filtered(
+        path: impl AsRef<Path>,
+        filter: ReadFilter,
+    ) -> Result<Self, RecordingError> {
         let path = path.as_ref().to_path_buf();
-        let file =
-            File::open(&path).map_err(|source| RecordingError::Io { path: path.clone(), action: "open", source })?;
+        let file = File::open(&path).map_err(|source| RecordingError::Io {
+            path: path.clone(),
+            action: "open",
+            source,
+        })?;
         let file_bytes = file
             .metadata()
-            .map_err(|source| RecordingError::Io { path: path.clone(), action: "stat", source })?
+            .map_err(|source| RecordingError::Io {
+                path: path.clone(),
+                action: "stat",
+                source,
+            })?
             .len();
         // A record longer than the rest of the file reads as truncation (UnexpectedEof); the limit
         // only stops absurd lengths. The buffer grows with what is actually read, never with the
@@ -277,7 +312,10 @@ impl Reader {
             channels: BTreeMap::new(),
             pending: VecDeque::new(),
             filter,
-            survival: Survival { file_bytes, ..Survival::default() },
+            survival: Survival {
+                file_bytes,
+                ..Survival::default()
+            },
             done: false,
             eof: false,
         };
@@ -289,7 +327,9 @@ impl Reader {
                 }
                 Step::Record(record) => reader.absorb(record)?,
                 Step::Chunk(..) | Step::End | Step::Truncated => {
-                    return Err(RecordingError::MissingRunHeader { path: reader.path.clone() });
+                    return Err(RecordingError::MissingRunHeader {
+                        path: reader.path.clone(),
+                    });
                 }
             }
         }
@@ -316,7 +356,11 @@ impl Reader {
     }
 
     fn mcap_err(&self, stage: &'static str, source: McapError) -> RecordingError {
-        RecordingError::Mcap { path: self.path.clone(), stage, source }
+        RecordingError::Mcap {
+            path: self.path.clone(),
+            stage,
+            source,
+        }
     }
 
     /// Next raw record from the file.
@@ -326,11 +370,23 @@ impl Reader {
                 None => return Ok(Step::End),
                 Some(Err(McapError::UnexpectedEof)) => return Ok(Step::Truncated),
                 // A seeking MCAP writer that was killed mid-chunk leaves its placeholder length.
-                Some(Err(McapError::RecordTooLarge { len: u64::MAX, .. })) => return Ok(Step::Truncated),
-                Some(Err(McapError::BadMagic)) if self.survival.messages == 0 && self.run.schema_version.is_empty() => {
-                    return Err(RecordingError::NotMcap { path: self.path.clone() });
+                Some(Err(McapError::RecordTooLarge { len: u64::MAX, .. })) => {
+                    return Ok(Step::Truncated);
                 }
-                Some(Err(e)) => return Err(RecordingError::Mcap { path: self.path.clone(), stage: "read record", source: e }),
+                Some(Err(McapError::BadMagic))
+                    if self.survival.messages == 0 && self.run.schema_version.is_empty() =>
+                {
+                    return Err(RecordingError::NotMcap {
+                        path: self.path.clone(),
+                    });
+                }
+                Some(Err(e)) => {
+                    return Err(RecordingError::Mcap {
+                        path: self.path.clone(),
+                        stage: "read record",
+                        source: e,
+                    });
+                }
                 Some(Ok(event)) => event,
             };
             match event {
@@ -346,7 +402,11 @@ impl Reader {
                             Ok(n) => break n,
                             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                             Err(source) => {
-                                return Err(RecordingError::Io { path: self.path.clone(), action: "read", source });
+                                return Err(RecordingError::Io {
+                                    path: self.path.clone(),
+                                    action: "read",
+                                    source,
+                                });
                             }
                         }
                     };
@@ -358,7 +418,13 @@ impl Reader {
                 LinearReadEvent::Record { data, opcode } => {
                     let record = match mcap::parse_record(opcode, data) {
                         Ok(r) => r,
-                        Err(e) => return Err(RecordingError::Mcap { path: self.path.clone(), stage: "parse record", source: e }),
+                        Err(e) => {
+                            return Err(RecordingError::Mcap {
+                                path: self.path.clone(),
+                                stage: "parse record",
+                                source: e,
+                            });
+                        }
                     };
                     return Ok(match record {
                         Record::Chunk { header, data } => Step::Chunk(header, data.into_owned()),
@@ -373,14 +439,18 @@ impl Reader {
     fn absorb(&mut self, record: Record<'static>) -> Result<(), RecordingError> {
         match record {
             Record::Schema { header, data: _ } => {
-                self.schemas.insert(header.id, (header.name, header.encoding));
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding));
             }
             Record::Channel(c) => {
                 let (schema_name, schema_encoding) = if c.schema_id == 0 {
                     (String::new(), String::new())
                 } else {
                     self.schemas.get(&c.schema_id).cloned().ok_or_else(|| {
-                        self.mcap_err("read channel", McapError::UnknownSchema(c.topic.clone(), c.schema_id))
+                        self.mcap_err(
+                            "read channel",
+                            McapError::UnknownSchema(c.topic.clone(), c.schema_id),
+                        )
                     })?
                 };
                 let info = ChannelInfo {
@@ -409,12 +479,20 @@ impl Reader {
         Ok(())
     }
 
-    fn message(&self, header: mcap::records::MessageHeader, data: Vec<u8>) -> Result<RecordedMessage, RecordingError> {
-        let channel = self.channels.get(&header.channel_id).cloned().ok_or_else(|| RecordingError::UnknownChannel {
-            path: self.path.clone(),
-            channel_id: header.channel_id,
-            log_time_ns: header.log_time,
-        })?;
+    fn message(
+        &self,
+        header: mcap::records::MessageHeader,
+        data: Vec<u8>,
+    ) -> Result<RecordedMessage, RecordingError> {
+        let channel = self
+            .channels
+            .get(&header.channel_id)
+            .cloned()
+            .ok_or_else(|| RecordingError::UnknownChannel {
+                path: self.path.clone(),
+                channel_id: header.channel_id,
+                log_time_ns: header.log_time,
+            })?;
         Ok(RecordedMessage {
             channel,
             sequence: header.sequence,
@@ -425,7 +503,9 @@ impl Reader {
     }
 
     fn note_messages(&mut self, times: &[u64]) {
-        let (Some(&lo), Some(&hi)) = (times.iter().min(), times.iter().max()) else { return };
+        let (Some(&lo), Some(&hi)) = (times.iter().min(), times.iter().max()) else {
+            return;
+        };
         self.survival.messages += times.len() as u64;
         self.survival.time_range_ns = Some(match self.survival.time_range_ns {
             None => (lo, hi),
@@ -434,7 +514,11 @@ impl Reader {
     }
 
     /// Decodes one chunk completely (CRC checked) before any of its messages is queued.
-    fn read_chunk(&mut self, header: mcap::records::ChunkHeader, data: Vec<u8>) -> Result<(), RecordingError> {
+    fn read_chunk(
+        &mut self,
+        header: mcap::records::ChunkHeader,
+        data: Vec<u8>,
+    ) -> Result<(), RecordingError> {
         if header.uncompressed_size > MAX_CHUNK_UNCOMPRESSED_BYTES {
             return Err(RecordingError::ChunkTooLarge {
                 path: self.path.clone(),
@@ -445,10 +529,18 @@ impl Reader {
         }
         let (start, end) = (header.message_start_time, header.message_end_time);
         let chunk_index = self.survival.complete_chunks;
-        let corrupt = |problem: String| RecordingError::CorruptChunk { path: self.path.clone(), chunk_index, problem };
+        let corrupt = |problem: String| RecordingError::CorruptChunk {
+            path: self.path.clone(),
+            chunk_index,
+            problem,
+        };
         let compressed_len = usize::try_from(header.compressed_size).unwrap_or(usize::MAX);
         let Some(compressed) = data.get(..compressed_len) else {
-            return Err(corrupt(format!("compressed size {} exceeds the record ({} bytes)", header.compressed_size, data.len())));
+            return Err(corrupt(format!(
+                "compressed size {} exceeds the record ({} bytes)",
+                header.compressed_size,
+                data.len()
+            )));
         };
         // Decompress and check the CRC ourselves, under our size limit, before parsing any record:
         // record lengths inside an unchecked chunk are untrusted.
@@ -457,15 +549,26 @@ impl Reader {
             "" => compressed.to_vec(),
             "zstd" => zstd::bulk::decompress(compressed, expected_len)
                 .map_err(|e| corrupt(format!("zstd: {e}")))?,
-            other => return Err(corrupt(format!("compression `{other}` is not supported (expected `zstd` or none)"))),
+            other => {
+                return Err(corrupt(format!(
+                    "compression `{other}` is not supported (expected `zstd` or none)"
+                )));
+            }
         };
         if plain.len() != expected_len {
-            return Err(corrupt(format!("decompressed to {} bytes, header says {}", plain.len(), expected_len)));
+            return Err(corrupt(format!(
+                "decompressed to {} bytes, header says {}",
+                plain.len(),
+                expected_len
+            )));
         }
         if header.uncompressed_crc != 0 {
             let crc = crc32fast::hash(&plain);
             if crc != header.uncompressed_crc {
-                return Err(corrupt(format!("CRC {crc:08X}, header says {:08X}", header.uncompressed_crc)));
+                return Err(corrupt(format!(
+                    "CRC {crc:08X}, header says {:08X}",
+                    header.uncompressed_crc
+                )));
             }
         }
         let plain_header = mcap::records::ChunkHeader {
@@ -474,10 +577,15 @@ impl Reader {
             uncompressed_crc: 0,
             ..header
         };
-        let chunk = mcap::read::ChunkReader::new(plain_header, &plain).map_err(|e| self.mcap_err("open chunk", e))?;
+        let chunk = mcap::read::ChunkReader::new(plain_header, &plain)
+            .map_err(|e| self.mcap_err("open chunk", e))?;
         let mut records = Vec::new();
         for record in chunk {
-            records.push(record.map_err(|e| self.mcap_err("read chunk", e))?.into_owned());
+            records.push(
+                record
+                    .map_err(|e| self.mcap_err("read chunk", e))?
+                    .into_owned(),
+            );
         }
         let mut times = Vec::new();
         let mut out = Vec::new();
@@ -589,14 +697,20 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, RecordingError> 
     let mut reader = Reader::open(path)?;
     let mut stats: BTreeMap<String, TopicStats> = BTreeMap::new();
     while let Some(m) = reader.next_message()? {
-        let s = stats.entry(m.channel.topic.clone()).or_insert_with(|| TopicStats {
-            topic: m.channel.topic.clone(),
-            schema_name: m.channel.schema_name.clone(),
-            messages: 0,
-            payload_bytes: 0,
-            time_range_ns: None,
-            latched: m.channel.metadata.get("latched").is_some_and(|v| v == "true"),
-        });
+        let s = stats
+            .entry(m.channel.topic.clone())
+            .or_insert_with(|| TopicStats {
+                topic: m.channel.topic.clone(),
+                schema_name: m.channel.schema_name.clone(),
+                messages: 0,
+                payload_bytes: 0,
+                time_range_ns: None,
+                latched: m
+                    .channel
+                    .metadata
+                    .get("latched")
+                    .is_some_and(|v| v == "true"),
+            });
         s.messages += 1;
         s.payload_bytes += m.data.len() as u64;
         s.time_range_ns = Some(match s.time_range_ns {
@@ -635,13 +749,21 @@ impl std::fmt::Display for InspectReport {
             "  schema {}  written by mpcrl-recordings {}  git {}",
             self.run.schema_version,
             self.run.crate_version,
-            if self.run.git_rev.is_empty() { "-" } else { &self.run.git_rev }
+            if self.run.git_rev.is_empty() {
+                "-"
+            } else {
+                &self.run.git_rev
+            }
         )?;
         let seeds: Vec<String> = self.run.seeds.iter().map(u64::to_string).collect();
         writeln!(
             f,
             "  task {}  envs {}  dt {} s  seeds [{}]",
-            if self.run.task.is_empty() { "-" } else { &self.run.task },
+            if self.run.task.is_empty() {
+                "-"
+            } else {
+                &self.run.task
+            },
             self.run.num_envs,
             self.run.dt_secs,
             seeds.join(", ")
@@ -657,15 +779,33 @@ impl std::fmt::Display for InspectReport {
         } else {
             "no footer".to_string()
         };
-        writeln!(f, "  {} bytes, {} messages in {} chunks, {status}", s.file_bytes, s.messages, s.complete_chunks)?;
+        writeln!(
+            f,
+            "  {} bytes, {} messages in {} chunks, {status}",
+            s.file_bytes, s.messages, s.complete_chunks
+        )?;
         if let Some((a, b)) = s.time_range_ns {
             writeln!(f, "  time {:.3} s .. {:.3} s", secs(a), secs(b))?;
         }
-        writeln!(f, "  {:<30} {:<28} {:>9} {:>12} {:>21}", "topic", "schema", "messages", "bytes", "time (s)")?;
+        writeln!(
+            f,
+            "  {:<30} {:<28} {:>9} {:>12} {:>21}",
+            "topic", "schema", "messages", "bytes", "time (s)"
+        )?;
         for t in &self.topics {
-            let range = t.time_range_ns.map_or("-".to_string(), |(a, b)| format!("{:.3} .. {:.3}", secs(a), secs(b)));
-            let name = if t.latched { format!("{} (latched)", t.topic) } else { t.topic.clone() };
-            writeln!(f, "  {:<30} {:<28} {:>9} {:>12} {:>21}", name, t.schema_name, t.messages, t.payload_bytes, range)?;
+            let range = t.time_range_ns.map_or("-".to_string(), |(a, b)| {
+                format!("{:.3} .. {:.3}", secs(a), secs(b))
+            });
+            let name = if t.latched {
+                format!("{} (latched)", t.topic)
+            } else {
+                t.topic.clone()
+            };
+            writeln!(
+                f,
+                "  {:<30} {:<28} {:>9} {:>12} {:>21}",
+                name, t.schema_name, t.messages, t.payload_bytes, range
+            )?;
         }
         if !self.run.config_toml.is_empty() {
             writeln!(f, "  config:")?;

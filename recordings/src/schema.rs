@@ -285,14 +285,24 @@ fn field(name: &str, number: i32, ty: Type, repeated: bool) -> FieldDescriptorPr
     FieldDescriptorProto {
         name: Some(name.to_string()),
         number: Some(number),
-        label: Some(if repeated { Label::Repeated } else { Label::Optional } as i32),
+        label: Some(if repeated {
+            Label::Repeated
+        } else {
+            Label::Optional
+        } as i32),
         r#type: Some(ty as i32),
         json_name: Some(json_name(name)),
         ..Default::default()
     }
 }
 
-fn typed_field(name: &str, number: i32, ty: Type, type_name: &str, repeated: bool) -> FieldDescriptorProto {
+fn typed_field(
+    name: &str,
+    number: i32,
+    ty: Type,
+    type_name: &str,
+    repeated: bool,
+) -> FieldDescriptorProto {
     FieldDescriptorProto {
         type_name: Some(format!(".{PROTO_PACKAGE}.{type_name}")),
         ..field(name, number, ty, repeated)
@@ -316,7 +326,11 @@ fn json_name(name: &str) -> String {
 }
 
 fn message(name: &str, fields: Vec<FieldDescriptorProto>) -> DescriptorProto {
-    DescriptorProto { name: Some(name.to_string()), field: fields, ..Default::default() }
+    DescriptorProto {
+        name: Some(name.to_string()),
+        field: fields,
+        ..Default::default()
+    }
 }
 
 fn enumeration(name: &str, values: &[(&str, i32)]) -> EnumDescriptorProto {
@@ -352,7 +366,13 @@ pub fn file_descriptor() -> FileDescriptorProto {
                     field("orientation_xyzw", 4, Float, true),
                 ],
             ),
-            message("TermNames", vec![field("names", 1, Str, true), field("weights", 2, Float, true)]),
+            message(
+                "TermNames",
+                vec![
+                    field("names", 1, Str, true),
+                    field("weights", 2, Float, true),
+                ],
+            ),
             message(
                 "RewardTerms",
                 vec![
@@ -387,7 +407,13 @@ pub fn file_descriptor() -> FileDescriptorProto {
                     field("dual_residual", 13, Float, true),
                 ],
             ),
-            message("Scalar", vec![field("name", 1, Str, false), field("value", 2, Double, false)]),
+            message(
+                "Scalar",
+                vec![
+                    field("name", 1, Str, false),
+                    field("value", 2, Double, false),
+                ],
+            ),
             message(
                 "IterationMetrics",
                 vec![
@@ -445,7 +471,10 @@ pub fn file_descriptor() -> FileDescriptorProto {
 /// The serialized `FileDescriptorSet` holding [`file_descriptor`]: the MCAP schema data of every
 /// project channel (the schema name selects the message inside it).
 pub fn file_descriptor_set() -> Vec<u8> {
-    FileDescriptorSet { file: vec![file_descriptor()] }.encode_to_vec()
+    FileDescriptorSet {
+        file: vec![file_descriptor()],
+    }
+    .encode_to_vec()
 }
 
 /// Fully qualified protobuf name of a project message, e.g. `mpcrl.v1.BodyStates`.
@@ -460,12 +489,20 @@ mod tests {
     #[test]
     fn descriptor_names_every_message_with_the_prost_field_numbers() {
         let file = file_descriptor();
-        let names: Vec<&str> = file.message_type.iter().filter_map(|m| m.name.as_deref()).collect();
+        let names: Vec<&str> = file
+            .message_type
+            .iter()
+            .filter_map(|m| m.name.as_deref())
+            .collect();
         assert_eq!(names, MESSAGE_NAMES);
         // A message encoded by prost with field 13 set must be a field the descriptor knows.
-        let plans = file.message_type.iter().find(|m| m.name.as_deref() == Some("MpcPlans"));
-        let numbers: Vec<i32> =
-            plans.map(|m| m.field.iter().filter_map(|f| f.number).collect()).unwrap_or_default();
+        let plans = file
+            .message_type
+            .iter()
+            .find(|m| m.name.as_deref() == Some("MpcPlans"));
+        let numbers: Vec<i32> = plans
+            .map(|m| m.field.iter().filter_map(|f| f.number).collect())
+            .unwrap_or_default();
         assert_eq!(numbers, (1..=13).collect::<Vec<_>>());
         assert_eq!(json_name("orientation_xyzw"), "orientationXyzw");
         // The set decodes back to the same descriptor.

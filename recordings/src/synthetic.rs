@@ -11,7 +11,8 @@ use std::time::Duration;
 use crate::error::RecordingError;
 use crate::schema::{Event, IterationMetrics, Scalar, SolveStatus};
 use crate::writer::{
-    PlanBatch, Recorder, RecorderOptions, RecordingSummary, Rgba, RunHeader, SceneEntityInput, ScenePrimitive,
+    PlanBatch, Recorder, RecorderOptions, RecordingSummary, Rgba, RunHeader, SceneEntityInput,
+    ScenePrimitive,
 };
 
 /// A change injected into one env's body positions from one step on.
@@ -84,7 +85,10 @@ impl Default for SyntheticSpec {
             frame_every_steps: 40,
             scene_every_steps: 10,
             perturbation: None,
-            options: RecorderOptions { tf_envs: vec![0], ..RecorderOptions::deterministic() },
+            options: RecorderOptions {
+                tf_envs: vec![0],
+                ..RecorderOptions::deterministic()
+            },
         }
     }
 }
@@ -111,13 +115,34 @@ pub fn step_time_ns(step: u64, dt_secs: f64) -> u64 {
 
 /// Body names used by the synthetic recording.
 pub fn body_names(bodies: u32) -> Vec<String> {
-    (0..bodies).map(|b| if b == 0 { "pelvis".to_string() } else { format!("link{b}") }).collect()
+    (0..bodies)
+        .map(|b| {
+            if b == 0 {
+                "pelvis".to_string()
+            } else {
+                format!("link{b}")
+            }
+        })
+        .collect()
 }
 
 /// Reward term names used by the synthetic recording.
 pub fn term_names(terms: u32) -> Vec<String> {
-    const NAMES: [&str; 6] = ["track_lin_vel", "track_ang_vel", "mpc_com", "mpc_com_vel", "action_rate", "alive"];
-    (0..terms as usize).map(|i| NAMES.get(i).map_or_else(|| format!("term{i}"), |n| (*n).to_string())).collect()
+    const NAMES: [&str; 6] = [
+        "track_lin_vel",
+        "track_ang_vel",
+        "mpc_com",
+        "mpc_com_vel",
+        "action_rate",
+        "alive",
+    ];
+    (0..terms as usize)
+        .map(|i| {
+            NAMES
+                .get(i)
+                .map_or_else(|| format!("term{i}"), |n| (*n).to_string())
+        })
+        .collect()
 }
 
 /// The header [`write_synthetic`] writes for `spec`.
@@ -135,7 +160,9 @@ pub fn synthetic_header(spec: &SyntheticSpec) -> RunHeader {
         git_rev: String::new(),
         body_names: body_names(spec.bodies_per_env),
         term_names: term_names(spec.num_terms),
-        term_weights: (0..spec.num_terms).map(|i| 1.0 / (1.0 + i as f32)).collect(),
+        term_weights: (0..spec.num_terms)
+            .map(|i| 1.0 / (1.0 + i as f32))
+            .collect(),
         extra: Default::default(),
     }
 }
@@ -152,12 +179,15 @@ pub fn body_poses(spec: &SyntheticSpec, step: u64) -> (Vec<f32>, Vec<f32>) {
             let ph = phase(spec.seed, e as u64, b as u64, 0);
             let s = (std::f32::consts::TAU * 1.1 * t + ph).sin();
             let mut x = origin[0] + 0.3 * t + 0.05 * s;
-            let y = origin[1] + 0.02 * (b as f32) + 0.03 * (std::f32::consts::TAU * 0.7 * t + ph).cos();
+            let y =
+                origin[1] + 0.02 * (b as f32) + 0.03 * (std::f32::consts::TAU * 0.7 * t + ph).cos();
             let z = 1.0 - 0.06 * b as f32 + 0.02 * s;
-            if let Some(p) = spec.perturbation {
-                if step >= p.step && e as u32 == p.env && b as u32 == p.body {
-                    x += p.delta_m;
-                }
+            if let Some(p) = spec.perturbation
+                && step >= p.step
+                && e as u32 == p.env
+                && b as u32 == p.body
+            {
+                x += p.delta_m;
             }
             pos.extend([x, y, z]);
             let half = 0.5 * 0.3 * (std::f32::consts::TAU * 0.9 * t + ph).sin();
@@ -174,7 +204,11 @@ pub fn tiny_png(w: u32, h: u32, rgb: impl Fn(u32, u32) -> [u8; 3]) -> Vec<u8> {
         for &byte in data {
             c ^= u32::from(byte);
             for _ in 0..8 {
-                c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+                c = if c & 1 == 1 {
+                    0xEDB8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
             }
         }
         !c
@@ -220,7 +254,10 @@ pub fn tiny_png(w: u32, h: u32, rgb: impl Fn(u32, u32) -> [u8; 3]) -> Vec<u8> {
 }
 
 /// Writes the synthetic recording of `spec` to `path`.
-pub fn write_synthetic(path: impl AsRef<Path>, spec: &SyntheticSpec) -> Result<RecordingSummary, RecordingError> {
+pub fn write_synthetic(
+    path: impl AsRef<Path>,
+    spec: &SyntheticSpec,
+) -> Result<RecordingSummary, RecordingError> {
     write_synthetic_paced(path, spec, Duration::ZERO, &mut |_| {})
 }
 
@@ -255,12 +292,20 @@ pub fn write_synthetic_paced(
 
         let nl = spec.num_landmarks as usize;
         let landmark: Vec<f32> = (0..envs * nl)
-            .map(|i| (-(0.1 * (i % nl) as f32) - 0.2 * (t + phase(spec.seed, (i / nl) as u64, 0, 2)).sin().abs()).exp())
+            .map(|i| {
+                (-(0.1 * (i % nl) as f32)
+                    - 0.2 * (t + phase(spec.seed, (i / nl) as u64, 0, 2)).sin().abs())
+                .exp()
+            })
             .collect();
         rec.log_landmark_rewards(t_ns, spec.num_landmarks, &landmark)?;
 
         if spec.mpc_every_steps > 0 && step % spec.mpc_every_steps == 0 {
-            let (n, nx, nu) = (spec.horizon as usize, spec.state_dim as usize, spec.input_dim as usize);
+            let (n, nx, nu) = (
+                spec.horizon as usize,
+                spec.state_dim as usize,
+                spec.input_dim as usize,
+            );
             let wave = |e: usize, k: usize, j: usize, salt: u64| {
                 let ph = phase(spec.seed, e as u64, j as u64, salt);
                 (0.07 * k as f32 + t + ph).sin()
@@ -268,15 +313,24 @@ pub fn write_synthetic_paced(
             let states: Vec<f32> = (0..envs * (n + 1) * nx)
                 .map(|i| wave(i / ((n + 1) * nx), (i / nx) % (n + 1), i % nx, 3))
                 .collect();
-            let inputs: Vec<f32> =
-                (0..envs * n * nu).map(|i| 400.0 * wave(i / (n * nu), (i / nu) % n, i % nu, 4)).collect();
+            let inputs: Vec<f32> = (0..envs * n * nu)
+                .map(|i| 400.0 * wave(i / (n * nu), (i / nu) % n, i % nu, 4))
+                .collect();
             let landmarks: Vec<f32> = (0..envs * nl * nx)
                 .map(|i| wave(i / (nl * nx), 2 * ((i / nx) % nl), i % nx, 3))
                 .collect();
             let status: Vec<SolveStatus> = (0..envs)
-                .map(|e| if (e as u64 + step) % 7 == 3 { SolveStatus::MaxIterations } else { SolveStatus::Solved })
+                .map(|e| {
+                    if (e as u64 + step) % 7 == 3 {
+                        SolveStatus::MaxIterations
+                    } else {
+                        SolveStatus::Solved
+                    }
+                })
                 .collect();
-            let iterations: Vec<u32> = (0..envs).map(|e| 10 + ((e as u64 * 3 + step) % 20) as u32).collect();
+            let iterations: Vec<u32> = (0..envs)
+                .map(|e| 10 + ((e as u64 * 3 + step) % 20) as u32)
+                .collect();
             let primal: Vec<f32> = (0..envs).map(|e| 1e-4 * (1.0 + e as f32)).collect();
             let dual: Vec<f32> = (0..envs).map(|e| 2e-4 * (1.0 + e as f32)).collect();
             rec.log_mpc_plans(
@@ -299,16 +353,28 @@ pub fn write_synthetic_paced(
         }
 
         if step == 30 {
-            rec.log_event(t_ns, &Event::push(&[envs.saturating_sub(1) as u32], "pelvis", [80.0, 0.0, 0.0]))?;
+            rec.log_event(
+                t_ns,
+                &Event::push(&[envs.saturating_sub(1) as u32], "pelvis", [80.0, 0.0, 0.0]),
+            )?;
         }
         if step == 45 {
-            rec.log_event(t_ns, &Event::param_edit("reward.mpc_com.weight", "0.75", "1.0"))?;
+            rec.log_event(
+                t_ns,
+                &Event::param_edit("reward.mpc_com.weight", "0.75", "1.0"),
+            )?;
         }
         if step == 100 {
             rec.log_event(t_ns, &Event::nan_detected("mpc.admm", &[1]))?;
         }
         if spec.scene_every_steps > 0 && step % spec.scene_every_steps == 0 {
-            let p = |i: usize| [pos.get(i).copied().unwrap_or(0.0), pos.get(i + 1).copied().unwrap_or(0.0), pos.get(i + 2).copied().unwrap_or(0.0)];
+            let p = |i: usize| {
+                [
+                    pos.get(i).copied().unwrap_or(0.0),
+                    pos.get(i + 1).copied().unwrap_or(0.0),
+                    pos.get(i + 2).copied().unwrap_or(0.0),
+                ]
+            };
             let pelvis = p(0);
             let red = Rgba([0.9, 0.2, 0.2, 1.0]);
             let blue = Rgba([0.2, 0.4, 0.9, 0.8]);
@@ -322,13 +388,29 @@ pub fn write_synthetic_paced(
                         color: red,
                     },
                     ScenePrimitive::Line {
-                        points_m: (0..=spec.horizon).map(|k| [pelvis[0] + 0.02 * k as f32, pelvis[1], pelvis[2]]).collect(),
+                        points_m: (0..=spec.horizon)
+                            .map(|k| [pelvis[0] + 0.02 * k as f32, pelvis[1], pelvis[2]])
+                            .collect(),
                         thickness_m: 0.01,
                         color: blue,
                     },
-                    ScenePrimitive::Cube { center_m: [pelvis[0] + 1.0, pelvis[1], 0.25], orientation_xyzw: [0.0, 0.0, 0.0, 1.0], size_m: [0.5; 3], color: blue },
-                    ScenePrimitive::Sphere { center_m: pelvis, size_m: [0.1; 3], color: red },
-                    ScenePrimitive::Cylinder { center_m: p(3), orientation_xyzw: [0.0, 0.0, 0.0, 1.0], size_m: [0.08, 0.08, 0.3], color: blue },
+                    ScenePrimitive::Cube {
+                        center_m: [pelvis[0] + 1.0, pelvis[1], 0.25],
+                        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                        size_m: [0.5; 3],
+                        color: blue,
+                    },
+                    ScenePrimitive::Sphere {
+                        center_m: pelvis,
+                        size_m: [0.1; 3],
+                        color: red,
+                    },
+                    ScenePrimitive::Cylinder {
+                        center_m: p(3),
+                        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                        size_m: [0.08, 0.08, 0.3],
+                        color: blue,
+                    },
                 ],
             }];
             rec.log_scene(t_ns, &entities)?;
@@ -350,10 +432,16 @@ pub fn write_synthetic_paced(
                 entropy: 1.5 - 0.01 * iteration as f64,
                 approx_kl: 0.008,
                 learning_rate: 3e-4,
-                extra: vec![Scalar { name: "clip_fraction".into(), value: 0.1 }],
+                extra: vec![Scalar {
+                    name: "clip_fraction".into(),
+                    value: 0.1,
+                }],
             };
             rec.log_iteration(t_ns, &metrics)?;
-            rec.log_event(t_ns, &Event::checkpoint(&format!("checkpoints/iter{iteration}.safetensors")))?;
+            rec.log_event(
+                t_ns,
+                &Event::checkpoint(&format!("checkpoints/iter{iteration}.safetensors")),
+            )?;
             rec.flush()?;
             on_flush(step);
         }
@@ -372,7 +460,10 @@ mod tests {
     fn png_has_valid_crc_and_adler() {
         // 1×1 white pixel: hand-checkable raw stream [0, 255, 255, 255].
         let png = tiny_png(1, 1, |_, _| [255, 255, 255]);
-        assert_eq!(&png[..8], &[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1A, b'\n']);
+        assert_eq!(
+            &png[..8],
+            &[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1A, b'\n']
+        );
         // Adler-32 of [0, 255, 255, 255]: a = 1 + 765 = 766, b = 1 + 256 + 511 + 766 = 1534.
         let adler = ((1534u32) << 16) | 766;
         let idat_end = png.len() - 12 - 4; // IEND chunk is 12 bytes, then the IDAT CRC
@@ -384,8 +475,16 @@ mod tests {
     #[test]
     fn perturbation_changes_one_value_from_its_step_on() {
         let base = SyntheticSpec::default();
-        let p = Perturbation { step: 10, env: 2, body: 1, delta_m: 0.5 };
-        let pert = SyntheticSpec { perturbation: Some(p), ..base.clone() };
+        let p = Perturbation {
+            step: 10,
+            env: 2,
+            body: 1,
+            delta_m: 0.5,
+        };
+        let pert = SyntheticSpec {
+            perturbation: Some(p),
+            ..base.clone()
+        };
         for step in [0, 9, 10, 50] {
             let (a, _) = body_poses(&base, step);
             let (b, _) = body_poses(&pert, step);

@@ -92,7 +92,11 @@ impl Default for RecorderOptions {
 impl RecorderOptions {
     /// Options for byte-identical output: no wall-clock chunk budget, `publish_time = log_time`.
     pub fn deterministic() -> Self {
-        Self { max_chunk_wall_secs: None, wall_clock_publish_time: false, ..Self::default() }
+        Self {
+            max_chunk_wall_secs: None,
+            wall_clock_publish_time: false,
+            ..Self::default()
+        }
     }
 }
 
@@ -253,9 +257,15 @@ impl Chan {
             Chan::Iteration => project("IterationMetrics"),
             Chan::MpcPlan => project("MpcPlans"),
             Chan::Events => project("Event"),
-            Chan::Tf => foxglove(fg::FrameTransforms::get_schema(), "foxglove.FrameTransforms"),
+            Chan::Tf => foxglove(
+                fg::FrameTransforms::get_schema(),
+                "foxglove.FrameTransforms",
+            ),
             Chan::Scene => foxglove(fg::SceneUpdate::get_schema(), "foxglove.SceneUpdate"),
-            Chan::Frames => foxglove(fg::CompressedImage::get_schema(), "foxglove.CompressedImage"),
+            Chan::Frames => foxglove(
+                fg::CompressedImage::get_schema(),
+                "foxglove.CompressedImage",
+            ),
         }
     }
 
@@ -281,7 +291,10 @@ pub struct Recorder {
 
 impl std::fmt::Debug for Recorder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Recorder").field("path", &self.path).field("counts", &self.counts).finish()
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .field("counts", &self.counts)
+            .finish()
     }
 }
 
@@ -295,31 +308,56 @@ fn shape_check(
     if got == expected {
         Ok(())
     } else {
-        Err(RecordingError::Shape { topic, field, expected, got, shape: shape() })
+        Err(RecordingError::Shape {
+            topic,
+            field,
+            expected,
+            got,
+            shape: shape(),
+        })
     }
 }
 
 fn fg_time(time_ns: u64) -> Result<fg::Timestamp, RecordingError> {
-    let sec = u32::try_from(time_ns / 1_000_000_000).map_err(|_| RecordingError::TimeOutOfRange { time_ns })?;
+    let sec = u32::try_from(time_ns / 1_000_000_000)
+        .map_err(|_| RecordingError::TimeOutOfRange { time_ns })?;
     // nsec < 1e9, so it fits u32 and normalisation cannot overflow.
-    let nsec = u32::try_from(time_ns % 1_000_000_000).map_err(|_| RecordingError::TimeOutOfRange { time_ns })?;
+    let nsec = u32::try_from(time_ns % 1_000_000_000)
+        .map_err(|_| RecordingError::TimeOutOfRange { time_ns })?;
     fg::Timestamp::new_checked(sec, nsec).ok_or(RecordingError::TimeOutOfRange { time_ns })
 }
 
 fn fg_vec(v: [f32; 3]) -> fg::Vector3 {
-    fg::Vector3 { x: f64::from(v[0]), y: f64::from(v[1]), z: f64::from(v[2]) }
+    fg::Vector3 {
+        x: f64::from(v[0]),
+        y: f64::from(v[1]),
+        z: f64::from(v[2]),
+    }
 }
 
 fn fg_quat(q: [f32; 4]) -> fg::Quaternion {
-    fg::Quaternion { x: f64::from(q[0]), y: f64::from(q[1]), z: f64::from(q[2]), w: f64::from(q[3]) }
+    fg::Quaternion {
+        x: f64::from(q[0]),
+        y: f64::from(q[1]),
+        z: f64::from(q[2]),
+        w: f64::from(q[3]),
+    }
 }
 
 fn fg_color(c: Rgba) -> fg::Color {
-    fg::Color { r: f64::from(c.0[0]), g: f64::from(c.0[1]), b: f64::from(c.0[2]), a: f64::from(c.0[3]) }
+    fg::Color {
+        r: f64::from(c.0[0]),
+        g: f64::from(c.0[1]),
+        b: f64::from(c.0[2]),
+        a: f64::from(c.0[3]),
+    }
 }
 
 fn fg_pose(p: [f32; 3], q: [f32; 4]) -> fg::Pose {
-    fg::Pose { position: Some(fg_vec(p)), orientation: Some(fg_quat(q)) }
+    fg::Pose {
+        position: Some(fg_vec(p)),
+        orientation: Some(fg_quat(q)),
+    }
 }
 
 /// Rotation taking +x to the direction `d` (unit or zero), as xyzw.
@@ -353,11 +391,18 @@ impl Recorder {
         options: RecorderOptions,
     ) -> Result<Self, RecordingError> {
         let path = path.as_ref().to_path_buf();
-        let file = File::create(&path)
-            .map_err(|source| RecordingError::Io { path: path.clone(), action: "create", source })?;
-        shape_check(topic::TERM_NAMES, "term_weights", header.term_weights.len(), header.term_names.len(), || {
-            "one weight per term name".to_string()
+        let file = File::create(&path).map_err(|source| RecordingError::Io {
+            path: path.clone(),
+            action: "create",
+            source,
         })?;
+        shape_check(
+            topic::TERM_NAMES,
+            "term_weights",
+            header.term_weights.len(),
+            header.term_names.len(),
+            || "one weight per term name".to_string(),
+        )?;
         let write_options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(options.zstd_level)
@@ -366,8 +411,14 @@ impl Recorder {
             .disable_seeking(true)
             .profile("")
             .library(format!("mpcrl-recordings/{}", env!("CARGO_PKG_VERSION")));
-        let mcap_err = |stage, source| RecordingError::Mcap { path: path.clone(), stage, source };
-        let mut writer = write_options.create(file).map_err(|e| mcap_err("create", e))?;
+        let mcap_err = |stage, source| RecordingError::Mcap {
+            path: path.clone(),
+            stage,
+            source,
+        };
+        let mut writer = write_options
+            .create(file)
+            .map_err(|e| mcap_err("create", e))?;
 
         let mut meta = header.extra.clone();
         meta.insert("schema_version".into(), schema::SCHEMA_VERSION.into());
@@ -377,12 +428,20 @@ impl Recorder {
         meta.insert("config_toml".into(), header.config_toml.clone());
         meta.insert(
             "seeds".into(),
-            header.seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
+            header
+                .seeds
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(","),
         );
         meta.insert("num_envs".into(), header.num_envs.to_string());
         meta.insert("dt_secs".into(), format!("{:?}", header.dt_secs));
         writer
-            .write_metadata(&mcap::records::Metadata { name: RUN_METADATA.into(), metadata: meta })
+            .write_metadata(&mcap::records::Metadata {
+                name: RUN_METADATA.into(),
+                metadata: meta,
+            })
             .map_err(|e| mcap_err("write run metadata", e))?;
         writer
             .attach(&mcap::Attachment {
@@ -408,12 +467,16 @@ impl Recorder {
             header,
         };
         if !rec.header.body_names.is_empty() {
-            let msg = BodyNames { names: rec.header.body_names.clone() };
+            let msg = BodyNames {
+                names: rec.header.body_names.clone(),
+            };
             rec.write_msg(Chan::BodyNames, 0, &msg)?;
         }
         if !rec.header.term_names.is_empty() {
-            let msg =
-                TermNames { names: rec.header.term_names.clone(), weights: rec.header.term_weights.clone() };
+            let msg = TermNames {
+                names: rec.header.term_names.clone(),
+                weights: rec.header.term_weights.clone(),
+            };
             rec.write_msg(Chan::TermNames, 0, &msg)?;
         }
         Ok(rec)
@@ -430,7 +493,9 @@ impl Recorder {
     }
 
     fn closed(&self) -> RecordingError {
-        RecordingError::Closed { path: self.path.clone() }
+        RecordingError::Closed {
+            path: self.path.clone(),
+        }
     }
 
     fn channel(&mut self, chan: Chan) -> Result<(u16, u32), RecordingError> {
@@ -438,20 +503,35 @@ impl Recorder {
             return Ok(*c);
         }
         let (name, data) = chan.schema(&self.project_set);
-        let Some(writer) = self.writer.as_mut() else { return Err(self.closed()) };
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(self.closed());
+        };
         let path = &self.path;
-        let mcap_err = |source| RecordingError::Mcap { path: path.clone(), stage: "add channel", source };
-        let schema_id = writer.add_schema(&name, "protobuf", &data).map_err(mcap_err)?;
+        let mcap_err = |source| RecordingError::Mcap {
+            path: path.clone(),
+            stage: "add channel",
+            source,
+        };
+        let schema_id = writer
+            .add_schema(&name, "protobuf", &data)
+            .map_err(mcap_err)?;
         let mut metadata = BTreeMap::new();
         if chan.latched() {
             metadata.insert("latched".to_string(), "true".to_string());
         }
-        let id = writer.add_channel(schema_id, chan.topic(), "protobuf", &metadata).map_err(mcap_err)?;
+        let id = writer
+            .add_channel(schema_id, chan.topic(), "protobuf", &metadata)
+            .map_err(mcap_err)?;
         self.channels.insert(chan, (id, 0));
         Ok((id, 0))
     }
 
-    fn write_msg<M: Message>(&mut self, chan: Chan, time_ns: u64, msg: &M) -> Result<(), RecordingError> {
+    fn write_msg<M: Message>(
+        &mut self,
+        chan: Chan,
+        time_ns: u64,
+        msg: &M,
+    ) -> Result<(), RecordingError> {
         self.scratch.clear();
         self.scratch.reserve(msg.encoded_len());
         msg.encode_raw(&mut self.scratch);
@@ -461,18 +541,28 @@ impl Recorder {
     fn write_encoded(&mut self, chan: Chan, time_ns: u64) -> Result<(), RecordingError> {
         let (id, sequence) = self.channel(chan)?;
         let publish_time = if self.options.wall_clock_publish_time {
-            SystemTime::now().duration_since(UNIX_EPOCH).map_or(time_ns, |d| {
-                u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
-            })
+            SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(time_ns, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
         } else {
             time_ns
         };
-        let header =
-            mcap::records::MessageHeader { channel_id: id, sequence, log_time: time_ns, publish_time };
-        let Some(writer) = self.writer.as_mut() else { return Err(self.closed()) };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence,
+            log_time: time_ns,
+            publish_time,
+        };
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(self.closed());
+        };
         if let Err(source) = writer.write_to_known_channel(&header, &self.scratch) {
             self.writer = None;
-            return Err(RecordingError::Mcap { path: self.path.clone(), stage: "write message", source });
+            return Err(RecordingError::Mcap {
+                path: self.path.clone(),
+                stage: "write message",
+                source,
+            });
         }
         if let Some(c) = self.channels.get_mut(&chan) {
             c.1 = c.1.wrapping_add(1);
@@ -508,12 +598,20 @@ impl Recorder {
         } else {
             self.header.body_names.len()
         };
-        shape_check(topic::BODIES, "position_m", position_m.len(), envs * bodies * 3, || {
-            format!("num_envs {envs} × bodies_per_env {bodies} × 3")
-        })?;
-        shape_check(topic::BODIES, "orientation_xyzw", orientation_xyzw.len(), envs * bodies * 4, || {
-            format!("num_envs {envs} × bodies_per_env {bodies} × 4")
-        })?;
+        shape_check(
+            topic::BODIES,
+            "position_m",
+            position_m.len(),
+            envs * bodies * 3,
+            || format!("num_envs {envs} × bodies_per_env {bodies} × 3"),
+        )?;
+        shape_check(
+            topic::BODIES,
+            "orientation_xyzw",
+            orientation_xyzw.len(),
+            envs * bodies * 4,
+            || format!("num_envs {envs} × bodies_per_env {bodies} × 4"),
+        )?;
         let msg = BodyStates {
             num_envs: self.header.num_envs,
             bodies_per_env: u32::try_from(bodies).unwrap_or(u32::MAX),
@@ -547,7 +645,12 @@ impl Recorder {
                 ) else {
                     continue;
                 };
-                let name = self.header.body_names.get(body).cloned().unwrap_or_else(|| format!("body{body}"));
+                let name = self
+                    .header
+                    .body_names
+                    .get(body)
+                    .cloned()
+                    .unwrap_or_else(|| format!("body{body}"));
                 transforms.push(fg::FrameTransform {
                     timestamp,
                     parent_frame_id: "world".into(),
@@ -570,14 +673,29 @@ impl Recorder {
     }
 
     /// Logs raw (unweighted) reward term values `[env][term]` and the weights in force (`/learn/reward_terms`).
-    pub fn log_reward_terms(&mut self, time_ns: u64, raw: &[f32], weights: &[f32]) -> Result<(), RecordingError> {
+    pub fn log_reward_terms(
+        &mut self,
+        time_ns: u64,
+        raw: &[f32],
+        weights: &[f32],
+    ) -> Result<(), RecordingError> {
         let envs = self.header.num_envs as usize;
-        let terms = if self.header.term_names.is_empty() { weights.len() } else { self.header.term_names.len() };
-        shape_check(topic::REWARD_TERMS, "weights", weights.len(), terms, || "one per term".into())?;
+        let terms = if self.header.term_names.is_empty() {
+            weights.len()
+        } else {
+            self.header.term_names.len()
+        };
+        shape_check(topic::REWARD_TERMS, "weights", weights.len(), terms, || {
+            "one per term".into()
+        })?;
         shape_check(topic::REWARD_TERMS, "raw", raw.len(), envs * terms, || {
             format!("num_envs {envs} × num_terms {terms}")
         })?;
-        let msg = RewardTerms { num_envs: self.header.num_envs, raw: raw.to_vec(), weights: weights.to_vec() };
+        let msg = RewardTerms {
+            num_envs: self.header.num_envs,
+            raw: raw.to_vec(),
+            weights: weights.to_vec(),
+        };
         self.write_msg(Chan::RewardTerms, time_ns, &msg)
     }
 
@@ -589,32 +707,72 @@ impl Recorder {
         reward: &[f32],
     ) -> Result<(), RecordingError> {
         let envs = self.header.num_envs as usize;
-        shape_check(topic::LANDMARK_REWARDS, "reward", reward.len(), envs * num_landmarks as usize, || {
-            format!("num_envs {envs} × num_landmarks {num_landmarks}")
-        })?;
-        let msg = LandmarkRewards { num_envs: self.header.num_envs, num_landmarks, reward: reward.to_vec() };
+        shape_check(
+            topic::LANDMARK_REWARDS,
+            "reward",
+            reward.len(),
+            envs * num_landmarks as usize,
+            || format!("num_envs {envs} × num_landmarks {num_landmarks}"),
+        )?;
+        let msg = LandmarkRewards {
+            num_envs: self.header.num_envs,
+            num_landmarks,
+            reward: reward.to_vec(),
+        };
         self.write_msg(Chan::LandmarkRewards, time_ns, &msg)
     }
 
     /// Logs the MPC plans of the envs solved at this step (`/mpc/plan`).
-    pub fn log_mpc_plans(&mut self, time_ns: u64, batch: &PlanBatch<'_>) -> Result<(), RecordingError> {
+    pub fn log_mpc_plans(
+        &mut self,
+        time_ns: u64,
+        batch: &PlanBatch<'_>,
+    ) -> Result<(), RecordingError> {
         let plans = batch.env_ids.len();
-        let (n, nx, nu, nl) =
-            (batch.horizon as usize, batch.state_dim as usize, batch.input_dim as usize, batch.num_landmarks as usize);
+        let (n, nx, nu, nl) = (
+            batch.horizon as usize,
+            batch.state_dim as usize,
+            batch.input_dim as usize,
+            batch.num_landmarks as usize,
+        );
         let t = topic::MPC_PLAN;
-        shape_check(t, "predicted_states", batch.predicted_states.len(), plans * (n + 1) * nx, || {
-            format!("plans {plans} × (horizon {n} + 1) × state_dim {nx}")
+        shape_check(
+            t,
+            "predicted_states",
+            batch.predicted_states.len(),
+            plans * (n + 1) * nx,
+            || format!("plans {plans} × (horizon {n} + 1) × state_dim {nx}"),
+        )?;
+        shape_check(
+            t,
+            "predicted_inputs",
+            batch.predicted_inputs.len(),
+            plans * n * nu,
+            || format!("plans {plans} × horizon {n} × input_dim {nu}"),
+        )?;
+        shape_check(
+            t,
+            "landmarks",
+            batch.landmarks.len(),
+            plans * nl * nx,
+            || format!("plans {plans} × num_landmarks {nl} × state_dim {nx}"),
+        )?;
+        shape_check(t, "status", batch.status.len(), plans, || {
+            "one per plan".into()
         })?;
-        shape_check(t, "predicted_inputs", batch.predicted_inputs.len(), plans * n * nu, || {
-            format!("plans {plans} × horizon {n} × input_dim {nu}")
+        shape_check(t, "iterations", batch.iterations.len(), plans, || {
+            "one per plan".into()
         })?;
-        shape_check(t, "landmarks", batch.landmarks.len(), plans * nl * nx, || {
-            format!("plans {plans} × num_landmarks {nl} × state_dim {nx}")
+        shape_check(
+            t,
+            "primal_residual",
+            batch.primal_residual.len(),
+            plans,
+            || "one per plan".into(),
+        )?;
+        shape_check(t, "dual_residual", batch.dual_residual.len(), plans, || {
+            "one per plan".into()
         })?;
-        shape_check(t, "status", batch.status.len(), plans, || "one per plan".into())?;
-        shape_check(t, "iterations", batch.iterations.len(), plans, || "one per plan".into())?;
-        shape_check(t, "primal_residual", batch.primal_residual.len(), plans, || "one per plan".into())?;
-        shape_check(t, "dual_residual", batch.dual_residual.len(), plans, || "one per plan".into())?;
         let msg = MpcPlans {
             num_envs: u32::try_from(plans).unwrap_or(u32::MAX),
             horizon: batch.horizon,
@@ -634,7 +792,11 @@ impl Recorder {
     }
 
     /// Logs the metrics of one training iteration (`/learn/iteration`).
-    pub fn log_iteration(&mut self, time_ns: u64, metrics: &IterationMetrics) -> Result<(), RecordingError> {
+    pub fn log_iteration(
+        &mut self,
+        time_ns: u64,
+        metrics: &IterationMetrics,
+    ) -> Result<(), RecordingError> {
         self.write_msg(Chan::Iteration, time_ns, metrics)
     }
 
@@ -644,7 +806,12 @@ impl Recorder {
     }
 
     /// Logs a rendered frame as a Foxglove `CompressedImage` with format `png` (`/render/frame`).
-    pub fn log_frame_png(&mut self, time_ns: u64, frame_id: &str, png: &[u8]) -> Result<(), RecordingError> {
+    pub fn log_frame_png(
+        &mut self,
+        time_ns: u64,
+        frame_id: &str,
+        png: &[u8],
+    ) -> Result<(), RecordingError> {
         let msg = fg::CompressedImage {
             timestamp: Some(fg_time(time_ns)?),
             frame_id: frame_id.to_string(),
@@ -655,7 +822,11 @@ impl Recorder {
     }
 
     /// Logs a Foxglove `SceneUpdate` with one entity per input (`/scene`), in the `world` frame.
-    pub fn log_scene(&mut self, time_ns: u64, entities: &[SceneEntityInput]) -> Result<(), RecordingError> {
+    pub fn log_scene(
+        &mut self,
+        time_ns: u64,
+        entities: &[SceneEntityInput],
+    ) -> Result<(), RecordingError> {
         let timestamp = Some(fg_time(time_ns)?);
         let mut out = Vec::with_capacity(entities.len());
         for e in entities {
@@ -667,29 +838,48 @@ impl Recorder {
             };
             for p in &e.primitives {
                 match p {
-                    ScenePrimitive::Cube { center_m, orientation_xyzw, size_m, color } => {
-                        entity.cubes.push(fg::CubePrimitive {
-                            pose: Some(fg_pose(*center_m, *orientation_xyzw)),
-                            size: Some(fg_vec(*size_m)),
-                            color: Some(fg_color(*color)),
-                        })
-                    }
-                    ScenePrimitive::Sphere { center_m, size_m, color } => entity.spheres.push(fg::SpherePrimitive {
+                    ScenePrimitive::Cube {
+                        center_m,
+                        orientation_xyzw,
+                        size_m,
+                        color,
+                    } => entity.cubes.push(fg::CubePrimitive {
+                        pose: Some(fg_pose(*center_m, *orientation_xyzw)),
+                        size: Some(fg_vec(*size_m)),
+                        color: Some(fg_color(*color)),
+                    }),
+                    ScenePrimitive::Sphere {
+                        center_m,
+                        size_m,
+                        color,
+                    } => entity.spheres.push(fg::SpherePrimitive {
                         pose: Some(fg_pose(*center_m, [0.0, 0.0, 0.0, 1.0])),
                         size: Some(fg_vec(*size_m)),
                         color: Some(fg_color(*color)),
                     }),
-                    ScenePrimitive::Cylinder { center_m, orientation_xyzw, size_m, color } => {
-                        entity.cylinders.push(fg::CylinderPrimitive {
-                            pose: Some(fg_pose(*center_m, *orientation_xyzw)),
-                            size: Some(fg_vec(*size_m)),
-                            bottom_scale: 1.0,
-                            top_scale: 1.0,
-                            color: Some(fg_color(*color)),
-                        })
-                    }
-                    ScenePrimitive::Arrow { start_m, end_m, shaft_diameter_m, color } => {
-                        let d = [end_m[0] - start_m[0], end_m[1] - start_m[1], end_m[2] - start_m[2]];
+                    ScenePrimitive::Cylinder {
+                        center_m,
+                        orientation_xyzw,
+                        size_m,
+                        color,
+                    } => entity.cylinders.push(fg::CylinderPrimitive {
+                        pose: Some(fg_pose(*center_m, *orientation_xyzw)),
+                        size: Some(fg_vec(*size_m)),
+                        bottom_scale: 1.0,
+                        top_scale: 1.0,
+                        color: Some(fg_color(*color)),
+                    }),
+                    ScenePrimitive::Arrow {
+                        start_m,
+                        end_m,
+                        shaft_diameter_m,
+                        color,
+                    } => {
+                        let d = [
+                            end_m[0] - start_m[0],
+                            end_m[1] - start_m[1],
+                            end_m[2] - start_m[2],
+                        ];
                         let length = f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
                         let head_length = (0.2 * length).min(4.0 * f64::from(*shaft_diameter_m));
                         entity.arrows.push(fg::ArrowPrimitive {
@@ -701,16 +891,23 @@ impl Recorder {
                             color: Some(fg_color(*color)),
                         })
                     }
-                    ScenePrimitive::Line { points_m, thickness_m, color } => entity.lines.push(fg::LinePrimitive {
+                    ScenePrimitive::Line {
+                        points_m,
+                        thickness_m,
+                        color,
+                    } => entity.lines.push(fg::LinePrimitive {
                         r#type: fg::line_primitive::Type::LineStrip as i32,
                         pose: Some(fg_pose([0.0; 3], [0.0, 0.0, 0.0, 1.0])),
                         thickness: f64::from(*thickness_m),
                         scale_invariant: false,
-                        points: points_m.iter().map(|p| fg::Point3 {
-                            x: f64::from(p[0]),
-                            y: f64::from(p[1]),
-                            z: f64::from(p[2]),
-                        }).collect(),
+                        points: points_m
+                            .iter()
+                            .map(|p| fg::Point3 {
+                                x: f64::from(p[0]),
+                                y: f64::from(p[1]),
+                                z: f64::from(p[2]),
+                            })
+                            .collect(),
                         color: Some(fg_color(*color)),
                         colors: Vec::new(),
                         indices: Vec::new(),
@@ -719,16 +916,29 @@ impl Recorder {
             }
             out.push(entity);
         }
-        self.write_msg(Chan::Scene, time_ns, &fg::SceneUpdate { deletions: Vec::new(), entities: out })
+        self.write_msg(
+            Chan::Scene,
+            time_ns,
+            &fg::SceneUpdate {
+                deletions: Vec::new(),
+                entities: out,
+            },
+        )
     }
 
     /// Closes the open chunk and hands it to the OS: everything logged so far survives a SIGKILL.
     /// Call it at episode and iteration boundaries.
     pub fn flush(&mut self) -> Result<(), RecordingError> {
-        let Some(writer) = self.writer.as_mut() else { return Err(self.closed()) };
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(self.closed());
+        };
         if let Err(source) = writer.flush() {
             self.writer = None;
-            return Err(RecordingError::Mcap { path: self.path.clone(), stage: "flush", source });
+            return Err(RecordingError::Mcap {
+                path: self.path.clone(),
+                stage: "flush",
+                source,
+            });
         }
         if self.chunk_first_sim_ns.take().is_some() {
             self.chunks += 1;
@@ -739,16 +949,28 @@ impl Recorder {
 
     /// Closes the last chunk and writes the summary, footer and end magic.
     pub fn finish(mut self) -> Result<RecordingSummary, RecordingError> {
-        let Some(mut writer) = self.writer.take() else { return Err(self.closed()) };
-        let summary = writer
-            .finish()
-            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), stage: "finish", source })?;
+        let Some(mut writer) = self.writer.take() else {
+            return Err(self.closed());
+        };
+        let summary = writer.finish().map_err(|source| RecordingError::Mcap {
+            path: self.path.clone(),
+            stage: "finish",
+            source,
+        })?;
         drop(writer);
         let file_bytes = std::fs::metadata(&self.path)
-            .map_err(|source| RecordingError::Io { path: self.path.clone(), action: "stat", source })?
+            .map_err(|source| RecordingError::Io {
+                path: self.path.clone(),
+                action: "stat",
+                source,
+            })?
             .len();
         Ok(RecordingSummary {
-            messages_per_topic: self.counts.iter().map(|(k, v)| ((*k).to_string(), *v)).collect(),
+            messages_per_topic: self
+                .counts
+                .iter()
+                .map(|(k, v)| ((*k).to_string(), *v))
+                .collect(),
             chunks: summary.chunk_indexes.len(),
             file_bytes,
         })
@@ -763,7 +985,10 @@ impl Event {
 
     /// A push of `force_n` (world frame, N) on `body` of the given envs.
     pub fn push(env_ids: &[u32], body: &str, force_n: [f32; 3]) -> Self {
-        Self { vector: force_n.to_vec(), ..Self::of(schema::EventKind::Push, env_ids, body) }
+        Self {
+            vector: force_n.to_vec(),
+            ..Self::of(schema::EventKind::Push, env_ids, body)
+        }
     }
 
     /// Parameter `key` changed from `previous` to `value` (TOML literals).
@@ -803,7 +1028,13 @@ mod tests {
 
     #[test]
     fn arrow_rotation_maps_x_onto_the_direction() {
-        for d in [[0.0, 0.0, 2.0], [0.0, -1.0, 0.0], [1.0, 1.0, 1.0], [-1.0, 0.0, 0.0], [0.3, -0.2, 0.9]] {
+        for d in [
+            [0.0, 0.0, 2.0],
+            [0.0, -1.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [-1.0, 0.0, 0.0],
+            [0.3, -0.2, 0.9],
+        ] {
             let q = quat_from_x_to(d);
             // Rotate (1, 0, 0) by q: v' = v + 2w(q×v) + 2 q×(q×v).
             let (x, y, z, w) = (q[0], q[1], q[2], q[3]);
@@ -812,7 +1043,11 @@ mod tests {
             let rz = 2.0 * (x * z - w * y);
             let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             for (a, b) in [rx, ry, rz].iter().zip(d.iter().map(|c| c / n)) {
-                assert!((a - b).abs() < 1e-5, "{d:?}: {q:?} maps x to {:?}", [rx, ry, rz]);
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "{d:?}: {q:?} maps x to {:?}",
+                    [rx, ry, rz]
+                );
             }
         }
     }
@@ -821,11 +1056,22 @@ mod tests {
     fn shape_errors_name_topic_field_and_expected_length() {
         let dir = std::env::temp_dir().join(format!("mpcrl-rec-shape-{}", std::process::id()));
         let _ = std::fs::create_dir_all(&dir);
-        let header = RunHeader { num_envs: 2, body_names: vec!["a".into(), "b".into()], ..Default::default() };
+        let header = RunHeader {
+            num_envs: 2,
+            body_names: vec!["a".into(), "b".into()],
+            ..Default::default()
+        };
         let mut rec = Recorder::create(dir.join("s.mcap"), header).expect("create");
-        let err = rec.log_bodies(0, &[0.0; 11], &[0.0; 16]).expect_err("wrong length");
+        let err = rec
+            .log_bodies(0, &[0.0; 11], &[0.0; 16])
+            .expect_err("wrong length");
         let text = err.to_string();
-        assert!(text.contains("/sim/bodies") && text.contains("position_m") && text.contains("expected 12"), "{text}");
+        assert!(
+            text.contains("/sim/bodies")
+                && text.contains("position_m")
+                && text.contains("expected 12"),
+            "{text}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -29,19 +29,30 @@ enum Outcome {
 }
 
 fn read_and_decode(path: &std::path::Path, original: &[RecordedMessage]) -> Outcome {
-    let Ok(mut reader) = Reader::open(path) else { return Outcome::Error };
+    let Ok(mut reader) = Reader::open(path) else {
+        return Outcome::Error;
+    };
     let mut n = 0;
     loop {
         match reader.next_message() {
             Ok(Some(m)) => {
                 // Any message handed out must be the original one, byte for byte.
-                assert_eq!(Some(&m), original.get(n), "{}: message #{n} differs from the original", path.display());
+                assert_eq!(
+                    Some(&m),
+                    original.get(n),
+                    "{}: message #{n} differs from the original",
+                    path.display()
+                );
                 n += 1;
             }
             Ok(None) => {
                 // A changed file never passes as a finished, intact one: the CRCs of the data and
                 // summary sections see to that (a cut in the summary reads as truncation).
-                assert!(!reader.survival().complete, "{}: mutated file read as complete", path.display());
+                assert!(
+                    !reader.survival().complete,
+                    "{}: mutated file read as complete",
+                    path.display()
+                );
                 return Outcome::Prefix(n);
             }
             Err(_) => return Outcome::Error,
@@ -53,7 +64,11 @@ fn read_and_decode(path: &std::path::Path, original: &[RecordedMessage]) -> Outc
 fn mutated_files_give_errors_or_correct_prefixes_never_panics() {
     let dir = TempDir::new("fuzz");
     let path = dir.path("orig.mcap");
-    let spec = SyntheticSpec { steps: 60, steps_per_iteration: 12, ..SyntheticSpec::default() };
+    let spec = SyntheticSpec {
+        steps: 60,
+        steps_per_iteration: 12,
+        ..SyntheticSpec::default()
+    };
     write_synthetic(&path, &spec).expect("write");
     let bytes = std::fs::read(&path).expect("read");
     let (original, _, _) = Reader::open(&path).expect("open").read_all().expect("read");
@@ -101,7 +116,12 @@ fn mutated_files_give_errors_or_correct_prefixes_never_panics() {
         let _ = inspect(&mutated);
         let _ = compare(&path, &mutated, &Tolerances::exact());
     }
-    println!("400 cases: {unchanged} unchanged, {errors} errors, {prefixes} correct prefixes, {full} read in full");
-    assert!(errors > 100, "most mutations are detected as errors ({errors})");
+    println!(
+        "400 cases: {unchanged} unchanged, {errors} errors, {prefixes} correct prefixes, {full} read in full"
+    );
+    assert!(
+        errors > 100,
+        "most mutations are detected as errors ({errors})"
+    );
     assert!(prefixes > 30, "truncations read as prefixes ({prefixes})");
 }

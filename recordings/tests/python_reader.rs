@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use common::{TempDir, python_mcap_available, python_read};
 use mpcrl_recordings::synthetic::{SyntheticSpec, write_synthetic};
 use mpcrl_recordings::{
-    BodyNames, BodyStates, Event, IterationMetrics, LandmarkRewards, MpcPlans, Reader, RecordedMessage, RewardTerms,
-    TermNames,
+    BodyNames, BodyStates, Event, IterationMetrics, LandmarkRewards, MpcPlans, Reader,
+    RecordedMessage, RewardTerms, TermNames,
 };
 
 /// Rust mirror of the Python checker's `numeric_sum` for the project messages.
@@ -25,7 +25,10 @@ fn rust_sum(m: &RecordedMessage, path: &std::path::Path) -> Option<f64> {
         }
         "mpcrl.v1.BodyStates" => {
             let b = m.decode::<BodyStates>(path).ok()?;
-            f64::from(b.num_envs) + f64::from(b.bodies_per_env) + f(&b.position_m) + f(&b.orientation_xyzw)
+            f64::from(b.num_envs)
+                + f64::from(b.bodies_per_env)
+                + f(&b.position_m)
+                + f(&b.orientation_xyzw)
         }
         "mpcrl.v1.RewardTerms" => {
             let r = m.decode::<RewardTerms>(path).ok()?;
@@ -37,7 +40,16 @@ fn rust_sum(m: &RecordedMessage, path: &std::path::Path) -> Option<f64> {
         }
         "mpcrl.v1.MpcPlans" => {
             let p = m.decode::<MpcPlans>(path).ok()?;
-            [p.num_envs, p.horizon, p.state_dim, p.input_dim, p.num_landmarks].iter().map(|x| f64::from(*x)).sum::<f64>()
+            [
+                p.num_envs,
+                p.horizon,
+                p.state_dim,
+                p.input_dim,
+                p.num_landmarks,
+            ]
+            .iter()
+            .map(|x| f64::from(*x))
+            .sum::<f64>()
                 + u(&p.env_ids)
                 + f(&p.predicted_states)
                 + f(&p.predicted_inputs)
@@ -58,11 +70,17 @@ fn rust_sum(m: &RecordedMessage, path: &std::path::Path) -> Option<f64> {
                 + i.entropy
                 + i.approx_kl
                 + i.learning_rate
-                + i.extra.iter().map(|x| x.name.len() as f64 + x.value).sum::<f64>()
+                + i.extra
+                    .iter()
+                    .map(|x| x.name.len() as f64 + x.value)
+                    .sum::<f64>()
         }
         "mpcrl.v1.Event" => {
             let e = m.decode::<Event>(path).ok()?;
-            f64::from(e.kind) + u(&e.env_ids) + (e.name.len() + e.value.len() + e.previous_value.len()) as f64 + f(&e.vector)
+            f64::from(e.kind)
+                + u(&e.env_ids)
+                + (e.name.len() + e.value.len() + e.previous_value.len()) as f64
+                + f(&e.vector)
         }
         _ => return None,
     })
@@ -76,12 +94,27 @@ fn check_against_python(path: &std::path::Path, mode: &str) -> (serde_json::Valu
         by_topic.entry(m.channel.topic.clone()).or_default().push(m);
     }
     let topics = py["topics"].as_object().expect("topics object");
-    assert_eq!(topics.keys().cloned().collect::<Vec<_>>(), by_topic.keys().cloned().collect::<Vec<_>>());
+    assert_eq!(
+        topics.keys().cloned().collect::<Vec<_>>(),
+        by_topic.keys().cloned().collect::<Vec<_>>()
+    );
     for (topic, rust) in &by_topic {
         let t = &topics[topic];
-        assert_eq!(t["count"].as_u64(), Some(rust.len() as u64), "{topic}: message count");
-        assert_eq!(t["schema"].as_str(), Some(rust[0].channel.schema_name.as_str()), "{topic}");
-        assert_eq!(t["type"].as_str(), Some(rust[0].channel.schema_name.as_str()), "{topic}: decoded type");
+        assert_eq!(
+            t["count"].as_u64(),
+            Some(rust.len() as u64),
+            "{topic}: message count"
+        );
+        assert_eq!(
+            t["schema"].as_str(),
+            Some(rust[0].channel.schema_name.as_str()),
+            "{topic}"
+        );
+        assert_eq!(
+            t["type"].as_str(),
+            Some(rust[0].channel.schema_name.as_str()),
+            "{topic}: decoded type"
+        );
         let sums = t["sums"].as_array().expect("sums");
         let times = t["times"].as_array().expect("times");
         for (i, m) in rust.iter().enumerate() {
@@ -89,7 +122,10 @@ fn check_against_python(path: &std::path::Path, mode: &str) -> (serde_json::Valu
             if let Some(expected) = rust_sum(m, path) {
                 let got = sums[i].as_f64().unwrap_or(f64::NAN);
                 if expected.is_finite() {
-                    assert!((got - expected).abs() <= 1e-9 * expected.abs().max(1.0), "{topic} #{i}: python {got} vs rust {expected}");
+                    assert!(
+                        (got - expected).abs() <= 1e-9 * expected.abs().max(1.0),
+                        "{topic} #{i}: python {got} vs rust {expected}"
+                    );
                 }
             }
         }
@@ -109,8 +145,19 @@ fn python_decodes_every_channel_of_a_complete_recording() {
     assert!(py["error"].is_null(), "{}", py["error"]);
     let topics = py["topics"].as_object().expect("topics");
     // Every channel the writer has, Foxglove ones included.
-    for t in ["/sim/body_names", "/sim/bodies", "/learn/term_names", "/learn/reward_terms", "/learn/landmark_rewards",
-        "/learn/iteration", "/mpc/plan", "/events", "/tf", "/scene", "/render/frame"] {
+    for t in [
+        "/sim/body_names",
+        "/sim/bodies",
+        "/learn/term_names",
+        "/learn/reward_terms",
+        "/learn/landmark_rewards",
+        "/learn/iteration",
+        "/mpc/plan",
+        "/events",
+        "/tf",
+        "/scene",
+        "/render/frame",
+    ] {
         assert!(topics.contains_key(t), "python did not see {t}");
     }
     assert_eq!(topics["/tf"]["type"], "foxglove.FrameTransforms");
@@ -121,7 +168,8 @@ fn python_decodes_every_channel_of_a_complete_recording() {
 
 #[test]
 fn python_streams_a_truncated_recording_up_to_its_last_complete_chunk() {
-    if !python_mcap_available("python_streams_a_truncated_recording_up_to_its_last_complete_chunk") {
+    if !python_mcap_available("python_streams_a_truncated_recording_up_to_its_last_complete_chunk")
+    {
         return;
     }
     let dir = TempDir::new("py-cut");
@@ -132,5 +180,8 @@ fn python_streams_a_truncated_recording_up_to_its_last_complete_chunk() {
     std::fs::write(&cut, &bytes[..bytes.len() * 3 / 5]).expect("write cut");
     let (py, n) = check_against_python(&cut, "stream");
     assert!(n > 0, "something survived");
-    assert!(!py["error"].is_null(), "the python reader reports the cut at the end");
+    assert!(
+        !py["error"].is_null(),
+        "the python reader reports the cut at the end"
+    );
 }

@@ -38,23 +38,47 @@ fn sigkilled_writer_leaves_every_flushed_chunk_readable() {
     assert!(!status.success(), "the writer was killed, not finished");
     let last_flushed = last_flushed.expect("writer flushed at least once");
 
-    let (messages, _, survival) = Reader::open(&killed).expect("open killed file").read_all().expect("read killed file");
+    let (messages, _, survival) = Reader::open(&killed)
+        .expect("open killed file")
+        .read_all()
+        .expect("read killed file");
     assert!(!survival.complete, "no footer after SIGKILL: {survival:?}");
     assert!(survival.truncated);
     assert!(survival.complete_chunks >= 4, "{survival:?}");
     // Everything up to the last flush the writer reported is there.
     let last_step_time = mpcrl_recordings::synthetic::step_time_ns(last_flushed, 0.02);
-    assert!(survival.time_range_ns.is_some_and(|r| r.1 >= last_step_time), "{survival:?} vs flushed step {last_flushed}");
+    assert!(
+        survival
+            .time_range_ns
+            .is_some_and(|r| r.1 >= last_step_time),
+        "{survival:?} vs flushed step {last_flushed}"
+    );
 
     // And it is exactly the prefix of what an uninterrupted run of the same spec writes.
     let full = dir.path("full.mcap");
-    write_synthetic(&full, &SyntheticSpec { steps: 2000, ..SyntheticSpec::default() }).expect("reference run");
+    write_synthetic(
+        &full,
+        &SyntheticSpec {
+            steps: 2000,
+            ..SyntheticSpec::default()
+        },
+    )
+    .expect("reference run");
     let (reference, _, _) = Reader::open(&full).expect("open").read_all().expect("read");
     assert_eq!(messages[..], reference[..messages.len()]);
 
     if python_mcap_available("sigkilled_writer_leaves_every_flushed_chunk_readable (python part)") {
         let py = python_read(&killed, "stream");
-        let total: u64 = py["topics"].as_object().expect("topics").values().map(|t| t["count"].as_u64().unwrap_or(0)).sum();
-        assert_eq!(total, messages.len() as u64, "python stream reader recovers the same messages");
+        let total: u64 = py["topics"]
+            .as_object()
+            .expect("topics")
+            .values()
+            .map(|t| t["count"].as_u64().unwrap_or(0))
+            .sum();
+        assert_eq!(
+            total,
+            messages.len() as u64,
+            "python stream reader recovers the same messages"
+        );
     }
 }

@@ -13,21 +13,33 @@ fn truncated_files_yield_exactly_the_messages_of_their_complete_chunks() {
     let path = dir.path("full.mcap");
     write_synthetic(&path, &SyntheticSpec::default()).expect("write");
     let bytes = std::fs::read(&path).expect("read");
-    let summary = mcap::Summary::read(&bytes).expect("summary").expect("has summary");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("has summary");
     // (end offset, messages) of each chunk, by the mcap crate's indexed reader.
     let mut chunks = Vec::new();
     for index in &summary.chunk_indexes {
-        let messages = summary.stream_chunk(&bytes, index).expect("stream chunk").count();
+        let messages = summary
+            .stream_chunk(&bytes, index)
+            .expect("stream chunk")
+            .count();
         chunks.push((index.chunk_start_offset + index.chunk_length, messages));
     }
-    assert!(chunks.len() >= 5, "the synthetic run flushes every 24 steps: {} chunks", chunks.len());
+    assert!(
+        chunks.len() >= 5,
+        "the synthetic run flushes every 24 steps: {} chunks",
+        chunks.len()
+    );
     let (full, _, full_survival) = Reader::open(&path).expect("open").read_all().expect("read");
     assert!(full_survival.complete);
     assert_eq!(full.len(), chunks.iter().map(|c| c.1).sum::<usize>());
 
     let cut_path = dir.path("cut.mcap");
     let data_end = chunks.last().map_or(0, |c| c.0) as usize;
-    let mut cuts: Vec<usize> = chunks.iter().flat_map(|c| [c.0 as usize - 1, c.0 as usize, c.0 as usize + 7]).collect();
+    let mut cuts: Vec<usize> = chunks
+        .iter()
+        .flat_map(|c| [c.0 as usize - 1, c.0 as usize, c.0 as usize + 7])
+        .collect();
     cuts.extend((0..40).map(|i| 200 + i * (data_end - 200) / 40));
     for cut in cuts {
         std::fs::write(&cut_path, &bytes[..cut.min(bytes.len())]).expect("write cut");
@@ -43,9 +55,20 @@ fn truncated_files_yield_exactly_the_messages_of_their_complete_chunks() {
         let complete: Vec<_> = chunks.iter().filter(|c| c.0 as usize <= cut).collect();
         let expected: usize = complete.iter().map(|c| c.1).sum();
         assert_eq!(messages.len(), expected, "cut at {cut}");
-        assert_eq!(survival.complete_chunks as usize, complete.len(), "cut at {cut}");
-        assert!(survival.truncated && !survival.complete, "cut at {cut}: {survival:?}");
-        assert_eq!(messages[..], full[..expected], "cut at {cut}: a prefix of the full file");
+        assert_eq!(
+            survival.complete_chunks as usize,
+            complete.len(),
+            "cut at {cut}"
+        );
+        assert!(
+            survival.truncated && !survival.complete,
+            "cut at {cut}: {survival:?}"
+        );
+        assert_eq!(
+            messages[..],
+            full[..expected],
+            "cut at {cut}: a prefix of the full file"
+        );
         if let Some(last) = messages.iter().map(|m| m.log_time_ns).max() {
             assert_eq!(survival.time_range_ns.map(|r| r.1), Some(last));
         }

@@ -49,7 +49,11 @@ impl CompareArgs {
         } else {
             print!("{report}");
         }
-        Ok(ExitCode::from(if report.within_tolerance() { 0 } else { 1 }))
+        Ok(ExitCode::from(if report.within_tolerance() {
+            0
+        } else {
+            1
+        }))
     }
 }
 

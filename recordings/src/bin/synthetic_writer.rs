@@ -24,18 +24,30 @@ fn parse_args() -> Result<(String, SyntheticSpec, u64), String> {
         };
         match arg.as_str() {
             "--steps" => spec.steps = value("--steps")?,
-            "--envs" => spec.num_envs = u32::try_from(value("--envs")?).map_err(|e| e.to_string())?,
-            "--bodies" => spec.bodies_per_env = u32::try_from(value("--bodies")?).map_err(|e| e.to_string())?,
+            "--envs" => {
+                spec.num_envs = u32::try_from(value("--envs")?).map_err(|e| e.to_string())?
+            }
+            "--bodies" => {
+                spec.bodies_per_env =
+                    u32::try_from(value("--bodies")?).map_err(|e| e.to_string())?
+            }
             "--seed" => spec.seed = value("--seed")?,
             "--sleep-ms" => sleep_ms = value("--sleep-ms")?,
             "--perturb-step" => perturb_step = Some(value("--perturb-step")?),
-            "--perturb-env" => perturb_env = u32::try_from(value("--perturb-env")?).map_err(|e| e.to_string())?,
+            "--perturb-env" => {
+                perturb_env = u32::try_from(value("--perturb-env")?).map_err(|e| e.to_string())?
+            }
             other if out.is_none() && !other.starts_with("--") => out = Some(other.to_string()),
             other => return Err(format!("unexpected argument `{other}`")),
         }
     }
     if let Some(step) = perturb_step {
-        spec.perturbation = Some(Perturbation { step, env: perturb_env, body: 0, delta_m: 0.01 });
+        spec.perturbation = Some(Perturbation {
+            step,
+            env: perturb_env,
+            body: 0,
+            delta_m: 0.01,
+        });
     }
     let out = out.ok_or("missing OUT.mcap")?;
     Ok((out, spec, sleep_ms))
@@ -56,7 +68,10 @@ fn main() -> ExitCode {
     });
     match result {
         Ok(summary) => {
-            println!("finished {} bytes in {} chunks", summary.file_bytes, summary.chunks);
+            println!(
+                "finished {} bytes in {} chunks",
+                summary.file_bytes, summary.chunks
+            );
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -35,9 +35,13 @@ pub fn python_mcap_available(test: &str) -> bool {
         .is_ok_and(|s| s.success());
     if !ok {
         if std::env::var("MPCRL_REQUIRE_PYTHON_CHECKS").is_ok_and(|v| v == "1") {
-            panic!("{test}: python3 with mcap + mcap-protobuf-support is required (MPCRL_REQUIRE_PYTHON_CHECKS=1)");
+            panic!(
+                "{test}: python3 with mcap + mcap-protobuf-support is required (MPCRL_REQUIRE_PYTHON_CHECKS=1)"
+            );
         }
-        println!("{test}: SKIPPED (python3 mcap / mcap_protobuf not importable; see scripts/requirements-test.txt)");
+        println!(
+            "{test}: SKIPPED (python3 mcap / mcap_protobuf not importable; see scripts/requirements-test.txt)"
+        );
     }
     ok
 }
@@ -45,7 +49,12 @@ pub fn python_mcap_available(test: &str) -> bool {
 /// Runs the Python checker script on `file` and returns its stdout (a JSON document).
 pub fn python_read(file: &Path, mode: &str) -> serde_json::Value {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/read_mcap.py");
-    let out = Command::new("python3").arg(script).arg(file).arg(mode).output().expect("run python3");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(file)
+        .arg(mode)
+        .output()
+        .expect("run python3");
     assert!(
         out.status.success(),
         "python checker failed: {}\n{}",
