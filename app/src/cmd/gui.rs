@@ -1,22 +1,138 @@
-//! Subcommands of this area (being built).
+//! `mpcrl gui` and `mpcrl render`: thin shells over `mpcrl_app::gui` and `mpcrl_app::render`.
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::Args;
 
+/// `mpcrl gui [<task>]`.
 #[derive(Debug, Args)]
-pub struct GuiArgs {}
+pub struct GuiArgs {
+    /// Task to open (built-in: `stand`).
+    #[arg(default_value = "stand")]
+    pub task: String,
+    /// Number of envs.
+    #[arg(long, default_value_t = 16)]
+    pub envs: u32,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Policy checkpoint to play (not available yet: the learn crate's checkpoints land later).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Train while watching (not available yet: needs the learn crate's trainer).
+    #[arg(long)]
+    pub train: bool,
+    /// Start running instead of paused.
+    #[arg(long)]
+    pub run: bool,
+    /// Close the window after this many seconds (smoke tests).
+    #[arg(long)]
+    pub quit_after_secs: Option<f64>,
+}
 
 impl GuiArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl gui` is not built yet")
+        if self.checkpoint.is_some() || self.train {
+            anyhow::bail!("`mpcrl gui --checkpoint/--train` needs the learn crate's trainer and checkpoints, which are not wired in yet; run `mpcrl gui {}` to watch the PD-held env", self.task);
+        }
+        let options = mpcrl_app::gui::GuiOptions {
+            task: self.task,
+            num_envs: self.envs,
+            seed: self.seed,
+            start_running: self.run,
+            quit_after_secs: self.quit_after_secs,
+        };
+        mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
+        Ok(ExitCode::SUCCESS)
     }
 }
 
+/// `mpcrl render <task> --out frames/`.
 #[derive(Debug, Args)]
-pub struct RenderArgs {}
+pub struct RenderArgs {
+    /// Task to render (built-in: `stand`); recordings (`run.mcap`) are not replayed yet.
+    #[arg(default_value = "stand")]
+    pub task: String,
+    /// Output folder for frame_00000.png, ... (required unless --bench).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Frames to render.
+    #[arg(long, default_value_t = 10)]
+    pub frames: u32,
+    /// Control steps between frames.
+    #[arg(long, default_value_t = 5)]
+    pub steps_per_frame: u32,
+    /// Image width.
+    #[arg(long, default_value_t = 1280)]
+    pub width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 720)]
+    pub height: u32,
+    /// Number of envs.
+    #[arg(long, default_value_t = 16)]
+    pub envs: u32,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Draw only env 0 with a follow camera instead of the grid of all envs.
+    #[arg(long)]
+    pub single: bool,
+    /// Benchmark the viewport: 64 envs at 1280x720 unless overridden, 120 frames, no PNGs
+    /// unless --out is given; prints frames/s.
+    #[arg(long)]
+    pub bench: bool,
+}
 
 impl RenderArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl render` is not built yet")
+        if self.task.ends_with(".mcap") {
+            anyhow::bail!("replaying recordings ({}) is not built yet; render a task such as `stand`", self.task);
+        }
+        if self.out.is_none() && !self.bench {
+            anyhow::bail!("`mpcrl render` needs --out <folder> (or --bench)");
+        }
+        let (envs, frames) = if self.bench {
+            (if self.envs == 16 { 64 } else { self.envs }, if self.frames == 10 { 120 } else { self.frames })
+        } else {
+            (self.envs, self.frames)
+        };
+        let job = mpcrl_app::render::offline::OfflineRender {
+            task: self.task,
+            out_dir: self.out,
+            frames,
+            steps_per_frame: self.steps_per_frame,
+            width_px: self.width,
+            height_px: self.height,
+            num_envs: envs,
+            seed: self.seed,
+            all_envs: !self.single,
+        };
+        let report = mpcrl_app::render::offline::render_offline(&job)?;
+        println!("adapter: {}", report.adapter);
+        println!(
+            "{} envs, {}x{} px: {} mesh instances, {} line segments per frame",
+            envs, job.width_px, job.height_px, report.instances, report.lines
+        );
+        if !report.written.is_empty() {
+            println!("wrote {} PNGs to {}", report.written.len(), job.out_dir.as_deref().map(|p| p.display().to_string()).unwrap_or_default());
+        }
+        if self.bench {
+            let fps = |s: f64| if s > 0.0 { 1.0 / s } else { f64::INFINITY };
+            let viewport = report.median_scene_secs + report.median_render_secs;
+            println!("median scene build: {:.2} ms", report.median_scene_secs * 1e3);
+            println!(
+                "median render (GPU done): {:.2} ms -> viewport {:.1} frames/s ({:.2}x the 30 frames/s target)",
+                report.median_render_secs * 1e3,
+                fps(viewport),
+                fps(viewport) / 30.0
+            );
+            println!(
+                "median render + read-back: {:.2} ms -> {:.1} frames/s to CPU",
+                report.median_readback_secs * 1e3,
+                fps(report.median_scene_secs + report.median_readback_secs)
+            );
+        }
+        Ok(ExitCode::SUCCESS)
     }
 }

@@ -1,1 +1,341 @@
-//! egui panels and the eframe app.
+//! egui panels and the eframe app: a thin shell over the session core.
+//!
+//! [`WorkbenchApp`] shows the 3D viewport, the parameter editor, reward curves, the landmark
+//! inspector and solver status; every shortcut, menu entry and the help overlay come from the
+//! one [`Command`] table.
+
+use eframe::egui;
+mod commands;
+mod panels;
+mod viewport;
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use eframe::egui_wgpu;
+use egui::RichText;
+use glam::Vec3;
+
+pub use commands::{Command, Menu};
+pub use panels::{CurvesPanel, EnvSort, InspectorPanel, ParamsPanel, SolverPanel, View, CURVE_CAPACITY};
+pub use viewport::{Viewport, MAX_PUSH_N_S, PUSH_N_S_PER_POINT};
+
+use crate::session::{build_env, Frame, Session, SessionCommand, SessionError, SessionHandle};
+
+/// How `mpcrl gui` starts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GuiOptions {
+    /// Task name.
+    pub task: String,
+    /// Env count.
+    pub num_envs: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Start running instead of paused.
+    pub start_running: bool,
+    /// Close after this many seconds (smoke tests).
+    pub quit_after_secs: Option<f64>,
+}
+
+/// Why the GUI could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum GuiError {
+    /// The session could not be built.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// eframe failed (no display, no adapter).
+    #[error("gui: eframe failed: {0} (is DISPLAY or WAYLAND_DISPLAY set?)")]
+    Eframe(String),
+}
+
+/// Where the app's session lives.
+pub enum SessionLink {
+    /// On the UI thread, stepped once per UI frame (deterministic; kittest tests).
+    Inline(Box<Session>),
+    /// On its own thread (the real app).
+    Threaded(SessionHandle),
+}
+
+impl std::fmt::Debug for SessionLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Inline(s) => f.debug_tuple("Inline").field(s).finish(),
+            Self::Threaded(h) => f.debug_tuple("Threaded").field(h).finish(),
+        }
+    }
+}
+
+impl SessionLink {
+    fn send(&mut self, command: SessionCommand) {
+        match self {
+            Self::Inline(s) => s.submit(command),
+            Self::Threaded(h) => {
+                if let Err(e) = h.send(command) {
+                    tracing::warn!("{e}");
+                }
+            }
+        }
+    }
+
+    /// Inline: one boundary (apply commands, step if running). Threaded: nothing to do.
+    fn pump(&mut self) -> Option<Arc<Frame>> {
+        match self {
+            Self::Inline(s) => {
+                s.tick();
+                Some(s.shared_frame())
+            }
+            Self::Threaded(h) => Some(h.latest()),
+        }
+    }
+
+    /// The inline session (tests).
+    pub fn inline(&self) -> Option<&Session> {
+        match self {
+            Self::Inline(s) => Some(s),
+            Self::Threaded(_) => None,
+        }
+    }
+}
+
+/// Velocity command increments of the WASD/QE keys.
+pub const COMMAND_STEP_MPS: f32 = 0.1;
+/// Yaw-rate increment of Q/E.
+pub const COMMAND_STEP_RAD_PER_S: f32 = 0.2;
+/// Impulse of the P key, forward in the env's world frame.
+pub const KEY_PUSH_N_S: f32 = 30.0;
+
+/// The workbench.
+#[derive(Debug)]
+pub struct WorkbenchApp {
+    /// The session.
+    pub link: SessionLink,
+    /// Newest frame.
+    pub frame: Arc<Frame>,
+    /// The 3D viewport.
+    pub viewport: Viewport,
+    /// Parameter editor.
+    pub params: ParamsPanel,
+    /// Reward curves.
+    pub curves: CurvesPanel,
+    /// Landmark inspector.
+    pub inspector: InspectorPanel,
+    /// Solver status.
+    pub solver: SolverPanel,
+    /// Whether the help overlay is open.
+    pub show_help: bool,
+    /// Draw the 3D viewport (off in UI tests that only drive panels).
+    pub show_viewport: bool,
+    started: Instant,
+    quit_after_secs: Option<f64>,
+    pending: Vec<SessionCommand>,
+}
+
+impl WorkbenchApp {
+    /// An app over a session link.
+    pub fn new(link: SessionLink) -> Self {
+        let frame = match &link {
+            SessionLink::Inline(s) => s.shared_frame(),
+            SessionLink::Threaded(h) => h.latest(),
+        };
+        let mut viewport = Viewport::default();
+        viewport.camera = crate::render::overview_camera(frame.num_envs, viewport.options.env_spacing_m);
+        Self {
+            link,
+            frame,
+            viewport,
+            params: ParamsPanel::default(),
+            curves: CurvesPanel::default(),
+            inspector: InspectorPanel::default(),
+            solver: SolverPanel,
+            show_help: false,
+            show_viewport: true,
+            started: Instant::now(),
+            quit_after_secs: None,
+            pending: Vec::new(),
+        }
+    }
+
+    /// An app with an inline session over `task` (what the UI tests use).
+    pub fn inline(task: &str, num_envs: u32, seed: u64) -> Result<Self, SessionError> {
+        let env = build_env(task, num_envs, seed)?;
+        Ok(Self::new(SessionLink::Inline(Box::new(Session::new(env, seed)))))
+    }
+
+    /// Run a workbench command.
+    pub fn execute(&mut self, command: Command) {
+        let f = &self.frame;
+        let [vx, vy, wz] = f.command_twist;
+        let twist = |t: [f32; 3]| SessionCommand::SetCommandTwist(t);
+        let session_cmd = match command {
+            Command::TogglePause => Some(SessionCommand::TogglePause),
+            Command::StepOnce => Some(SessionCommand::StepOnce),
+            Command::SpeedDown => Some(SessionCommand::SpeedDown),
+            Command::SpeedUp => Some(SessionCommand::SpeedUp),
+            Command::Reset => Some(SessionCommand::Reset),
+            Command::NextEnv => Some(SessionCommand::NextEnv),
+            Command::PrevEnv => Some(SessionCommand::PrevEnv),
+            Command::Push => Some(SessionCommand::Push { env: f.selected_env, impulse_n_s: Vec3::new(KEY_PUSH_N_S, 0.0, 0.0) }),
+            Command::CommandForward => Some(twist([vx + COMMAND_STEP_MPS, vy, wz])),
+            Command::CommandBackward => Some(twist([vx - COMMAND_STEP_MPS, vy, wz])),
+            Command::CommandLeft => Some(twist([vx, vy + COMMAND_STEP_MPS, wz])),
+            Command::CommandRight => Some(twist([vx, vy - COMMAND_STEP_MPS, wz])),
+            Command::CommandYawLeft => Some(twist([vx, vy, wz + COMMAND_STEP_RAD_PER_S])),
+            Command::CommandYawRight => Some(twist([vx, vy, wz - COMMAND_STEP_RAD_PER_S])),
+            Command::CommandStop => Some(twist([0.0; 3])),
+            Command::ToggleFollow => {
+                self.viewport.options.follow = !self.viewport.options.follow;
+                None
+            }
+            Command::ToggleAllEnvs => {
+                self.viewport.options.all_envs = !self.viewport.options.all_envs;
+                None
+            }
+            Command::ToggleOverlays => {
+                self.viewport.options.overlays = !self.viewport.options.overlays;
+                None
+            }
+            Command::ToggleHelp => {
+                self.show_help = !self.show_help;
+                None
+            }
+        };
+        if let Some(c) = session_cmd {
+            self.pending.push(c);
+        }
+    }
+
+    fn handle_shortcuts(&mut self, ctx: &egui::Context) {
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        // Shift+Tab before Tab: consume_shortcut matches modifiers loosely.
+        let mut order: Vec<Command> = Command::ALL.to_vec();
+        order.sort_by_key(|c| !c.shortcut().modifiers.shift);
+        let fired: Vec<Command> = order.into_iter().filter(|c| ctx.input_mut(|i| i.consume_shortcut(&c.shortcut()))).collect();
+        for c in fired {
+            self.execute(c);
+        }
+    }
+
+    fn menu_bar(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            for (menu, title) in [(Menu::Sim, "Sim"), (Menu::View, "View"), (Menu::Command, "Command"), (Menu::Help, "Help")] {
+                ui.menu_button(title, |ui| {
+                    for c in Command::ALL.into_iter().filter(|c| c.menu() == menu) {
+                        let button = egui::Button::new(c.label()).shortcut_text(c.shortcut_text());
+                        if ui.add(button).on_hover_text(c.tooltip()).clicked() {
+                            self.execute(c);
+                            ui.close();
+                        }
+                    }
+                });
+            }
+            ui.separator();
+            let f = &self.frame;
+            let state = if f.paused { RichText::new("PAUSED").strong().color(egui::Color32::from_rgb(230, 180, 60)) } else { RichText::new("RUNNING").strong().color(egui::Color32::from_rgb(90, 200, 110)) };
+            ui.label(state);
+            if ui.button(if f.paused { "▶ Run" } else { "⏸ Pause" }).on_hover_text(Command::TogglePause.tooltip()).clicked() {
+                self.execute(Command::TogglePause);
+            }
+            if ui.button("Step").on_hover_text(Command::StepOnce.tooltip()).clicked() {
+                self.execute(Command::StepOnce);
+            }
+            let f = &self.frame;
+            ui.label(format!("step {}  t = {:.2} s", f.step, f.sim_time_secs));
+            ui.label(format!("speed {}× (actual {:.2}×)", f.speed, f.measured_speed)).on_hover_text("target vs measured real-time factor");
+            ui.label(format!("env {}/{}  {}", f.selected_env, f.num_envs, f.env_name));
+            ui.label(format!("cmd [{:.1} m/s, {:.1} m/s, {:.1} rad/s]", f.command_twist[0], f.command_twist[1], f.command_twist[2]));
+        });
+    }
+
+    fn help_overlay(&mut self, ctx: &egui::Context) {
+        let mut open = self.show_help;
+        egui::Window::new("Keyboard shortcuts").open(&mut open).collapsible(false).show(ctx, |ui| {
+            egui::Grid::new("help_grid").striped(true).show(ui, |ui| {
+                for c in Command::ALL {
+                    ui.monospace(c.shortcut_text());
+                    ui.label(c.label()).on_hover_text(c.tooltip());
+                    ui.end_row();
+                }
+                ui.monospace("ctrl-drag");
+                ui.label("push the robot under the cursor");
+                ui.end_row();
+            });
+        });
+        self.show_help = open;
+    }
+
+    /// One UI frame (what `eframe::App::ui` calls), given eframe's wgpu state if any.
+    pub fn show(&mut self, ui: &mut egui::Ui, render_state: Option<&egui_wgpu::RenderState>) {
+        let ctx = ui.ctx().clone();
+        self.handle_shortcuts(&ctx);
+        for c in self.pending.drain(..) {
+            self.link.send(c);
+        }
+        if let Some(f) = self.link.pump() {
+            self.frame = f;
+        }
+        let frame = Arc::clone(&self.frame);
+        let mut commands = Vec::new();
+        egui::Panel::top("menu").show(ui, |ui| self.menu_bar(ui));
+        egui::Panel::left("params").resizable(true).default_size(330.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().id_salt("params_scroll").show(ui, |ui| self.params.ui(ui, &frame, &mut commands));
+        });
+        egui::Panel::right("inspector").resizable(true).default_size(300.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().id_salt("inspector_scroll").show(ui, |ui| {
+                self.solver.ui(ui, &frame, &mut commands);
+                ui.separator();
+                self.inspector.ui(ui, &frame, &mut commands);
+            });
+        });
+        egui::Panel::bottom("curves").resizable(true).default_size(190.0).show(ui, |ui| self.curves.ui(ui, &frame, &mut commands));
+        egui::CentralPanel::default().show(ui, |ui| {
+            if self.show_viewport {
+                self.viewport.ui(ui, &frame, render_state, &mut commands);
+            } else {
+                ui.label("viewport hidden");
+            }
+        });
+        self.help_overlay(&ctx);
+        for c in commands {
+            self.link.send(c);
+        }
+        if let Some(limit) = self.quit_after_secs {
+            if self.started.elapsed().as_secs_f64() >= limit {
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        }
+        // The session advances on its own; keep drawing its frames.
+        if !frame.paused || matches!(self.link, SessionLink::Inline(_)) {
+            ctx.request_repaint();
+        } else {
+            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+        }
+    }
+}
+
+impl eframe::App for WorkbenchApp {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        let rs = frame.wgpu_render_state().cloned();
+        self.show(ui, rs.as_ref());
+    }
+}
+
+/// Open the workbench window (blocks until it closes).
+pub fn run_native(options: GuiOptions) -> Result<(), GuiError> {
+    let env = build_env(&options.task, options.num_envs, options.seed)?;
+    let mut session = Session::new(env, options.seed);
+    if options.start_running {
+        session.submit(SessionCommand::SetPaused(false));
+    }
+    let handle = SessionHandle::spawn(session);
+    let mut app = WorkbenchApp::new(SessionLink::Threaded(handle));
+    app.quit_after_secs = options.quit_after_secs;
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]).with_title("mpcrl workbench"),
+        renderer: eframe::Renderer::Wgpu,
+        ..eframe::NativeOptions::default()
+    };
+    eframe::run_native("mpcrl workbench", native, Box::new(move |_cc| Ok(Box::new(app))))
+        .map_err(|e| GuiError::Eframe(e.to_string()))
+}

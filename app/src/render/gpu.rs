@@ -1,5 +1,5 @@
 //! The wgpu forward renderer: instanced unit meshes, lines and a ground grid into an off-screen
-//! `Rgba8Unorm` texture (sRGB-encoded by the shaders), with PNG read-back.
+//! `Rgba8Unorm` texture holding sRGB-encoded bytes, with PNG read-back.
 
 use std::path::Path;
 
@@ -11,9 +11,20 @@ use super::mesh::{self, Mesh, MeshVertex};
 use super::scene::{RenderScene, Shape};
 use super::RenderError;
 
-/// Colour format of the render target: what egui-wgpu accepts as a native texture.
+/// Colour format of the render target: what egui-wgpu accepts as a native texture. Its bytes
+/// are sRGB-encoded: the pipelines draw through an [`RENDER_FORMAT`] view of the same texture,
+/// so the encoding is done by the rasterizer instead of in every fragment shader.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+/// The view format the pipelines render through (linear shading, sRGB storage).
+pub const RENDER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Tessellation of the unit meshes: chosen so 64 humanoids stay cheap on a software rasterizer
+/// (README "Design decisions" has the measurements).
+const SPHERE_SEGMENTS: u32 = 16;
+const SPHERE_RINGS: u32 = 8;
+const CYLINDER_SEGMENTS: u32 = 16;
+const CAPSULE_SEGMENTS: u32 = 12;
+const CAPSULE_RINGS: u32 = 3;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -33,6 +44,7 @@ struct Instance {
     world_from_mesh: [[f32; 4]; 4],
     normal_from_mesh: [[f32; 4]; 3],
     color: [f32; 4],
+    params: [f32; 4],
 }
 
 #[repr(C)]
@@ -48,9 +60,10 @@ enum MeshKind {
     Cube = 0,
     Sphere = 1,
     Cylinder = 2,
+    Capsule = 3,
 }
 
-const MESH_KINDS: usize = 3;
+const MESH_KINDS: usize = 4;
 
 struct GpuMesh {
     vertices: wgpu::Buffer,
@@ -63,13 +76,14 @@ struct Target {
     height_px: u32,
     color: wgpu::Texture,
     color_view: wgpu::TextureView,
+    render_view: wgpu::TextureView,
     depth_view: wgpu::TextureView,
 }
 
 /// Counts of what the last [`Renderer::render`] drew.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct DrawStats {
-    /// Mesh instances (a capsule counts as three: a cylinder and two spheres).
+    /// Mesh instances (one per shape).
     pub instances: u32,
     /// Line segments.
     pub lines: u32,
@@ -87,6 +101,7 @@ pub struct Renderer {
     globals: wgpu::Buffer,
     globals_bind_group: wgpu::BindGroup,
     mesh_pipeline: wgpu::RenderPipeline,
+    capsule_pipeline: wgpu::RenderPipeline,
     line_pipeline: wgpu::RenderPipeline,
     ground_pipeline: wgpu::RenderPipeline,
     meshes: [GpuMesh; MESH_KINDS],
@@ -95,6 +110,7 @@ pub struct Renderer {
     line_buffer: wgpu::Buffer,
     line_capacity: usize,
     target: Option<Target>,
+    target_generation: u64,
     // Reused CPU staging to keep steady-state frames allocation-free.
     instances_by_kind: [Vec<Instance>; MESH_KINDS],
     line_vertices: Vec<LineVertex>,
@@ -196,14 +212,14 @@ impl Renderer {
             bias: wgpu::DepthBiasState::default(),
         };
         let color_targets = [Some(wgpu::ColorTargetState {
-            format: COLOR_FORMAT,
+            format: RENDER_FORMAT,
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
         let mesh_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
         let instance_attributes = wgpu::vertex_attr_array![
             2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
-            6 => Float32x4, 7 => Float32x4, 8 => Float32x4, 9 => Float32x4
+            6 => Float32x4, 7 => Float32x4, 8 => Float32x4, 9 => Float32x4, 10 => Float32x4
         ];
         let mesh_buffers = [
             Some(wgpu::VertexBufferLayout {
@@ -223,6 +239,31 @@ impl Renderer {
             vertex: wgpu::VertexState {
                 module: &shader,
                 entry_point: Some("vs_mesh"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                buffers: &mesh_buffers,
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: Some(wgpu::Face::Back),
+                ..wgpu::PrimitiveState::default()
+            },
+            depth_stencil: Some(depth(true)),
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_mesh"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                targets: &color_targets,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let capsule_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("capsule pipeline"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_capsule"),
                 compilation_options: wgpu::PipelineCompilationOptions::default(),
                 buffers: &mesh_buffers,
             },
@@ -308,8 +349,9 @@ impl Renderer {
         };
         let meshes = [
             upload(mesh::unit_cube(), "cube"),
-            upload(mesh::unit_sphere(24, 12), "sphere"),
-            upload(mesh::unit_cylinder(24), "cylinder"),
+            upload(mesh::unit_sphere(SPHERE_SEGMENTS, SPHERE_RINGS), "sphere"),
+            upload(mesh::unit_cylinder(CYLINDER_SEGMENTS), "cylinder"),
+            upload(mesh::unit_capsule(CAPSULE_SEGMENTS, CAPSULE_RINGS), "capsule"),
         ];
         let instance_capacity = 1024;
         let line_capacity = 1024;
@@ -322,6 +364,7 @@ impl Renderer {
             globals,
             globals_bind_group,
             mesh_pipeline,
+            capsule_pipeline,
             line_pipeline,
             ground_pipeline,
             meshes,
@@ -330,6 +373,7 @@ impl Renderer {
             line_buffer,
             line_capacity,
             target: None,
+            target_generation: 0,
             instances_by_kind: Default::default(),
             line_vertices: Vec::new(),
             last_stats: DrawStats::default(),
@@ -375,7 +419,7 @@ impl Renderer {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::COPY_SRC
                 | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
+            view_formats: &[RENDER_FORMAT],
         });
         let depth = self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("scene depth"),
@@ -388,9 +432,18 @@ impl Renderer {
             view_formats: &[],
         });
         let color_view = color.create_view(&wgpu::TextureViewDescriptor::default());
+        let render_view =
+            color.create_view(&wgpu::TextureViewDescriptor { format: Some(RENDER_FORMAT), ..wgpu::TextureViewDescriptor::default() });
         let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
-        self.target = Some(Target { width_px, height_px, color, color_view, depth_view });
+        self.target = Some(Target { width_px, height_px, color, color_view, render_view, depth_view });
+        self.target_generation += 1;
         Ok(())
+    }
+
+    /// Increments whenever the target texture is re-created (a texture registered with egui must
+    /// then be re-registered).
+    pub fn target_generation(&self) -> u64 {
+        self.target_generation
     }
 
     /// The colour view of the current target (after a [`Renderer::render`]).
@@ -405,7 +458,7 @@ impl Renderer {
         for inst in &scene.shapes {
             let base = inst.world_from_shape.to_mat4();
             let color = inst.color.0;
-            let mut push = |kind: MeshKind, local: Mat4| {
+            let mut push = |kind: MeshKind, local: Mat4, params: [f32; 4]| {
                 let m = base * local;
                 let normal = Mat3::from_mat4(m).inverse().transpose();
                 let n = normal.to_cols_array_2d();
@@ -414,6 +467,7 @@ impl Renderer {
                         world_from_mesh: m.to_cols_array_2d(),
                         normal_from_mesh: n.map(|c| [c[0], c[1], c[2], 0.0]),
                         color,
+                        params,
                     });
                 }
             };
@@ -426,24 +480,18 @@ impl Renderer {
                         positive(half_extents_m.y),
                         positive(half_extents_m.z),
                     )),
+                    [0.0; 4],
                 ),
                 Shape::Sphere { radius_m } => {
-                    push(MeshKind::Sphere, Mat4::from_scale(Vec3::splat(positive(radius_m))))
+                    push(MeshKind::Sphere, Mat4::from_scale(Vec3::splat(positive(radius_m))), [0.0; 4])
                 }
                 Shape::Cylinder { radius_m, half_height_m } => {
                     let r = positive(radius_m);
-                    push(MeshKind::Cylinder, Mat4::from_scale(Vec3::new(r, r, positive(half_height_m))));
+                    push(MeshKind::Cylinder, Mat4::from_scale(Vec3::new(r, r, positive(half_height_m))), [0.0; 4]);
                 }
                 Shape::Capsule { radius_m, half_height_m } => {
-                    let r = positive(radius_m);
-                    let h = positive(half_height_m);
-                    push(MeshKind::Cylinder, Mat4::from_scale(Vec3::new(r, r, h)));
-                    for z in [h, -h] {
-                        push(
-                            MeshKind::Sphere,
-                            Mat4::from_translation(Vec3::new(0.0, 0.0, z)) * Mat4::from_scale(Vec3::splat(r)),
-                        );
-                    }
+                    // One stretched mesh (see `mesh::unit_capsule`); the pose stays rigid.
+                    push(MeshKind::Capsule, Mat4::IDENTITY, [positive(radius_m), positive(half_height_m), 0.0, 0.0]);
                 }
             }
         }
@@ -504,20 +552,19 @@ impl Renderer {
         let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene") });
         let mut stats = DrawStats { instances: total_instances as u32, lines: segments as u32, draw_calls: 0 };
         {
-            // The clear colour is written as-is into a Unorm target: encode it to sRGB here.
-            let [sr, sg, sb] = scene.background.to_srgb8();
-            let a = scene.background.0[3];
+            // Linear clear colour; the sRGB view encodes it.
+            let [r, g, b, a] = scene.background.0;
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene pass"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &target.color_view,
+                    view: &target.render_view,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
                         load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: f64::from(sr) / 255.0,
-                            g: f64::from(sg) / 255.0,
-                            b: f64::from(sb) / 255.0,
+                            r: f64::from(r),
+                            g: f64::from(g),
+                            b: f64::from(b),
                             a: f64::from(a),
                         }),
                         store: wgpu::StoreOp::Store,
@@ -538,10 +585,14 @@ impl Renderer {
                 pass.draw(0..6, 0..1);
                 stats.draw_calls += 1;
             }
-            pass.set_pipeline(&self.mesh_pipeline);
             pass.set_vertex_buffer(1, self.instance_buffer.slice(..));
-            for (mesh, (start, end)) in self.meshes.iter().zip(ranges) {
+            for (kind, (mesh, (start, end))) in self.meshes.iter().zip(ranges).enumerate() {
                 if end > start {
+                    if kind == MeshKind::Capsule as usize {
+                        pass.set_pipeline(&self.capsule_pipeline);
+                    } else {
+                        pass.set_pipeline(&self.mesh_pipeline);
+                    }
                     pass.set_vertex_buffer(0, mesh.vertices.slice(..));
                     pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..mesh.index_count, 0, start..end);

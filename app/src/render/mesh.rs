@@ -81,6 +81,38 @@ pub fn unit_sphere(segments: u32, rings: u32) -> Mesh {
     mesh
 }
 
+/// A capsule with radius 1 and cap centres at z = ±1, in a form the vertex shader can stretch:
+/// every normal is the unit-sphere direction and every position is `normal ± (0, 0, 1)` with the
+/// sign of `position.z`, so a capsule of radius r and half height h is `normal * r ± (0, 0, h)`
+/// with exact normals. `rings` is per hemisphere.
+pub fn unit_capsule(segments: u32, rings: u32) -> Mesh {
+    let segments = segments.max(3);
+    let rings = rings.max(1);
+    let mut mesh = Mesh::default();
+    // Rows from the north pole to the equator on the top cap, then from the equator to the
+    // south pole on the bottom cap; the two equator rows bound the cylindrical side.
+    let mut rows: Vec<(f32, f32)> = (0..=rings).map(|r| (std::f32::consts::FRAC_PI_2 * r as f32 / rings as f32, 1.0)).collect();
+    rows.extend((0..=rings).map(|r| (std::f32::consts::FRAC_PI_2 * (1.0 + r as f32 / rings as f32), -1.0)));
+    for (theta, z_offset) in &rows {
+        let (st, ct) = theta.sin_cos();
+        for s in 0..=segments {
+            let phi = std::f32::consts::TAU * s as f32 / segments as f32;
+            let (sp, cp) = phi.sin_cos();
+            let n = [st * cp, st * sp, ct];
+            mesh.push([n[0], n[1], n[2] + z_offset], n);
+        }
+    }
+    let stride = segments + 1;
+    for r in 0..(rows.len() as u32 - 1) {
+        for s in 0..segments {
+            let a = r * stride + s;
+            let b = a + stride;
+            mesh.indices.extend_from_slice(&[a, b, a + 1, a + 1, b, b + 1]);
+        }
+    }
+    mesh
+}
+
 /// A unit cylinder (radius 1, z from −1 to 1) with flat caps and smooth sides.
 pub fn unit_cylinder(segments: u32) -> Mesh {
     let segments = segments.max(3);
@@ -148,6 +180,14 @@ mod tests {
         assert_outward(&sphere);
         for v in &sphere.vertices {
             assert!((glam::Vec3::from(v.position).length() - 1.0).abs() < 1e-6);
+        }
+        let capsule = unit_capsule(12, 4);
+        assert_outward(&capsule);
+        for v in &capsule.vertices {
+            let p = glam::Vec3::from(v.position);
+            let n = glam::Vec3::from(v.normal);
+            assert!(p.z.abs() >= 1.0 - 1e-6, "capsule vertex {p} has no cap side");
+            assert!((p - n - glam::Vec3::new(0.0, 0.0, p.z.signum())).length() < 1e-6);
         }
         let cyl = unit_cylinder(16);
         assert_outward(&cyl);

@@ -4,10 +4,13 @@
 //! an [`OrbitCamera`]); [`Renderer`] draws it into an off-screen texture, which the GUI shows as
 //! an egui image and the CLI reads back and writes as PNG.
 
+pub mod frame_scene;
 mod gpu;
 pub mod mesh;
+pub mod offline;
 mod scene;
 
+pub use frame_scene::{draw_offset_m, env_offset_m, overview_camera, scene_from_frame, ViewOptions};
 pub use gpu::{write_png, DrawStats, Renderer, COLOR_FORMAT};
 pub use scene::{
     GroundGrid, LineSegment, OrbitCamera, Pose, RenderScene, Rgba, Shape, ShapeInstance, MAX_PITCH_RAD,

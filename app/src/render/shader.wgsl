@@ -1,6 +1,6 @@
 // Forward renderer of instanced unit meshes, unlit lines and a procedural ground grid.
-// Colours arrive in linear RGB; the output texture is Rgba8Unorm, so the fragment stages
-// encode to sRGB themselves (egui-wgpu wants user textures in that format).
+// Colours arrive in linear RGB and are written through an Rgba8UnormSrgb view, so the
+// rasterizer encodes them; the texture itself is Rgba8Unorm for egui-wgpu.
 
 struct Globals {
     clip_from_world: mat4x4<f32>,
@@ -14,13 +14,6 @@ struct Globals {
 
 @group(0) @binding(0) var<uniform> globals: Globals;
 
-fn linear_to_srgb(c: vec3<f32>) -> vec3<f32> {
-    let x = clamp(c, vec3<f32>(0.0), vec3<f32>(1.0));
-    let lo = x * 12.92;
-    let hi = 1.055 * pow(x, vec3<f32>(1.0 / 2.4)) - 0.055;
-    return select(hi, lo, x <= vec3<f32>(0.0031308));
-}
-
 struct MeshIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,
@@ -32,6 +25,8 @@ struct MeshIn {
     @location(7) n1: vec4<f32>,
     @location(8) n2: vec4<f32>,
     @location(9) color: vec4<f32>,
+    // Capsules: x = radius (m), y = half height (m).
+    @location(10) params: vec4<f32>,
 };
 
 struct MeshOut {
@@ -51,6 +46,20 @@ fn vs_mesh(v: MeshIn) -> MeshOut {
     return out;
 }
 
+// Capsules from `unit_capsule`: the normal is the unit-sphere direction and the sign of z picks
+// the cap, so radius and half height stretch it without distorting the normals.
+@vertex
+fn vs_capsule(v: MeshIn) -> MeshOut {
+    let world_from_shape = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
+    let rotation = mat3x3<f32>(v.n0.xyz, v.n1.xyz, v.n2.xyz);
+    let local = v.normal * v.params.x + vec3<f32>(0.0, 0.0, sign(v.position.z) * v.params.y);
+    var out: MeshOut;
+    out.clip = globals.clip_from_world * world_from_shape * vec4<f32>(local, 1.0);
+    out.normal_world = rotation * v.normal;
+    out.color = v.color;
+    return out;
+}
+
 @fragment
 fn fs_mesh(f: MeshOut) -> @location(0) vec4<f32> {
     let n = normalize(f.normal_world);
@@ -59,7 +68,7 @@ fn fs_mesh(f: MeshOut) -> @location(0) vec4<f32> {
     // Sky/ground hemisphere ambient so faces away from the light keep their shape.
     let hemi = 0.5 + 0.5 * n.z;
     let shade = 0.22 + 0.18 * hemi + 0.6 * diffuse;
-    return vec4<f32>(linear_to_srgb(f.color.rgb * shade), f.color.a);
+    return vec4<f32>(f.color.rgb * shade, f.color.a);
 }
 
 struct LineIn {
@@ -82,7 +91,7 @@ fn vs_line(v: LineIn) -> LineOut {
 
 @fragment
 fn fs_line(f: LineOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(linear_to_srgb(f.color.rgb), f.color.a);
+    return f.color;
 }
 
 struct GroundOut {
@@ -117,5 +126,5 @@ fn fs_ground(f: GroundOut) -> @location(0) vec4<f32> {
     let dist = length(f.world - globals.eye_world.xyz);
     let fade = clamp(1.0 - dist / (globals.grid.y * 0.9), 0.0, 1.0);
     let c = mix(globals.grid_color.rgb, globals.grid_line_color.rgb, line * fade);
-    return vec4<f32>(linear_to_srgb(c), 1.0);
+    return vec4<f32>(c, 1.0);
 }

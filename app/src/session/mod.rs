@@ -54,6 +54,14 @@ pub enum SessionError {
         /// Env count.
         num_envs: u32,
     },
+    /// No task of that name.
+    #[error("session: unknown task `{task}` (known: {known})")]
+    UnknownTask {
+        /// The name asked for.
+        task: String,
+        /// Registered names.
+        known: String,
+    },
     /// The session thread is gone.
     #[error("session: the session thread has stopped")]
     Stopped,
@@ -99,6 +107,29 @@ pub enum SessionCommand {
         /// New value.
         value: f64,
     },
+}
+
+/// Task names [`build_env`] knows.
+pub const TASKS: [&str; 1] = ["stand"];
+
+/// Build a registered task's env. `stand`: [`StandEnv`] (standing humanoids under PD with
+/// random perturbations).
+pub fn build_env(task: &str, num_envs: u32, seed: u64) -> Result<Box<dyn SessionEnv>, SessionError> {
+    match task {
+        "stand" => {
+            if !(1..=1024).contains(&num_envs) {
+                return Err(SessionError::ParamOutOfRange {
+                    path: "env.num_envs".into(),
+                    value: f64::from(num_envs),
+                    min: 1.0,
+                    max: 1024.0,
+                    integer: true,
+                });
+            }
+            Ok(Box::new(StandEnv::new(StandConfig { num_envs, ..StandConfig::default() }, seed)))
+        }
+        _ => Err(SessionError::UnknownTask { task: task.to_owned(), known: TASKS.join(", ") }),
+    }
 }
 
 /// Speeds the `[`/`]` ladder moves between.
@@ -346,3 +377,6 @@ impl Session {
         Arc::new(self.frame())
     }
 }
+
+#[cfg(test)]
+mod tests;
