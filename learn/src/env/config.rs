@@ -874,6 +874,9 @@ pub struct AgentConfig {
     pub num_steps_per_env: usize,
     /// Checkpoint every this many iterations (and at the end). Default 50.
     pub save_interval: u32,
+    /// Stop after this much wall-clock time with a final checkpoint; 0 = no limit. Default 0
+    /// (the biped presets set 3300 s so a default run ends within the hour).
+    pub max_wall_secs: f64,
     /// Resume from a checkpoint. Default false.
     pub resume: bool,
     /// Run directory name to resume from (under the experiment); "" = the latest.
@@ -896,6 +899,7 @@ impl Default for AgentConfig {
             max_iterations: 1500,
             num_steps_per_env: 24,
             save_interval: 50,
+            max_wall_secs: 0.0,
             resume: false,
             load_run: String::new(),
             load_checkpoint: String::new(),
@@ -1176,6 +1180,9 @@ impl TaskConfig {
         }
         if a.num_steps_per_env == 0 {
             return Err(invalid("agent.num_steps_per_env", 0, "at least 1"));
+        }
+        if !(a.max_wall_secs.is_finite() && a.max_wall_secs >= 0.0) {
+            return Err(invalid("agent.max_wall_secs", a.max_wall_secs, "seconds ≥ 0 (0 = no limit)"));
         }
         if a.save_interval == 0 {
             return Err(invalid("agent.save_interval", 0, "at least 1"));

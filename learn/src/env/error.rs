@@ -85,6 +85,9 @@ pub enum EnvError {
     /// The MPC planner refused to build.
     #[error("env: mpc planner: {0}")]
     Mpc(String),
+    /// The learner (PPO runner, checkpoint, export) failed.
+    #[error("env: learner: {0}")]
+    Learner(String),
     /// Reading or writing a run directory failed.
     #[error("env: {path}: {message}")]
     Io {

@@ -171,7 +171,10 @@ fn convert(old: &Value, text: &str) -> Result<Value, String> {
         }
         Value::String(_) => Ok(Value::String(text.to_string())),
         Value::Array(items) => {
-            let parsed = parse_inline(text).or_else(|| parse_inline(&format!("[{text}]")));
+            let parsed = match parse_inline(text) {
+                Some(v @ Value::Array(_)) => Some(v),
+                _ => parse_inline(&format!("[{text}]")),
+            };
             match parsed {
                 Some(Value::Array(mut new)) => {
                     // Convert elements to the element type of the old array (ints → floats).

@@ -139,6 +139,7 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.agent.num_steps_per_env = 32;
             cfg.agent.max_iterations = 1200;
             cfg.agent.save_interval = 100;
+            cfg.agent.max_wall_secs = 3300.0;
             cfg.agent.policy.actor_hidden_dims = vec![256, 128, 64];
             cfg.agent.policy.critic_hidden_dims = vec![256, 128, 64];
             cfg.agent.algorithm.num_mini_batches = 2;

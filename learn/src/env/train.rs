@@ -1,0 +1,608 @@
+//! Training, playing and evaluating a registered task: the logic behind `mpcrl train`,
+//! `play`, `eval` and `export` (the CLI is a thin shell over this module).
+//!
+//! A training run writes `runs/<experiment>/<YYYY-MM-DD_HH-MM-SS>[_<run_name>]/` with
+//! `config.toml` (the resolved config), checkpoints `model_<i>.pt`, `metrics.csv` (one row
+//! per iteration) and `curves/<metric>.png`.
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::rl::checkpoint::checkpoint_file_name;
+use crate::rl::config::{LrSchedule, PpoConfig};
+use crate::rl::nn::Activation;
+use crate::rl::runner::{IterationMetrics, OnPolicyRunner};
+use crate::rl::vec_env::VecEnv;
+
+use super::config::{TaskConfig, VelocityRanges};
+use super::error::EnvError;
+use super::manager_env::ManagerEnv;
+use super::math::quat_rotate_inv;
+use super::png::write_chart;
+use super::tasks;
+
+fn io_err(path: &Path, e: std::io::Error) -> EnvError {
+    EnvError::Io { path: path.display().to_string(), message: e.to_string() }
+}
+
+fn learner<E: std::fmt::Display>(e: E) -> EnvError {
+    EnvError::Learner(e.to_string())
+}
+
+/// The learner's configuration of a task (`agent.*`).
+pub fn to_ppo_config(cfg: &TaskConfig) -> PpoConfig {
+    let a = &cfg.agent;
+    let mut p = PpoConfig {
+        num_steps_per_env: a.num_steps_per_env,
+        max_iterations: a.max_iterations,
+        save_interval: a.save_interval,
+        actor_obs_group: "actor".to_string(),
+        critic_obs_group: "critic".to_string(),
+        ..PpoConfig::default()
+    };
+    p.actor.hidden_dims = a.policy.actor_hidden_dims.clone();
+    p.actor.activation = Activation::Elu;
+    p.actor.obs_normalization = a.policy.empirical_normalization;
+    p.actor.init_noise_std = a.policy.init_noise_std;
+    p.critic.hidden_dims = a.policy.critic_hidden_dims.clone();
+    p.critic.activation = Activation::Elu;
+    p.critic.obs_normalization = a.policy.empirical_normalization;
+    let al = &a.algorithm;
+    let g = &mut p.algorithm;
+    g.learning_rate = al.learning_rate;
+    g.schedule = if al.schedule == "fixed" { LrSchedule::Fixed } else { LrSchedule::Adaptive };
+    g.desired_kl = al.desired_kl;
+    g.gamma = al.gamma;
+    g.lam = al.lam;
+    g.clip_param = al.clip_param;
+    g.use_clipped_value_loss = al.use_clipped_value_loss;
+    g.value_loss_coef = al.value_loss_coef;
+    g.entropy_coef = al.entropy_coef;
+    g.max_grad_norm = al.max_grad_norm;
+    g.num_learning_epochs = al.num_learning_epochs;
+    g.num_mini_batches = al.num_mini_batches;
+    p
+}
+
+/// UTC `YYYY-MM-DD_HH-MM-SS` of a Unix time.
+pub fn utc_stamp(unix_secs: u64) -> String {
+    let days = (unix_secs / 86_400) as i64;
+    let rem = unix_secs % 86_400;
+    // Civil-from-days (proleptic Gregorian).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    format!("{y:04}-{m:02}-{d:02}_{:02}-{:02}-{:02}", rem / 3600, (rem / 60) % 60, rem % 60)
+}
+
+/// The experiment folder name of a config (`agent.experiment_name`, else the task).
+pub fn experiment_name(cfg: &TaskConfig) -> String {
+    if cfg.agent.experiment_name.is_empty() { cfg.task.clone() } else { cfg.agent.experiment_name.clone() }
+}
+
+fn latest_in(dir: &Path, want_dir: bool) -> Option<PathBuf> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir() == want_dir)
+        .collect();
+    entries.sort();
+    entries.pop()
+}
+
+/// Checkpoint number of `model_<i>.pt`.
+pub fn checkpoint_iteration(path: &Path) -> Option<u32> {
+    path.file_name()?.to_str()?.strip_prefix("model_")?.strip_suffix(".pt")?.parse().ok()
+}
+
+/// The latest `model_<i>.pt` (highest i) in a run directory.
+pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
+    std::fs::read_dir(run_dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter_map(|p| checkpoint_iteration(&p).map(|i| (i, p)))
+        .max_by_key(|(i, _)| *i)
+        .map(|(_, p)| p)
+}
+
+/// The checkpoint a resumed run loads: `runs/<experiment>/<load_run or latest>/<load_checkpoint
+/// or latest>`.
+pub fn resume_checkpoint(cfg: &TaskConfig, runs_dir: &Path) -> Result<PathBuf, EnvError> {
+    let exp_dir = runs_dir.join(experiment_name(cfg));
+    let run = if cfg.agent.load_run.is_empty() {
+        latest_in(&exp_dir, true).ok_or_else(|| EnvError::Io {
+            path: exp_dir.display().to_string(),
+            message: "no run to resume (agent.load_run is empty and the folder has no runs)".into(),
+        })?
+    } else {
+        let p = Path::new(&cfg.agent.load_run);
+        if p.is_absolute() || p.exists() { p.to_path_buf() } else { exp_dir.join(p) }
+    };
+    let ck = if cfg.agent.load_checkpoint.is_empty() {
+        latest_checkpoint(&run).ok_or_else(|| EnvError::Io {
+            path: run.display().to_string(),
+            message: "no model_<i>.pt checkpoint in the run (agent.load_checkpoint is empty)".into(),
+        })?
+    } else {
+        run.join(&cfg.agent.load_checkpoint)
+    };
+    if !ck.is_file() {
+        return Err(EnvError::Io { path: ck.display().to_string(), message: "checkpoint not found (agent.load_checkpoint)".into() });
+    }
+    Ok(ck)
+}
+
+/// What a progress display needs after each iteration.
+#[derive(Debug)]
+pub struct IterationReport<'a> {
+    /// Iterations completed.
+    pub iteration: u32,
+    /// The run's iteration target.
+    pub max_iterations: u32,
+    /// The learner's metrics.
+    pub metrics: &'a IterationMetrics,
+    /// Wall-clock seconds since the run started.
+    pub elapsed_secs: f64,
+    /// The run directory.
+    pub run_dir: &'a Path,
+}
+
+/// The end of a training run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainSummary {
+    /// The run directory.
+    pub run_dir: PathBuf,
+    /// Iterations completed (including resumed ones).
+    pub iterations: u32,
+    /// Env steps collected in total.
+    pub total_env_steps: u64,
+    /// The last checkpoint written.
+    pub last_checkpoint: PathBuf,
+    /// True when `agent.max_wall_secs` ended the run.
+    pub stopped_by_wall_clock: bool,
+    /// The checkpoint the run resumed from, if any.
+    pub resumed_from: Option<PathBuf>,
+    /// Seconds of wall-clock time.
+    pub wall_secs: f64,
+}
+
+fn metric_columns(cfg: &TaskConfig) -> Vec<String> {
+    let mut c: Vec<String> = cfg.env.rewards.names().map(|n| format!("Episode_Reward/{n}")).collect();
+    c.extend(cfg.env.terminations.names().map(|n| format!("Episode_Termination/{n}")));
+    c.push("Metrics/track_lin_vel".into());
+    c.push("Metrics/track_ang_vel".into());
+    if cfg.env.mpc.enabled {
+        for n in ["failures", "failure_rate", "max_iterations_rate", "mean_iterations", "solve_ms"] {
+            c.push(format!("Mpc/{n}"));
+        }
+    }
+    c
+}
+
+const BASE_COLUMNS: &[&str] = &[
+    "iteration",
+    "total_env_steps",
+    "wall_secs",
+    "mean_reward",
+    "mean_episode_length",
+    "mean_step_reward",
+    "value_loss",
+    "surrogate_loss",
+    "entropy",
+    "kl",
+    "learning_rate",
+    "action_std",
+    "steps_per_sec",
+    "collection_secs",
+    "learn_secs",
+];
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x}")).unwrap_or_default()
+}
+
+fn csv_row(m: &IterationMetrics, wall: f64, extra: &[String]) -> String {
+    let u = &m.update;
+    let mut row = format!(
+        "{},{},{:.3},{},{},{},{},{},{},{},{},{},{:.1},{:.4},{:.4}",
+        m.iteration,
+        m.total_env_steps,
+        wall,
+        opt(m.mean_episode_reward),
+        opt(m.mean_episode_length),
+        m.mean_step_reward,
+        u.value_loss,
+        u.surrogate_loss,
+        u.entropy,
+        u.kl,
+        u.learning_rate,
+        m.mean_action_std,
+        m.steps_per_sec,
+        m.collection_secs,
+        m.learn_secs
+    );
+    for name in extra {
+        row.push(',');
+        if let Some((_, v)) = m.env_log.iter().find(|(n, _)| n == name) {
+            let _ = write!(row, "{v}");
+        }
+    }
+    row
+}
+
+/// Draws `curves/<column>.png` for every column of `metrics.csv` that has numbers.
+pub fn write_curves(run_dir: &Path) -> Result<usize, EnvError> {
+    let csv = run_dir.join("metrics.csv");
+    let text = std::fs::read_to_string(&csv).map_err(|e| io_err(&csv, e))?;
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else { return Ok(0) };
+    let cols: Vec<&str> = header.split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let dir = run_dir.join("curves");
+    std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+    let mut written = 0;
+    for (c, name) in cols.iter().enumerate().skip(1) {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter_map(|r| {
+                let x: f64 = r.first()?.parse().ok()?;
+                let y: f64 = r.get(c)?.parse().ok()?;
+                Some((x, y))
+            })
+            .collect();
+        if pts.is_empty() {
+            continue;
+        }
+        let file = name.replace('/', "__");
+        write_chart(&dir.join(format!("{file}.png")), &pts)?;
+        written += 1;
+    }
+    Ok(written)
+}
+
+/// Runs PPO on the task of `cfg` (resolved and validated), writing a run directory under
+/// `runs_dir`. `progress` is called after every iteration.
+pub fn train(
+    cfg: &TaskConfig,
+    runs_dir: &Path,
+    progress: &mut (dyn FnMut(&IterationReport<'_>) + Send),
+) -> Result<TrainSummary, EnvError> {
+    let threads = cfg.agent.num_threads;
+    if threads > 0 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| EnvError::Learner(format!("thread pool of {threads}: {e}")))?;
+        pool.install(|| train_inner(cfg, runs_dir, progress))
+    } else {
+        train_inner(cfg, runs_dir, progress)
+    }
+}
+
+fn train_inner(
+    cfg: &TaskConfig,
+    runs_dir: &Path,
+    progress: &mut (dyn FnMut(&IterationReport<'_>) + Send),
+) -> Result<TrainSummary, EnvError> {
+    let start = Instant::now();
+    let mut env = ManagerEnv::new(cfg)?;
+    let (mut runner, resumed_from) = if cfg.agent.resume {
+        let ck = resume_checkpoint(cfg, runs_dir)?;
+        let spec = env.spec().clone();
+        let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
+        (r, Some(ck))
+    } else {
+        (OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None)
+    };
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let mut name = utc_stamp(now);
+    if !cfg.agent.run_name.is_empty() {
+        name = format!("{name}_{}", cfg.agent.run_name);
+    }
+    let exp_dir = runs_dir.join(experiment_name(cfg));
+    let mut run_dir = exp_dir.join(&name);
+    let mut k = 1;
+    while run_dir.exists() {
+        run_dir = exp_dir.join(format!("{name}-{k}"));
+        k += 1;
+    }
+    std::fs::create_dir_all(&run_dir).map_err(|e| io_err(&run_dir, e))?;
+    let cfg_path = run_dir.join("config.toml");
+    std::fs::write(&cfg_path, tasks::to_toml_string(cfg)?).map_err(|e| io_err(&cfg_path, e))?;
+    let extra = metric_columns(cfg);
+    let csv_path = run_dir.join("metrics.csv");
+    let mut csv = std::fs::File::create(&csv_path).map_err(|e| io_err(&csv_path, e))?;
+    let mut header = BASE_COLUMNS.join(",");
+    for c in &extra {
+        header.push(',');
+        header.push_str(c);
+    }
+    writeln!(csv, "{header}").map_err(|e| io_err(&csv_path, e))?;
+    let max_it = cfg.agent.max_iterations;
+    let save_every = cfg.agent.save_interval.max(1);
+    let mut last_ck: Option<PathBuf> = None;
+    let mut saved_at = u32::MAX;
+    let mut by_clock = false;
+    while runner.iteration() < max_it {
+        let m = runner.learn_iteration(&mut env).map_err(learner)?;
+        let wall = start.elapsed().as_secs_f64();
+        writeln!(csv, "{}", csv_row(&m, wall, &extra)).map_err(|e| io_err(&csv_path, e))?;
+        let it = runner.iteration();
+        progress(&IterationReport { iteration: it, max_iterations: max_it, metrics: &m, elapsed_secs: wall, run_dir: &run_dir });
+        if it % save_every == 0 {
+            let p = run_dir.join(checkpoint_file_name(it));
+            runner.save_checkpoint(&p, Some(&env)).map_err(learner)?;
+            last_ck = Some(p);
+            saved_at = it;
+        }
+        if cfg.agent.max_wall_secs > 0.0 && wall >= cfg.agent.max_wall_secs {
+            by_clock = true;
+            break;
+        }
+    }
+    let it = runner.iteration();
+    if saved_at != it {
+        let p = run_dir.join(checkpoint_file_name(it));
+        runner.save_checkpoint(&p, Some(&env)).map_err(learner)?;
+        last_ck = Some(p);
+    }
+    drop(csv);
+    write_curves(&run_dir)?;
+    let last_checkpoint = last_ck.unwrap_or_else(|| run_dir.join(checkpoint_file_name(it)));
+    Ok(TrainSummary {
+        run_dir,
+        iterations: it,
+        total_env_steps: runner.total_env_steps(),
+        last_checkpoint,
+        stopped_by_wall_clock: by_clock,
+        resumed_from,
+        wall_secs: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The config a checkpoint was trained with: `config.toml` beside it if present, else the
+/// task preset; then the overrides.
+pub fn config_for_checkpoint(task: &str, checkpoint: &Path, overrides: &[String]) -> Result<TaskConfig, EnvError> {
+    let beside = checkpoint.parent().map(|d| d.join("config.toml"));
+    let base = match beside {
+        Some(p) if p.is_file() => {
+            let text = std::fs::read_to_string(&p).map_err(|e| io_err(&p, e))?;
+            let mut c = tasks::from_toml_str(&text, &p.display().to_string())?;
+            let canonical = tasks::canonical_task_name(task).unwrap_or(task);
+            if !c.task.is_empty() && c.task != canonical {
+                return Err(EnvError::Config(super::error::ConfigError::Invalid {
+                    path: "task".into(),
+                    got: canonical.to_string(),
+                    expected: format!("the checkpoint's task `{}` ({})", c.task, p.display()),
+                }));
+            }
+            c.task = canonical.to_string();
+            c
+        }
+        _ => tasks::preset(task)?,
+    };
+    Ok(tasks::apply_override_args(&base, overrides)?)
+}
+
+fn load_policy(env: &ManagerEnv, checkpoint: &Path) -> Result<OnPolicyRunner, EnvError> {
+    OnPolicyRunner::load_checkpoint(checkpoint, env.spec(), None).map_err(learner)
+}
+
+/// Rollout statistics of `play`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PlayReport {
+    /// Policy steps per env.
+    pub steps: u32,
+    /// Envs.
+    pub num_envs: usize,
+    /// Mean step reward.
+    pub mean_step_reward: f64,
+    /// Episodes that ended in a terminal state (falls).
+    pub falls: u64,
+    /// Episodes that timed out.
+    pub timeouts: u64,
+    /// RMSE of body v_x, v_y, ω_z against the command over all steps.
+    pub rmse: [f64; 3],
+    /// Mean of the tracking metrics exp(−e²/σ²) (lin, ang).
+    pub tracking: [f64; 2],
+}
+
+/// Headless rollouts of a checkpoint (deterministic actions, no observation noise).
+pub fn play(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Result<PlayReport, EnvError> {
+    let mut cfg = cfg.clone();
+    tasks::to_play_mode(&mut cfg);
+    let mut env = ManagerEnv::new(&cfg)?;
+    let runner = load_policy(&env, checkpoint)?;
+    let n = env.spec().num_envs;
+    let mut rep = PlayReport { steps, num_envs: n, ..PlayReport::default() };
+    let mut sq = [0.0f64; 3];
+    let mut count = 0u64;
+    let mut reward = 0.0f64;
+    for _ in 0..steps {
+        let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+        let a = runner.act_inference(&obs, n).map_err(learner)?;
+        let r = env.step(&a);
+        reward += r.rewards.iter().map(|x| *x as f64).sum::<f64>();
+        rep.falls += r.terminated.iter().filter(|t| **t).count() as u64;
+        rep.timeouts += r.truncated.iter().filter(|t| **t).count() as u64;
+        accumulate_errors(&env, &mut sq, &mut count);
+    }
+    let c = count.max(1) as f64;
+    rep.rmse = sq.map(|s| (s / c).sqrt());
+    rep.mean_step_reward = reward / (steps.max(1) as f64 * n.max(1) as f64);
+    let log = env.drain_log();
+    let get = |k: &str| log.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(0.0);
+    rep.tracking = [get("Metrics/track_lin_vel"), get("Metrics/track_ang_vel")];
+    Ok(rep)
+}
+
+fn accumulate_errors(env: &ManagerEnv, sq: &mut [f64; 3], count: &mut u64) {
+    for e in 0..env.spec().num_envs {
+        let (Some(f), Some(cmd)) = (env.frame(e), env.commands().get(e)) else { continue };
+        if env.episode_step(e) == 0 {
+            continue;
+        }
+        let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
+        let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
+        sq[0] += ((v[0] - cmd[0]) as f64).powi(2);
+        sq[1] += ((v[1] - cmd[1]) as f64).powi(2);
+        sq[2] += ((w[2] - cmd[2]) as f64).powi(2);
+        *count += 1;
+    }
+}
+
+/// One row of the velocity-tracking table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityRow {
+    /// "in-distribution" or "ood +50 %".
+    pub distribution: String,
+    /// RMSE v_x [m/s], v_y [m/s], ω_z [rad/s].
+    pub rmse: [f64; 3],
+    /// Episodes that ended in a fall, and all episodes (falls + time-outs + still running).
+    pub falls: u64,
+    /// Env-episodes evaluated.
+    pub episodes: u64,
+}
+
+/// Velocity-tracking RMSE (spec §7.1) for the training ranges and ranges 50 % wider.
+pub fn eval_velocity_rmse(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Result<Vec<VelocityRow>, EnvError> {
+    let base = cfg.env.commands.twist.ranges.clone();
+    let widen = |r: [f32; 2]| [1.5 * r[0], 1.5 * r[1]];
+    let ood = VelocityRanges {
+        lin_vel_x_m_s: widen(base.lin_vel_x_m_s),
+        lin_vel_y_m_s: widen(base.lin_vel_y_m_s),
+        ang_vel_z_rad_s: widen(base.ang_vel_z_rad_s),
+        heading_rad: base.heading_rad,
+    };
+    let mut rows = Vec::new();
+    for (label, ranges) in [("in-distribution", base), ("ood +50 %", ood)] {
+        let mut c = cfg.clone();
+        c.env.events.push_robot.enabled = false;
+        c.env.observations.actor.enable_noise = false;
+        c.env.commands.twist.ranges = ranges;
+        c.env.commands.twist.rel_standing_envs = 0.0;
+        c.env.commands.twist.rel_heading_envs = 0.0;
+        let mut env = ManagerEnv::new(&c)?;
+        let runner = load_policy(&env, checkpoint)?;
+        let n = env.spec().num_envs;
+        let mut sq = [0.0; 3];
+        let mut count = 0;
+        let mut falls = 0;
+        let mut ended = 0;
+        for _ in 0..steps {
+            let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+            let a = runner.act_inference(&obs, n).map_err(learner)?;
+            let r = env.step(&a);
+            falls += r.terminated.iter().filter(|t| **t).count() as u64;
+            ended += r.terminated.iter().zip(r.truncated).filter(|(a, b)| **a || **b).count() as u64;
+            accumulate_errors(&env, &mut sq, &mut count);
+        }
+        let still_running = (0..n).filter(|&e| env.episode_step(e) > 0).count() as u64;
+        let cnt = count.max(1) as f64;
+        rows.push(VelocityRow {
+            distribution: label.to_string(),
+            rmse: sq.map(|s| (s / cnt).sqrt()),
+            falls,
+            episodes: ended + still_running,
+        });
+    }
+    Ok(rows)
+}
+
+/// Largest survived push per direction (spec §7.2).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushRow {
+    /// Direction in the robot's yaw frame [deg] (0 = forward, 90 = left).
+    pub direction_deg: u32,
+    /// Largest force magnitude survived with every smaller one survived too [N] (0 = none).
+    pub largest_survived_n: f32,
+    /// Magnitudes tried [N].
+    pub tried_n: Vec<f32>,
+}
+
+/// Push recovery: standing (zero command), a horizontal force of `duration_secs` on the base
+/// 1 s into the episode, success = no fall in the following 2 s. One env per magnitude.
+pub fn eval_push_recovery(
+    cfg: &TaskConfig,
+    checkpoint: &Path,
+    magnitudes_n: &[f32],
+    duration_secs: f32,
+) -> Result<Vec<PushRow>, EnvError> {
+    let mut rows = Vec::new();
+    for dir in [0u32, 90, 180, 270] {
+        let mut c = cfg.clone();
+        c.env.scene.num_envs = magnitudes_n.len().max(1);
+        c.env.events.push_robot.enabled = false;
+        c.env.events.reset_base.yaw_half_range_rad = 0.0;
+        c.env.observations.actor.enable_noise = false;
+        c.env.episode_length_secs = 4.0;
+        c.agent.algorithm.num_mini_batches = 1;
+        let mut env = ManagerEnv::new(&c)?;
+        let runner = load_policy(&env, checkpoint)?;
+        let n = env.spec().num_envs;
+        for e in 0..n {
+            env.commands_mut().set_fixed(e, Some([0.0; 3]));
+        }
+        let dt = env.spec().step_dt_secs;
+        let push_step = (1.0 / dt).round() as u32;
+        let end_step = push_step + (2.0 / dt).round() as u32;
+        let mut fell = vec![false; n];
+        for k in 0..end_step {
+            if k == push_step {
+                for (e, mag) in magnitudes_n.iter().enumerate() {
+                    let yaw = env.frame(e).map(|f| super::math::yaw_of(f.base_quat_xyzw)).unwrap_or(0.0);
+                    let a = yaw + (dir as f32).to_radians();
+                    let push = mpcrl_sim::Push::Force { force_world_n: [mag * a.cos(), mag * a.sin(), 0.0], duration_secs };
+                    env.push(e, push)?;
+                }
+            }
+            let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+            let a = runner.act_inference(&obs, n).map_err(learner)?;
+            let r = env.step(&a);
+            for (f, t) in fell.iter_mut().zip(r.terminated) {
+                *f |= *t;
+            }
+        }
+        let mut order: Vec<(f32, bool)> = magnitudes_n.iter().copied().zip(fell.iter().copied()).collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut largest = 0.0;
+        for (m, f) in &order {
+            if *f {
+                break;
+            }
+            largest = *m;
+        }
+        rows.push(PushRow { direction_deg: dir, largest_survived_n: largest, tried_n: order.iter().map(|o| o.0).collect() });
+    }
+    Ok(rows)
+}
+
+/// Exports the actor of a checkpoint (with its observation normaliser) to ONNX; no MPC.
+pub fn export_onnx(checkpoint: &Path, onnx: &Path) -> Result<(), EnvError> {
+    let ck = crate::rl::checkpoint::Checkpoint::read(checkpoint).map_err(learner)?;
+    let h = &ck.header;
+    let group = |name: &str, dim: usize| crate::rl::vec_env::ObsGroupSpec {
+        name: name.to_string(),
+        dim,
+        terms: vec![(name.to_string(), dim)],
+    };
+    let spec = crate::rl::vec_env::EnvSpec {
+        num_envs: h.env_num_envs,
+        action_dim: h.env_action_dim,
+        obs_groups: vec![
+            group(&h.config.actor_obs_group, h.actor_shape.input_dim),
+            group(&h.config.critic_obs_group, h.critic_shape.input_dim),
+        ],
+        step_dt_secs: 0.02,
+        max_episode_steps: 1,
+    };
+    let runner = ck.into_runner(&spec, None).map_err(learner)?;
+    runner.export_onnx(onnx).map_err(learner)
+}
