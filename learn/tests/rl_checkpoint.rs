@@ -39,6 +39,7 @@ fn fingerprint(r: &OnPolicyRunner) -> Vec<u32> {
 fn comparable(m: &IterationMetrics) -> String {
     let mut m = m.clone();
     m.collection_secs = 0.0;
+    m.env_step_secs = 0.0;
     m.learn_secs = 0.0;
     m.steps_per_sec = 0.0;
     format!("{m:?}")

@@ -213,7 +213,9 @@ impl Mlp {
         let mut layers = Vec::with_capacity(dims.len().saturating_sub(1));
         let mut offset = 0;
         for w in dims.windows(2) {
-            let (in_dim, out_dim) = (w[0], w[1]);
+            let &[in_dim, out_dim] = w else {
+                continue;
+            };
             layers.push(LayerLayout {
                 in_dim,
                 out_dim,

@@ -41,8 +41,10 @@ pub struct IterationMetrics {
     pub mean_step_reward: f64,
     /// Scalars from [`VecEnv::drain_log`].
     pub env_log: Vec<(String, f64)>,
-    /// Seconds spent stepping the env and acting.
+    /// Seconds spent collecting the rollout (env steps + acting + storage).
     pub collection_secs: f64,
+    /// Of `collection_secs`, the seconds spent inside [`VecEnv::step`] (sim, MPC, rewards).
+    pub env_step_secs: f64,
     /// Seconds spent computing returns and updating.
     pub learn_secs: f64,
     /// Env steps per second over the whole iteration.
@@ -248,6 +250,7 @@ impl OnPolicyRunner {
         let mut dones = vec![0.0f32; n];
         let mut reward_sum = 0.0f64;
         let mut episodes_finished = 0u32;
+        let mut env_step_secs = 0.0f64;
         self.storage.clear();
         for _ in 0..self.config.num_steps_per_env {
             let obs_a = obs(env, &actor_group, n * self.storage.actor_obs_dim)?;
@@ -276,7 +279,9 @@ impl OnPolicyRunner {
                     *lp = -0.5 * sq - log_sigma_sum - a_dim as f32 * 0.918_938_5;
                 }
             }
+            let t_env = Instant::now();
             let step = env.step(&actions);
+            env_step_secs += t_env.elapsed().as_secs_f64();
             if step.rewards.len() != n || step.terminated.len() != n || step.truncated.len() != n {
                 return Err(shape_err("env step result", n, step.rewards.len()));
             }
@@ -367,6 +372,7 @@ impl OnPolicyRunner {
             mean_step_reward: reward_sum / steps.max(1) as f64,
             env_log: env.drain_log(),
             collection_secs,
+            env_step_secs,
             learn_secs,
             steps_per_sec: steps as f64 / (collection_secs + learn_secs).max(1e-9),
         })
