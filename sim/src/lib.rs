@@ -9,6 +9,7 @@
 //!   [`DebugDraw`] trait.
 
 pub mod batch;
+pub mod bench;
 
 pub mod config;
 pub mod debug_draw;

@@ -1,13 +1,83 @@
-//! `mpcrl bench sim`.
+//! `mpcrl bench sim`: env steps per second of the batched rapier simulation.
 use std::process::ExitCode;
+use std::sync::Arc;
 
+use anyhow::Context;
 use clap::Args;
+use mpcrl_sim::bench::{BenchOptions, run_bench};
+use mpcrl_sim::{SimConfig, robots};
 
+/// Arguments of `mpcrl bench sim`.
 #[derive(Debug, Args)]
-pub struct BenchSimArgs {}
+pub struct BenchSimArgs {
+    /// Robot: `biped`, `themis`, or a path to an MJCF file.
+    #[arg(long, default_value = "biped")]
+    pub robot: String,
+    /// Comma-separated env counts.
+    #[arg(long, value_delimiter = ',', default_value = "1,64,512")]
+    pub envs: Vec<usize>,
+    /// Comma-separated rayon thread counts (each env count runs with each).
+    #[arg(long, value_delimiter = ',', default_value = "2")]
+    pub threads: Vec<usize>,
+    /// Total env steps per measurement (control rate); divided by the env count, at least 20
+    /// control steps.
+    #[arg(long, default_value_t = 6400)]
+    pub env_steps: usize,
+    /// rapier solver iterations.
+    #[arg(long, default_value_t = 1)]
+    pub solver_iterations: usize,
+    /// rapier internal PGS iterations.
+    #[arg(long, default_value_t = 2)]
+    pub pgs_iterations: usize,
+}
 
 impl BenchSimArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl bench sim` is not built yet")
+        let model = match self.robot.as_str() {
+            "biped" => robots::biped()?,
+            "themis" => robots::themis()?,
+            path => mpcrl_sim::load_mjcf_file(path)
+                .with_context(|| format!("loading robot MJCF {path}"))?,
+        };
+        let model = Arc::new(model);
+        let config = SimConfig {
+            solver_iterations: self.solver_iterations,
+            internal_pgs_iterations: self.pgs_iterations,
+            ..SimConfig::default()
+        };
+        println!(
+            "robot {} ({} joints, {:.2} kg), physics dt {} s x decimation {}, solver {}:{}",
+            model.name,
+            model.joints.len(),
+            model.total_mass_kg(),
+            config.physics_dt_secs,
+            config.decimation,
+            config.solver_iterations,
+            config.internal_pgs_iterations
+        );
+        println!(
+            "{:>6} {:>7} {:>14} {:>16} {:>16}",
+            "envs", "threads", "env steps/s", "CPU us/env step", "wall us/env step"
+        );
+        for &threads in &self.threads {
+            for &n in &self.envs {
+                let opts = BenchOptions {
+                    envs: vec![n],
+                    threads: vec![threads],
+                    control_steps: (self.env_steps / n.max(1)).max(20),
+                    ..BenchOptions::default()
+                };
+                for row in run_bench(model.clone(), &config, &opts)? {
+                    let cpu = row
+                        .cpu_us_per_env_step
+                        .map_or_else(|| "n/a".to_string(), |c| format!("{c:.1}"));
+                    println!(
+                        "{:>6} {:>7} {:>14.1} {:>16} {:>16.1}",
+                        row.envs, row.threads, row.env_steps_per_sec, cpu, row.wall_us_per_env_step
+                    );
+                }
+            }
+        }
+        Ok(ExitCode::SUCCESS)
     }
 }
