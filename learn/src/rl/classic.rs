@@ -125,6 +125,17 @@ impl CartPole {
     }
 }
 
+impl CartPole {
+    /// The rewards and done flags of the last [`VecEnv::step`] (for wrapper envs).
+    pub fn step_result(&self) -> StepResult<'_> {
+        StepResult {
+            rewards: &self.rewards,
+            terminated: &self.terminated,
+            truncated: &self.truncated,
+        }
+    }
+}
+
 impl VecEnv for CartPole {
     fn spec(&self) -> &EnvSpec {
         &self.spec
