@@ -33,7 +33,7 @@ pub use compare::{
 pub use error::RecordingError;
 pub use reader::{
     ChannelInfo, InspectReport, ReadFilter, Reader, RecordedMessage, RunInfo, Survival, TopicStats,
-    inspect,
+    inspect, recover,
 };
 pub use schema::{
     BodyNames, BodyStates, Event, EventKind, IterationMetrics, LandmarkRewards, MpcPlans,

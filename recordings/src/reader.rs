@@ -67,6 +67,8 @@ pub struct ChannelInfo {
     pub message_encoding: String,
     /// Channel metadata (`latched = true` for name channels).
     pub metadata: BTreeMap<String, String>,
+    /// Schema data (a serialized `FileDescriptorSet` for protobuf channels).
+    pub schema_data: Arc<[u8]>,
 }
 
 /// One message as stored: its channel and its encoded bytes.
@@ -166,7 +168,7 @@ pub struct Reader {
     file: File,
     linear: LinearReader,
     run: RunInfo,
-    schemas: BTreeMap<u16, (String, String)>,
+    schemas: BTreeMap<u16, (String, String, Arc<[u8]>)>,
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     pending: VecDeque<RecordedMessage>,
     filter: ReadFilter,
@@ -438,13 +440,14 @@ impl Reader {
     /// Handles a non-message record (schema, channel, footer, ...).
     fn absorb(&mut self, record: Record<'static>) -> Result<(), RecordingError> {
         match record {
-            Record::Schema { header, data: _ } => {
+            Record::Schema { header, data } => {
+                let data: Arc<[u8]> = Arc::from(data.as_ref());
                 self.schemas
-                    .insert(header.id, (header.name, header.encoding));
+                    .insert(header.id, (header.name, header.encoding, data));
             }
             Record::Channel(c) => {
-                let (schema_name, schema_encoding) = if c.schema_id == 0 {
-                    (String::new(), String::new())
+                let (schema_name, schema_encoding, schema_data) = if c.schema_id == 0 {
+                    (String::new(), String::new(), Arc::from(&[][..]))
                 } else {
                     self.schemas.get(&c.schema_id).cloned().ok_or_else(|| {
                         self.mcap_err(
@@ -460,6 +463,7 @@ impl Reader {
                     schema_encoding,
                     message_encoding: c.message_encoding,
                     metadata: c.metadata,
+                    schema_data,
                 };
                 if self.channels.get(&c.id).is_none_or(|old| **old != info) {
                     self.channels.insert(c.id, Arc::new(info));
@@ -815,4 +819,83 @@ impl std::fmt::Display for InspectReport {
         }
         Ok(())
     }
+}
+
+/// Rewrites a (possibly truncated) recording as a finished MCAP with summary and footer: every
+/// message of its complete chunks, the same `run` metadata and `config.toml` attachment. Tools that
+/// need the summary (the Python seeking reader, Foxglove's fast open) then read it normally.
+/// Returns how much of `src` survived.
+pub fn recover(src: impl AsRef<Path>, dst: impl AsRef<Path>) -> Result<Survival, RecordingError> {
+    let dst = dst.as_ref();
+    let mut reader = Reader::open(src)?;
+    let mcap_err = |stage, source| RecordingError::Mcap {
+        path: dst.to_path_buf(),
+        stage,
+        source,
+    };
+    let file = File::create(dst).map_err(|source| RecordingError::Io {
+        path: dst.to_path_buf(),
+        action: "create",
+        source,
+    })?;
+    let mut writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .disable_seeking(true)
+        .profile("")
+        .library(format!(
+            "mpcrl-recordings/{} (recovered)",
+            env!("CARGO_PKG_VERSION")
+        ))
+        .create(file)
+        .map_err(|e| mcap_err("create", e))?;
+    writer
+        .write_metadata(&mcap::records::Metadata {
+            name: RUN_METADATA.into(),
+            metadata: reader.run().all.clone(),
+        })
+        .map_err(|e| mcap_err("write run metadata", e))?;
+    if !reader.run().config_toml.is_empty() {
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: crate::writer::CONFIG_ATTACHMENT.into(),
+                media_type: "application/toml".into(),
+                data: std::borrow::Cow::Borrowed(reader.run().config_toml.as_bytes()),
+            })
+            .map_err(|e| mcap_err("write config attachment", e))?;
+    }
+    let mut ids: BTreeMap<u16, u16> = BTreeMap::new();
+    while let Some(m) = reader.next_message()? {
+        let id = match ids.get(&m.channel.id) {
+            Some(id) => *id,
+            None => {
+                let c = &m.channel;
+                let schema_id = if c.schema_name.is_empty() {
+                    0
+                } else {
+                    writer
+                        .add_schema(&c.schema_name, &c.schema_encoding, &c.schema_data)
+                        .map_err(|e| mcap_err("add schema", e))?
+                };
+                let id = writer
+                    .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)
+                    .map_err(|e| mcap_err("add channel", e))?;
+                ids.insert(c.id, id);
+                id
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time_ns,
+            publish_time: m.publish_time_ns,
+        };
+        writer
+            .write_to_known_channel(&header, &m.data)
+            .map_err(|e| mcap_err("write message", e))?;
+    }
+    writer.finish().map_err(|e| mcap_err("finish", e))?;
+    Ok(reader.survival().clone())
 }

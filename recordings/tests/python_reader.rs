@@ -184,4 +184,10 @@ fn python_streams_a_truncated_recording_up_to_its_last_complete_chunk() {
         !py["error"].is_null(),
         "the python reader reports the cut at the end"
     );
+    // After `recover`, the default (seeking) Python reader opens it and reads the same messages.
+    let fixed = dir.path("fixed.mcap");
+    mpcrl_recordings::recover(&cut, &fixed).expect("recover");
+    let (py_fixed, n_fixed) = check_against_python(&fixed, "seeking");
+    assert!(py_fixed["error"].is_null(), "{}", py_fixed["error"]);
+    assert_eq!(n_fixed, n);
 }

@@ -74,3 +74,43 @@ fn truncated_files_yield_exactly_the_messages_of_their_complete_chunks() {
         }
     }
 }
+
+#[test]
+fn recover_rewrites_a_truncated_file_as_a_finished_one() {
+    let dir = TempDir::new("recover");
+    let path = dir.path("full.mcap");
+    write_synthetic(&path, &SyntheticSpec::default()).expect("write");
+    let bytes = std::fs::read(&path).expect("read");
+    let cut = dir.path("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("cut");
+    let (survivors, run, _) = Reader::open(&cut)
+        .expect("open")
+        .read_all()
+        .expect("read cut");
+    let fixed = dir.path("fixed.mcap");
+    let survival = mpcrl_recordings::recover(&cut, &fixed).expect("recover");
+    assert!(survival.truncated && survival.messages as usize == survivors.len());
+    let (messages, fixed_run, fixed_survival) = Reader::open(&fixed)
+        .expect("open")
+        .read_all()
+        .expect("read fixed");
+    assert!(fixed_survival.complete && !fixed_survival.truncated);
+    assert_eq!(fixed_run, run);
+    assert_eq!(messages.len(), survivors.len());
+    for (a, b) in messages.iter().zip(&survivors) {
+        assert_eq!(
+            (a.log_time_ns, &a.channel.topic, &a.data),
+            (b.log_time_ns, &b.channel.topic, &b.data)
+        );
+        assert_eq!(a.channel.schema_data, b.channel.schema_data);
+    }
+    // The mcap crate's own summary reader now finds a summary with the same message count.
+    let fixed_bytes = std::fs::read(&fixed).expect("read");
+    let summary = mcap::Summary::read(&fixed_bytes)
+        .expect("summary")
+        .expect("has summary");
+    assert_eq!(
+        summary.stats.map(|s| s.message_count),
+        Some(survivors.len() as u64)
+    );
+}
