@@ -28,8 +28,74 @@ def mlp(inp, hidden, out):
     return nn.Sequential(*layers)
 
 
+def parity(d):
+    """One rsl_rl mini-batch step on the weights and data that learn/examples/torch_parity.rs
+    wrote to directory `d`; writes the loss terms, the gradient before clipping and the
+    parameters after clip + Adam back, in the Rust layout (W as [in x out] row-major, then b)."""
+    import numpy as np
+    meta = json.load(open(f"{d}/meta.json"))
+    rd = lambda name: torch.from_numpy(np.fromfile(f"{d}/{name}.f32", dtype="<f4").copy())
+    B, da, dc, A = meta["batch"], meta["actor_obs"], meta["critic_obs"], meta["actions"]
+    actor = mlp(da, meta["actor_hidden"], A)
+    critic = mlp(dc, meta["critic_hidden"], 1)
+
+    def load(net, flat):
+        off = 0
+        for layer in net:
+            if isinstance(layer, nn.Linear):
+                i, o = layer.in_features, layer.out_features
+                layer.weight.data = flat[off:off + i * o].reshape(i, o).t().contiguous()
+                off += i * o
+                layer.bias.data = flat[off:off + o].clone()
+                off += o
+
+    def flat(net, grad):
+        out = []
+        for layer in net:
+            if isinstance(layer, nn.Linear):
+                w = layer.weight.grad if grad else layer.weight.data
+                b = layer.bias.grad if grad else layer.bias.data
+                out += [w.t().reshape(-1), b.reshape(-1)]
+        return torch.cat(out)
+
+    load(actor, rd("actor_params"))
+    load(critic, rd("critic_params"))
+    std = nn.Parameter(rd("std"))
+    params = list(actor.parameters()) + list(critic.parameters()) + [std]
+    opt = torch.optim.Adam(params, lr=meta["lr"])
+    ob, cb, ab = rd("ao").reshape(B, da), rd("co").reshape(B, dc), rd("act").reshape(B, A)
+    old_lp, old_mu, old_sigma = rd("old_lp"), rd("old_mu").reshape(B, A), rd("old_sigma").reshape(B, A)
+    v_old, ret, adv = rd("v_old"), rd("ret"), rd("adv")
+    clip = meta["clip"]
+    mu = actor(ob)
+    sigma = std.expand_as(mu)
+    dist = torch.distributions.Normal(mu, sigma)
+    logp = dist.log_prob(ab).sum(-1)
+    entropy = dist.entropy().sum(-1)
+    value = critic(cb).squeeze(-1)
+    with torch.inference_mode():
+        kl = torch.sum(torch.log(sigma / old_sigma + 1e-5)
+                       + (old_sigma.pow(2) + (old_mu - mu).pow(2)) / (2.0 * sigma.pow(2)) - 0.5, dim=-1).mean()
+    ratio = torch.exp(logp - old_lp)
+    surrogate = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1.0 - clip, 1.0 + clip)).mean()
+    v_clipped = v_old + (value - v_old).clamp(-clip, clip)
+    value_loss = torch.max((value - ret).pow(2), (v_clipped - ret).pow(2)).mean()
+    loss = surrogate + meta["value_loss_coef"] * value_loss - meta["entropy_coef"] * entropy.mean()
+    opt.zero_grad()
+    loss.backward()
+    torch.cat([flat(actor, True), flat(critic, True), std.grad.reshape(-1)]).detach().numpy().astype("<f4").tofile(f"{d}/torch_grads.f32")
+    norm = nn.utils.clip_grad_norm_(params, meta["max_grad_norm"])
+    opt.step()
+    torch.cat([flat(actor, False), flat(critic, False), std.data.reshape(-1)]).detach().numpy().astype("<f4").tofile(f"{d}/torch_params_after.f32")
+    json.dump({"surrogate": surrogate.item(), "value": value_loss.item(), "entropy": entropy.mean().item(),
+               "total": loss.item(), "kl": kl.item(), "grad_norm": float(norm)}, open(f"{d}/torch_loss.json", "w"))
+    print(json.dumps({"parity": d, "torch_version": torch.__version__}))
+
+
 def main():
     p = argparse.ArgumentParser()
+    p.add_argument("--parity", type=str, default=None,
+                   help="directory written by learn/examples/torch_parity.rs: run one step and write results")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--steps", type=int, default=4)
     p.add_argument("--warmup", type=int, default=1)
@@ -41,6 +107,9 @@ def main():
     p.add_argument("--hidden", type=str, default="512,256,128")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
+    if a.parity:
+        parity(a.parity)
+        return
     torch.manual_seed(0)
     hidden = [int(h) for h in a.hidden.split(",")]
     actor = mlp(a.actor_obs, hidden, a.actions)
