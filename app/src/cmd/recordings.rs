@@ -3,7 +3,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use mpcrl_recordings::{Tolerances, compare, inspect};
+use mpcrl_recordings::{Tolerances, compare, inspect, recover};
 
 /// `mpcrl compare a.mcap b.mcap [--tolerances tol.toml]`.
 #[derive(Debug, Args)]
@@ -62,6 +62,9 @@ impl CompareArgs {
 pub struct InspectArgs {
     /// Recording to summarise.
     pub file: PathBuf,
+    /// Also rewrite the readable part of a truncated recording as a finished MCAP at this path.
+    #[arg(long, value_name = "OUT.mcap")]
+    pub recover: Option<PathBuf>,
 }
 
 impl InspectArgs {
@@ -70,6 +73,17 @@ impl InspectArgs {
         match inspect(&self.file) {
             Ok(report) => {
                 print!("{report}");
+                if let Some(out) = &self.recover {
+                    match recover(&self.file, out) {
+                        Ok(s) => {
+                            println!("recovered {} messages into {}", s.messages, out.display())
+                        }
+                        Err(e) => {
+                            eprintln!("error: {e}");
+                            return Ok(ExitCode::from(2));
+                        }
+                    }
+                }
                 Ok(ExitCode::SUCCESS)
             }
             Err(e) => {
