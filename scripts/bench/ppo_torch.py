@@ -92,8 +92,91 @@ def parity(d):
     print(json.dumps({"parity": d, "torch_version": torch.__version__}))
 
 
+def parity_update(d):
+    """A full rsl_rl PPO.update (epochs x mini-batches over the permutation the Rust side drew,
+    adaptive learning rate, clip, Adam) on the rollout in directory `d`; writes the parameters
+    after it, the learning rate after each step and the mean losses."""
+    import numpy as np
+    meta = json.load(open(f"{d}/meta.json"))
+    rd = lambda name: torch.from_numpy(np.fromfile(f"{d}/{name}.f32", dtype="<f4").copy())
+    N, da, dc, A = meta["batch"], meta["actor_obs"], meta["critic_obs"], meta["actions"]
+    actor = mlp(da, meta["actor_hidden"], A)
+    critic = mlp(dc, meta["critic_hidden"], 1)
+
+    def load(net, flat):
+        off = 0
+        for layer in net:
+            if isinstance(layer, nn.Linear):
+                i, o = layer.in_features, layer.out_features
+                layer.weight.data = flat[off:off + i * o].reshape(i, o).t().contiguous()
+                off += i * o
+                layer.bias.data = flat[off:off + o].clone()
+                off += o
+
+    def flat(net):
+        out = []
+        for layer in net:
+            if isinstance(layer, nn.Linear):
+                out += [layer.weight.data.t().reshape(-1), layer.bias.data.reshape(-1)]
+        return torch.cat(out)
+
+    load(actor, rd("actor_params"))
+    load(critic, rd("critic_params"))
+    std = nn.Parameter(rd("std"))
+    params = list(actor.parameters()) + list(critic.parameters()) + [std]
+    lr = meta["lr"]
+    opt = torch.optim.Adam(params, lr=lr)
+    obs, cobs, acts = rd("ao").reshape(N, da), rd("co").reshape(N, dc), rd("act").reshape(N, A)
+    old_lp_all, old_mu_all, old_sigma_all = rd("old_lp"), rd("old_mu").reshape(N, A), rd("old_sigma").reshape(N, A)
+    v_old_all, ret_all, adv_all = rd("v_old"), rd("ret"), rd("adv")
+    perm = torch.from_numpy(np.fromfile(f"{d}/perm.u64", dtype="<u8").astype("int64"))
+    clip, nmb, epochs = meta["clip"], meta["num_mini_batches"], meta["epochs"]
+    mbs = N // nmb
+    lrs, sums = [], {"value": 0.0, "surrogate": 0.0, "entropy": 0.0, "kl": 0.0}
+    for _ in range(epochs):
+        for i in range(nmb):
+            idx = perm[i * mbs:(i + 1) * mbs]
+            mu = actor(obs[idx])
+            sigma = std.expand_as(mu)
+            dist = torch.distributions.Normal(mu, sigma)
+            logp = dist.log_prob(acts[idx]).sum(-1)
+            entropy = dist.entropy().sum(-1)
+            value = critic(cobs[idx]).squeeze(-1)
+            old_sigma, old_mu = old_sigma_all[idx], old_mu_all[idx]
+            with torch.inference_mode():
+                kl = torch.sum(torch.log(sigma / old_sigma + 1e-5)
+                               + (old_sigma.pow(2) + (old_mu - mu).pow(2)) / (2.0 * sigma.pow(2)) - 0.5, dim=-1).mean()
+                if kl > meta["desired_kl"] * 2.0:
+                    lr = max(meta["min_lr"], lr / 1.5)
+                elif 0.0 < kl < meta["desired_kl"] / 2.0:
+                    lr = min(meta["max_lr"], lr * 1.5)
+                for g in opt.param_groups:
+                    g["lr"] = lr
+            lrs.append(lr)
+            adv, v_old, ret = adv_all[idx], v_old_all[idx], ret_all[idx]
+            ratio = torch.exp(logp - old_lp_all[idx])
+            surrogate = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1.0 - clip, 1.0 + clip)).mean()
+            v_clipped = v_old + (value - v_old).clamp(-clip, clip)
+            value_loss = torch.max((value - ret).pow(2), (v_clipped - ret).pow(2)).mean()
+            loss = surrogate + meta["value_loss_coef"] * value_loss - meta["entropy_coef"] * entropy.mean()
+            opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(params, meta["max_grad_norm"])
+            opt.step()
+            sums["value"] += value_loss.item()
+            sums["surrogate"] += surrogate.item()
+            sums["entropy"] += entropy.mean().item()
+            sums["kl"] += kl.item()
+    n = epochs * nmb
+    torch.cat([flat(actor), flat(critic), std.data.reshape(-1)]).numpy().astype("<f4").tofile(f"{d}/torch_params_after.f32")
+    json.dump({**{k: v / n for k, v in sums.items()}, "lrs": lrs}, open(f"{d}/torch_update.json", "w"))
+    print(json.dumps({"parity_update": d}))
+
+
 def main():
     p = argparse.ArgumentParser()
+    p.add_argument("--parity-update", type=str, default=None,
+                   help="directory written by learn/examples/torch_parity.rs: run a full update")
     p.add_argument("--parity", type=str, default=None,
                    help="directory written by learn/examples/torch_parity.rs: run one step and write results")
     p.add_argument("--threads", type=int, default=2)
@@ -109,6 +192,9 @@ def main():
     torch.set_num_threads(a.threads)
     if a.parity:
         parity(a.parity)
+        return
+    if a.parity_update:
+        parity_update(a.parity_update)
         return
     torch.manual_seed(0)
     hidden = [int(h) for h in a.hidden.split(",")]
