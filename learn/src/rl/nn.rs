@@ -10,6 +10,12 @@
 
 use crate::rl::error::{RlResult, shape_err};
 use crate::rl::rng::Rng;
+use rayon::prelude::*;
+
+/// Element-wise work is parallelised from this many elements on.
+const PAR_MIN_LEN: usize = 1 << 16;
+/// Chunk length of parallel element-wise work.
+const PAR_CHUNK: usize = 1 << 14;
 
 /// Hidden-layer activation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -52,7 +58,27 @@ pub fn exp_nonpositive(x: f32) -> f32 {
 }
 
 impl Activation {
+    /// Element-wise in place; large buffers are split into fixed chunks run on rayon (the
+    /// result does not depend on the split).
     fn apply(self, x: &mut [f32]) {
+        if x.len() >= PAR_MIN_LEN {
+            x.par_chunks_mut(PAR_CHUNK).for_each(|c| self.apply_seq(c));
+        } else {
+            self.apply_seq(x);
+        }
+    }
+
+    fn backprop(self, y: &[f32], grad: &mut [f32]) {
+        if grad.len() >= PAR_MIN_LEN {
+            grad.par_chunks_mut(PAR_CHUNK)
+                .zip(y.par_chunks(PAR_CHUNK))
+                .for_each(|(g, y)| self.backprop_seq(y, g));
+        } else {
+            self.backprop_seq(y, grad);
+        }
+    }
+
+    fn apply_seq(self, x: &mut [f32]) {
         match self {
             Activation::Elu => x.iter_mut().for_each(|v| {
                 let e = exp_nonpositive(*v) - 1.0;
@@ -65,7 +91,7 @@ impl Activation {
     }
 
     /// Multiplies `grad` by the derivative, expressed through the activation's output `y`.
-    fn backprop(self, y: &[f32], grad: &mut [f32]) {
+    fn backprop_seq(self, y: &[f32], grad: &mut [f32]) {
         match self {
             // y > 0 ⇔ x > 0 (derivative 1); otherwise dy/dx = exp(x) = y + 1.
             Activation::Elu => grad.iter_mut().zip(y).for_each(|(g, &y)| {
@@ -202,6 +228,7 @@ pub struct Mlp {
     batch: usize,
     grad_a: Vec<f32>,
     grad_b: Vec<f32>,
+    ones: Vec<f32>,
 }
 
 impl Mlp {
@@ -243,6 +270,7 @@ impl Mlp {
             batch: 0,
             grad_a: Vec::new(),
             grad_b: Vec::new(),
+            ones: Vec::new(),
         }
     }
 
@@ -385,13 +413,14 @@ impl Network for Mlp {
                 .get_mut(lay.w_offset..lay.w_offset + w_len)
                 .ok_or_else(|| shape_err("mlp dW", w_len, 0))?;
             gemm(lay.in_dim, batch, lay.out_dim, 1.0, x, true, &g, false, 1.0, dw)?;
-            // db += Σ_rows g (fixed order).
             let db = grads
                 .get_mut(lay.b_offset..lay.b_offset + lay.out_dim)
                 .ok_or_else(|| shape_err("mlp db", lay.out_dim, 0))?;
-            for row in g.chunks_exact(lay.out_dim.max(1)) {
-                db.iter_mut().zip(row).for_each(|(d, &v)| *d += v);
+            // db += 1ᵀ·g as a GEMM (fixed blocking order, so deterministic).
+            if self.ones.len() < batch {
+                self.ones.resize(batch, 1.0);
             }
+            gemm(1, batch, lay.out_dim, 1.0, &self.ones, false, &g, false, 1.0, db)?;
             if l > 0 {
                 // dx = g·Wᵀ : [B × out]·[out × in]
                 let w = self
