@@ -122,13 +122,13 @@ impl Command {
             Self::ToggleFollow => "Keep the camera target on the selected env",
             Self::ToggleAllEnvs => "Draw the grid of all envs, or only the selected env",
             Self::ToggleOverlays => "CoM plan, landmarks (coloured by weight), footholds, forces, command",
-            Self::Push => "Apply a 30 N·s forward impulse to the selected env (recorded as an event)",
+            Self::Push => "Apply a 30 N s forward impulse to the selected env (recorded as an event)",
             Self::CommandForward => "Forward command +0.1 m/s",
-            Self::CommandBackward => "Forward command −0.1 m/s",
+            Self::CommandBackward => "Forward command -0.1 m/s",
             Self::CommandLeft => "Lateral command +0.1 m/s",
-            Self::CommandRight => "Lateral command −0.1 m/s",
+            Self::CommandRight => "Lateral command -0.1 m/s",
             Self::CommandYawLeft => "Yaw-rate command +0.2 rad/s",
-            Self::CommandYawRight => "Yaw-rate command −0.2 rad/s",
+            Self::CommandYawRight => "Yaw-rate command -0.2 rad/s",
             Self::CommandStop => "Zero velocity command",
             Self::ToggleHelp => "Show this list",
         }
@@ -166,7 +166,7 @@ impl Command {
         let key = match s.logical_key {
             Key::OpenBracket => "[".to_owned(),
             Key::CloseBracket => "]".to_owned(),
-            Key::ArrowRight => "→".to_owned(),
+            Key::ArrowRight => "Right".to_owned(),
             k => k.name().to_owned(),
         };
         if s.modifiers.shift { format!("Shift+{key}") } else { key }
@@ -201,7 +201,7 @@ mod tests {
             assert!(seen.insert((c.shortcut().modifiers.shift, c.shortcut().logical_key)), "{c:?} reuses a shortcut");
         }
         assert_eq!(Command::TogglePause.shortcut_text(), "Space");
-        assert_eq!(Command::StepOnce.shortcut_text(), "→");
+        assert_eq!(Command::StepOnce.shortcut_text(), "Right");
         assert_eq!(Command::SpeedDown.shortcut_text(), "[");
         assert_eq!(Command::SpeedUp.shortcut_text(), "]");
         assert_eq!(Command::NextEnv.shortcut_text(), "Tab");

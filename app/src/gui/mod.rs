@@ -234,7 +234,7 @@ impl WorkbenchApp {
             let f = &self.frame;
             let state = if f.paused { RichText::new("PAUSED").strong().color(egui::Color32::from_rgb(230, 180, 60)) } else { RichText::new("RUNNING").strong().color(egui::Color32::from_rgb(90, 200, 110)) };
             ui.label(state);
-            if ui.button(if f.paused { "▶ Run" } else { "⏸ Pause" }).on_hover_text(Command::TogglePause.tooltip()).clicked() {
+            if ui.button(if f.paused { "Run" } else { "Pause" }).on_hover_text(Command::TogglePause.tooltip()).clicked() {
                 self.execute(Command::TogglePause);
             }
             if ui.button("Step").on_hover_text(Command::StepOnce.tooltip()).clicked() {
@@ -242,7 +242,7 @@ impl WorkbenchApp {
             }
             let f = &self.frame;
             ui.label(format!("step {}  t = {:.2} s", f.step, f.sim_time_secs));
-            ui.label(format!("speed {}× (actual {:.2}×)", f.speed, f.measured_speed)).on_hover_text("target vs measured real-time factor");
+            ui.label(format!("speed {}x (actual {:.2}x)", f.speed, f.measured_speed)).on_hover_text("target vs measured real-time factor");
             ui.label(format!("env {}/{}  {}", f.selected_env, f.num_envs, f.env_name));
             ui.label(format!("cmd [{:.1} m/s, {:.1} m/s, {:.1} rad/s]", f.command_twist[0], f.command_twist[1], f.command_twist[2]));
         });

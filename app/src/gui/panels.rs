@@ -94,12 +94,12 @@ impl View for ParamsPanel {
 fn describe_event(kind: &crate::session::EventKind) -> String {
     use crate::session::EventKind as K;
     match kind {
-        K::ParamEdit { path, old, new, class } => format!("{path} {old} → {new} ({})", class.badge().to_lowercase()),
+        K::ParamEdit { path, old, new, class } => format!("{path} {old} -> {new} ({})", class.badge().to_lowercase()),
         K::Reset { seed } => format!("reset (seed {seed})"),
-        K::Push { env, impulse_n_s } => format!("push env {env} [{:.0}, {:.0}] N·s", impulse_n_s[0], impulse_n_s[1]),
+        K::Push { env, impulse_n_s } => format!("push env {env} [{:.0}, {:.0}] N s", impulse_n_s[0], impulse_n_s[1]),
         K::CommandVelocity { twist } => format!("command [{:.1}, {:.1}, {:.1}]", twist[0], twist[1], twist[2]),
         K::Pause { paused } => if *paused { "paused".into() } else { "resumed".into() },
-        K::Speed { speed } => format!("speed {speed}×"),
+        K::Speed { speed } => format!("speed {speed}x"),
         K::SelectEnv { env } => format!("select env {env}"),
     }
 }

@@ -150,15 +150,15 @@ impl Viewport {
             ui.painter().image(id, rect, uv, Color32::WHITE);
         }
         let info = format!(
-            "{} envs · {}×{} px · {:.1} ms{}",
+            "{} envs | {}x{} px | {:.1} ms{}",
             frame.num_envs,
             w_px,
             h_px,
             self.last_render_secs * 1e3,
-            if self.options.follow { " · following" } else { "" }
+            if self.options.follow { " | following" } else { "" }
         );
         ui.painter().text(rect.left_top() + Vec2::new(6.0, 4.0), egui::Align2::LEFT_TOP, info, egui::FontId::monospace(11.0), Color32::from_gray(200));
-        response.on_hover_text_at_pointer("drag: orbit · right/shift-drag: pan · scroll: zoom · ctrl-drag a robot: push");
+        response.on_hover_text_at_pointer("drag: orbit, right/shift-drag: pan, scroll: zoom, ctrl-drag a robot: push");
     }
 
     /// The env whose pelvis projects nearest to `pos` (within 80 points).

@@ -112,11 +112,14 @@ pub fn scene_from_frame(frame: &Frame, camera: &OrbitCamera, options: &ViewOptio
     let min_weight = plan.landmarks.iter().map(|l| l.weight).fold(f32::INFINITY, f32::min);
     for l in &plan.landmarks {
         let t = if max_weight > min_weight { (l.weight - min_weight) / (max_weight - min_weight) } else { 1.0 };
-        scene.push_shape(
-            Shape::Sphere { radius_m: 0.035 },
-            Pose::from_translation(l.position_m + offset),
-            colors::LANDMARK_LOW.lerp(colors::LANDMARK_HIGH, t),
-        );
+        let color = colors::LANDMARK_LOW.lerp(colors::LANDMARK_HIGH, t);
+        let at = l.position_m + offset;
+        scene.push_shape(Shape::Sphere { radius_m: 0.035 }, Pose::from_translation(at), color);
+        // A diamond on top, so landmarks inside the body stay visible; bigger = heavier.
+        let r = 0.04 + 0.06 * t;
+        let ring = [at + Vec3::X * r, at + Vec3::Z * r, at - Vec3::X * r, at - Vec3::Z * r, at + Vec3::X * r];
+        scene.push_polyline(&ring, color);
+        scene.push_line(at - Vec3::Y * r, at + Vec3::Y * r, color);
     }
     for f in &plan.footholds_m {
         scene.push_shape(

@@ -302,7 +302,14 @@ impl Renderer {
                 topology: wgpu::PrimitiveTopology::LineList,
                 ..wgpu::PrimitiveState::default()
             },
-            depth_stencil: Some(depth(true)),
+            // Overlays are drawn on top ("x-ray"): a CoM plan runs inside the body it plans for.
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(false),
+                depth_compare: Some(wgpu::CompareFunction::Always),
+                stencil: wgpu::StencilState::default(),
+                bias: wgpu::DepthBiasState::default(),
+            }),
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
                 module: &shader,

@@ -121,7 +121,8 @@ pub struct ShapeInstance {
     pub color: Rgba,
 }
 
-/// A line segment in world coordinates, drawn one pixel wide and depth-tested.
+/// A line segment in world coordinates, drawn one pixel wide on top of the shapes (overlays
+/// such as a CoM plan stay visible inside the body).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LineSegment {
     /// Start point.
@@ -272,7 +273,7 @@ pub struct RenderScene {
     pub ground: Option<GroundGrid>,
     /// Lit shapes (bodies, markers).
     pub shapes: Vec<ShapeInstance>,
-    /// Unlit lines (paths, arrows), depth-tested.
+    /// Unlit lines (paths, arrows), drawn on top of the shapes.
     pub lines: Vec<LineSegment>,
     /// Direction *towards* the light in the world frame (normalised when drawn).
     pub light_dir_world: Vec3,
