@@ -27,7 +27,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get(3)
         .and_then(|s| s.parse().ok())
         .unwrap_or(6400usize);
-    let config = SimConfig::default();
+    let mut config = SimConfig::default();
+    if let Some(v) = std::env::var("MPCRL_BENCH_STAB")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        config.stabilization_iterations = v;
+    }
+    if let Some(v) = std::env::var("MPCRL_BENCH_PGS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        config.internal_pgs_iterations = v;
+    }
     println!(
         "robot {} ({} joints), solver {}:{}",
         model.name,

@@ -18,6 +18,9 @@ pub struct SimConfig {
     /// rapier `num_internal_pgs_iterations`. Default 2 (1 let feet creep ~10 cm in a 5 s
     /// stand; 2 cut it to < 2 cm at no measurable cost, see README).
     pub internal_pgs_iterations: usize,
+    /// rapier `num_internal_stabilization_iterations` (the unbiased position-correction pass).
+    /// Default 1 (rapier's default).
+    pub stabilization_iterations: usize,
     /// Gravity magnitude along −z, m/s². Default 9.81.
     pub gravity_mps2: f32,
     /// Action scale: `q* = q_default + scale · a`. Default 0.5 (spec §3.2).
@@ -44,6 +47,7 @@ impl Default for SimConfig {
             decimation: 4,
             solver_iterations: 1,
             internal_pgs_iterations: 2,
+            stabilization_iterations: 1,
             gravity_mps2: 9.81,
             action_scale: 0.5,
             friction: None,

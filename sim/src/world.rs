@@ -514,6 +514,7 @@ impl EnvWorld {
             dt: cfg.physics_dt_secs,
             num_solver_iterations: cfg.solver_iterations.max(1),
             num_internal_pgs_iterations: cfg.internal_pgs_iterations.max(1),
+            num_internal_stabilization_iterations: cfg.stabilization_iterations,
             ..IntegrationParameters::default()
         };
         let mut rng = rng;
