@@ -39,6 +39,9 @@ pub trait Real:
     fn min(self, other: Self) -> Self;
     /// Maximum.
     fn max(self, other: Self) -> Self;
+    /// Fused multiply-add `self * a + b` (one rounding). Only fast where the FMA instruction is
+    /// enabled; the solver calls it only inside its AVX2+FMA kernels.
+    fn mul_add(self, a: Self, b: Self) -> Self;
 }
 
 macro_rules! impl_real {
@@ -70,6 +73,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn max(self, other: Self) -> Self {
                 if self > other { self } else { other }
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                <$t>::mul_add(self, a, b)
             }
         }
     };

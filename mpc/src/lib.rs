@@ -12,9 +12,11 @@
 //! assert_eq!(plans.len(), 2);
 //! ```
 
+pub mod bench;
 pub mod centroidal;
 mod error;
 pub mod float;
+pub mod io;
 pub mod pimpc;
 pub mod problem;
 pub mod reference;

@@ -264,6 +264,14 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
     Ok(())
 }
 
+/// The ADMM iteration compiled with AVX2 and FMA enabled (LLVM then vectorises the lane loops
+/// to 256-bit FMAs).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn iterate_avx2_fma<T: Real>(s: &mut Scratch<T>, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
+    s.iterate_impl::<Fused>(rho, groups, cone_kind)
+}
+
 /// Packed lower-triangle length.
 fn tri(n: usize) -> usize {
     n * (n + 1) / 2
@@ -272,6 +280,8 @@ fn tri(n: usize) -> usize {
 /// Per-worker working set of one block.
 struct Scratch<T: Real> {
     d: Dims,
+    /// AVX2 + FMA available (run-time detection).
+    fma: bool,
     ngroups: usize,
     // scaling
     sx: Vec<Lane<T>>, // nb: x̄ = s ∘ x̃
@@ -303,6 +313,32 @@ struct Scratch<T: Real> {
     mat: Vec<Lane<T>>,  // nb * nb (setup)
 }
 
+/// How the kernels compute a·b + c: separately rounded (portable baseline) or fused (only
+/// inside the AVX2+FMA kernels, where `mul_add` is one instruction).
+trait Madd {
+    fn madd<T: Real>(a: T, b: T, c: T) -> T;
+}
+
+/// a·b + c with two roundings.
+struct Plain;
+impl Madd for Plain {
+    #[inline(always)]
+    fn madd<T: Real>(a: T, b: T, c: T) -> T {
+        a * b + c
+    }
+}
+
+/// Fused multiply-add.
+#[cfg(target_arch = "x86_64")]
+struct Fused;
+#[cfg(target_arch = "x86_64")]
+impl Madd for Fused {
+    #[inline(always)]
+    fn madd<T: Real>(a: T, b: T, c: T) -> T {
+        a.mul_add(b, c)
+    }
+}
+
 #[inline(always)]
 fn splat<T: Real>(v: T) -> Lane<T> {
     [v; LANES]
@@ -310,12 +346,12 @@ fn splat<T: Real>(v: T) -> Lane<T> {
 
 /// y[i] += Σ_j m[i*cols + j] · x[j]
 #[inline(always)]
-fn gemv_acc<T: Real>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
+fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
     for (yi, row) in y.iter_mut().zip(m.chunks_exact(cols)) {
         let mut acc = *yi;
         for (mij, xj) in row.iter().zip(x) {
             for l in 0..LANES {
-                acc[l] += mij[l] * xj[l];
+                acc[l] = M::madd(mij[l], xj[l], acc[l]);
             }
         }
         *yi = acc;
@@ -324,11 +360,11 @@ fn gemv_acc<T: Real>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usiz
 
 /// y[j] += Σ_i m[i*cols + j] · x[i]
 #[inline(always)]
-fn gemv_t_acc<T: Real>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
+fn gemv_t_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
     for (row, xi) in m.chunks_exact(cols).zip(x) {
         for (yj, mij) in y.iter_mut().zip(row) {
             for l in 0..LANES {
-                yj[l] += mij[l] * xi[l];
+                yj[l] = M::madd(mij[l], xi[l], yj[l]);
             }
         }
     }
@@ -336,7 +372,7 @@ fn gemv_t_acc<T: Real>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: us
 
 /// Solves (L Lᵀ) x = b in place; `lp` packed row-major lower triangle, `dinv` = 1/diag(L).
 #[inline(always)]
-fn chol_solve<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<T>]) {
+fn chol_solve<T: Real, M: Madd>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<T>]) {
     let n = x.len();
     // forward: L y = b
     let mut off = 0;
@@ -347,7 +383,7 @@ fn chol_solve<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<T>]) {
         let mut acc = *xi;
         for (lij, xj) in row.iter().zip(head.iter()) {
             for l in 0..LANES {
-                acc[l] -= lij[l] * xj[l];
+                acc[l] = M::madd(-lij[l], xj[l], acc[l]);
             }
         }
         if let Some(d) = dinv.get(i) {
@@ -372,7 +408,7 @@ fn chol_solve<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<T>]) {
         let row = lp.get(off..off + i).unwrap_or(&[]);
         for (lij, xj) in row.iter().zip(head.iter_mut()) {
             for l in 0..LANES {
-                xj[l] -= lij[l] * xv[l];
+                xj[l] = M::madd(-lij[l], xv[l], xj[l]);
             }
         }
     }
@@ -461,8 +497,13 @@ impl<T: Real> Scratch<T> {
         let (nx, nu, n, nb) = (d.nx, d.nu, d.n, d.nb());
         let z = || [T::ZERO; LANES];
         let v = |len: usize| vec![z(); len];
+        #[cfg(target_arch = "x86_64")]
+        let fma = std::env::var_os("MPCRL_NO_FMA").is_none() && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+        #[cfg(not(target_arch = "x86_64"))]
+        let fma = false;
         Self {
             d,
+            fma,
             ngroups,
             sx: v(nb),
             a: v(n * nx * nx),
@@ -674,6 +715,17 @@ impl<T: Real> Scratch<T> {
     /// One ADMM iteration from `hat` into `prev` (which then holds the new iterate); returns
     /// the per-lane residual sum ρ Σ(‖Δθ‖² + ‖Δβ‖² + ‖Δλ‖² + ‖Δz‖² + ‖Δv‖² + ‖Δz − Δv‖²).
     fn iterate(&mut self, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
+        #[cfg(target_arch = "x86_64")]
+        if self.fma {
+            #[allow(unsafe_code)]
+            // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
+            return unsafe { iterate_avx2_fma(self, rho, groups, cone_kind) };
+        }
+        self.iterate_impl::<Plain>(rho, groups, cone_kind)
+    }
+
+    #[inline(always)]
+    fn iterate_impl<M: Madd>(&mut self, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
         let third = T::ONE / T::from_f64(3.0);
@@ -692,8 +744,8 @@ impl<T: Real> Scratch<T> {
             }
             let du = &mut self.du[s * nu..(s + 1) * nu];
             du.copy_from_slice(&w[nx..nb]);
-            gemv_t_acc(du, &self.b[s * nx * nu..(s + 1) * nx * nu], &w[..nx], nu);
-            chol_solve(&self.lm[s * tri(nu)..(s + 1) * tri(nu)], &self.dm[s * nu..(s + 1) * nu], du);
+            gemv_t_acc::<T, M>(du, &self.b[s * nx * nu..(s + 1) * nx * nu], &w[..nx], nu);
+            chol_solve::<T, M>(&self.lm[s * tri(nu)..(s + 1) * tri(nu)], &self.dm[s * nu..(s + 1) * nu], du);
             for d in du.iter_mut() {
                 for l in 0..LANES {
                     d[l] *= rho;
@@ -731,9 +783,9 @@ impl<T: Real> Scratch<T> {
                         o[l] += yi[l];
                     }
                 }
-                gemv_t_acc(xbx, &self.a[k * nx * nx..(k + 1) * nx * nx], &y[..nx], nx);
-                gemv_t_acc(xbu, &self.b[k * nx * nu..(k + 1) * nx * nu], &y[..nx], nu);
-                chol_solve(&self.lh[s * tri(nb)..(s + 1) * tri(nb)], &self.dh[s * nb..(s + 1) * nb], xb);
+                gemv_t_acc::<T, M>(xbx, &self.a[k * nx * nx..(k + 1) * nx * nx], &y[..nx], nx);
+                gemv_t_acc::<T, M>(xbu, &self.b[k * nx * nu..(k + 1) * nx * nu], &y[..nx], nu);
+                chol_solve::<T, M>(&self.lh[s * tri(nb)..(s + 1) * tri(nb)], &self.dh[s * nb..(s + 1) * nb], xb);
             } else {
                 for (o, h) in xb.iter_mut().zip(&self.hn) {
                     for l in 0..LANES {
@@ -744,8 +796,13 @@ impl<T: Real> Scratch<T> {
         }
         // block 2 (z, v), duals, residual
         let mut res = zero;
-        let out = &mut self.prev;
+        let slot_len = n * nb;
+        let (oz_all, rest) = self.prev.split_at_mut(slot_len);
+        let (ov_all, rest) = rest.split_at_mut(slot_len);
+        let (oth_all, rest) = rest.split_at_mut(slot_len);
+        let (obe_all, ola_all) = rest.split_at_mut(slot_len);
         for s in 0..n {
+            let st = s * nb..(s + 1) * nb;
             // c = Ā_s x̄_s + ē_s − λ̂_s
             let c = &mut self.t1[..nb];
             let xs: &[Lane<T>] = if s == 0 { &self.xbar0 } else { &self.xbar[(s - 1) * nb..s * nb] };
@@ -753,8 +810,8 @@ impl<T: Real> Scratch<T> {
             let la = &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb];
             c[..nx].copy_from_slice(e);
             c[nx..nb].copy_from_slice(&xs[nx..nb]);
-            gemv_acc(&mut c[..nx], &self.a[s * nx * nx..(s + 1) * nx * nx], &xs[..nx], nx);
-            gemv_acc(&mut c[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], &xs[nx..nb], nu);
+            gemv_acc::<T, M>(&mut c[..nx], &self.a[s * nx * nx..(s + 1) * nx * nx], &xs[..nx], nx);
+            gemv_acc::<T, M>(&mut c[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], &xs[nx..nb], nu);
             for (ci, li) in c.iter_mut().zip(la) {
                 for l in 0..LANES {
                     ci[l] -= li[l];
@@ -764,11 +821,11 @@ impl<T: Real> Scratch<T> {
             let bv = &mut self.t2[..nb];
             let du = &self.du[s * nu..(s + 1) * nu];
             let be = &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb];
-            for i in 0..nx {
-                bv[i] = zero;
+            for b in bv[..nx].iter_mut() {
+                *b = zero;
             }
             bv[nx..nb].copy_from_slice(du);
-            gemv_acc(&mut bv[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], du, nu);
+            gemv_acc::<T, M>(&mut bv[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], du, nu);
             for (bi, bei) in bv.iter_mut().zip(be) {
                 for l in 0..LANES {
                     bi[l] += bei[l];
@@ -776,20 +833,23 @@ impl<T: Real> Scratch<T> {
             }
             // a = x̄_{s+1} + θ̂_{s+1}; z = Π((2a + b + c)/3)
             let th = &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb];
-            let xb = &self.xbar[s * nb..(s + 1) * nb];
+            let xb = &self.xbar[st.clone()];
             let av = &mut self.t3[..nb];
-            for i in 0..nb {
+            for ((a, x), t) in av.iter_mut().zip(xb).zip(th) {
                 for l in 0..LANES {
-                    av[i][l] = xb[i][l] + th[i][l];
+                    a[l] = x[l] + t[l];
                 }
             }
-            let (lo, hi) = (&self.lo[s * nb..(s + 1) * nb], &self.hi[s * nb..(s + 1) * nb]);
-            let zo = sl(SLOT_Z, s);
+            let (lo, hi) = (&self.lo[st.clone()], &self.hi[st.clone()]);
+            let oz = &mut oz_all[st.clone()];
             for i in 0..nb {
+                let (a, b, cc, lw, hg) = (av[i], bv[i], c[i], lo[i], hi[i]);
+                let mut z = zero;
                 for l in 0..LANES {
-                    let p = (two * av[i][l] + bv[i][l] + c[i][l]) * third;
-                    out[zo + i][l] = p.max(lo[i][l]).min(hi[i][l]);
+                    let p = (two * a[l] + b[l] + cc[l]) * third;
+                    z[l] = p.max(lw[l]).min(hg[l]);
                 }
+                oz[i] = z;
             }
             if let Some(kind) = cone_kind {
                 for (gi, &g) in groups.iter().enumerate() {
@@ -799,32 +859,41 @@ impl<T: Real> Scratch<T> {
                         let p = |i: usize| (two * av[i][l] + bv[i][l] + c[i][l]) * third;
                         let tlo = lo[iz][l].max(T::ZERO);
                         let (fx, fy, fz) = project_cone(kind, p(ix), p(iy), p(iz), mu[l], tlo, hi[iz][l]);
-                        out[zo + ix][l] = fx;
-                        out[zo + iy][l] = fy;
-                        out[zo + iz][l] = fz;
+                        oz[ix][l] = fx;
+                        oz[iy][l] = fy;
+                        oz[iz][l] = fz;
                     }
                 }
             }
-            let (vo, tho, beo, lao) = (sl(SLOT_V, s), sl(SLOT_TH, s), sl(SLOT_BE, s), sl(SLOT_LA, s));
+            let (ov, oth, obe, ola) = (&mut ov_all[st.clone()], &mut oth_all[st.clone()], &mut obe_all[st.clone()], &mut ola_all[st.clone()]);
+            let (hz, hv, hth, hbe, hla) = (
+                &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
+                &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
+                &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb],
+                &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb],
+                &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb],
+            );
             for i in 0..nb {
+                let (z, a, b, cc) = (oz[i], av[i], bv[i], c[i]);
+                let (hzi, hvi, hthi, hbei, hlai) = (hz[i], hv[i], hth[i], hbe[i], hla[i]);
+                let (mut v, mut th_new, mut be_new, mut la_new) = (zero, zero, zero, zero);
                 for l in 0..LANES {
-                    let z = out[zo + i][l];
-                    let v = (z + bv[i][l] - c[i][l]) * half;
-                    let th_new = av[i][l] - z;
-                    let be_new = bv[i][l] - v;
-                    let la_new = z - v - c[i][l];
-                    let dz = z - hat[zo + i][l];
-                    let dv = v - hat[vo + i][l];
-                    let dth = th_new - hat[tho + i][l];
-                    let dbe = be_new - hat[beo + i][l];
-                    let dla = la_new - hat[lao + i][l];
+                    v[l] = (z[l] + b[l] - cc[l]) * half;
+                    th_new[l] = a[l] - z[l];
+                    be_new[l] = b[l] - v[l];
+                    la_new[l] = z[l] - v[l] - cc[l];
+                    let dz = z[l] - hzi[l];
+                    let dv = v[l] - hvi[l];
+                    let dth = th_new[l] - hthi[l];
+                    let dbe = be_new[l] - hbei[l];
+                    let dla = la_new[l] - hlai[l];
                     let dzv = dz - dv;
                     res[l] += dth * dth + dbe * dbe + dla * dla + dz * dz + dv * dv + dzv * dzv;
-                    out[vo + i][l] = v;
-                    out[tho + i][l] = th_new;
-                    out[beo + i][l] = be_new;
-                    out[lao + i][l] = la_new;
                 }
+                ov[i] = v;
+                oth[i] = th_new;
+                obe[i] = be_new;
+                ola[i] = la_new;
             }
         }
         for r in res.iter_mut() {

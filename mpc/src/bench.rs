@@ -1,0 +1,299 @@
+//! The `mpcrl bench mpc` benchmark: batched π^n MPC on centroidal QPs against Clarabel solving
+//! the same problems sequentially, measured in one run.
+
+use std::time::Instant;
+
+use crate::centroidal::{CentroidalInput, CentroidalParams, NX, build_centroidal_problem};
+use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
+use crate::problem::MpcProblem;
+use crate::reference::{ClarabelSettings, solve_clarabel};
+use crate::solution::EnvSolution;
+use crate::MpcError;
+
+/// Benchmark configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchConfig {
+    /// Env counts to run.
+    pub envs: Vec<usize>,
+    /// Horizons to run.
+    pub horizons: Vec<usize>,
+    /// Fixed iteration count of the cold solve (default 200, the MPC-RL setting).
+    pub cold_iters: u32,
+    /// Residual tolerance of the warm-started closed-loop solve (default 1e-3).
+    pub warm_eps: f64,
+    /// Iteration cap of the warm-started solve (default 200).
+    pub warm_max_iter: u32,
+    /// ADMM penalty (default 1.0).
+    pub rho: f64,
+    /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
+    /// (default 64; 0 = all).
+    pub clarabel_sample: usize,
+    /// Seed of the random centroidal states and commands.
+    pub seed: u64,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        Self {
+            envs: vec![1, 64, 512, 4096],
+            horizons: vec![10, 30, 50],
+            cold_iters: 200,
+            warm_eps: 1e-3,
+            warm_max_iter: 200,
+            rho: 1.0,
+            clarabel_sample: 64,
+            seed: 0,
+        }
+    }
+}
+
+/// One measured case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchRow {
+    /// Env count.
+    pub envs: usize,
+    /// Horizon N.
+    pub horizon: usize,
+    /// `"cold"` (fixed iterations, zero start) or `"warm"` (closed loop, shifted warm start,
+    /// residual stop).
+    pub mode: &'static str,
+    /// Wall time of one batched solve (median of the repeats), s.
+    pub time_secs: f64,
+    /// Median iterations per env.
+    pub iters_median: f64,
+    /// Median final residual.
+    pub residual_median: f64,
+    /// Median over the Clarabel sample of ‖u₀ − u₀*‖ / max(‖u₀*‖, 1).
+    pub u0_rel_err_median: f64,
+    /// Max over the sample of the CoM trajectory error (m).
+    pub com_err_max_m: f64,
+    /// Clarabel sequential time for the whole batch (s), scaled from the sample.
+    pub clarabel_secs: f64,
+    /// Envs Clarabel actually solved.
+    pub clarabel_envs: usize,
+    /// Arithmetic rate of the solver's iterations (GFLOP/s, counted operations of this
+    /// implementation, see `flops_per_stage_iteration`).
+    pub gflops: f64,
+}
+
+/// Floating-point operations of one ADMM iteration of one (env, stage) in this implementation:
+/// Āx̄ and Āᵀy through A and B (2·(2nx² + 2nx·nu)), B̄Δu and B̄ᵀw (2·2nx·nu), the two Cholesky
+/// solves (2nu² + 2n̄²), and ≈ 30 n̄ elementwise operations.
+pub fn flops_per_stage_iteration(nx: usize, nu: usize) -> f64 {
+    let nb = nx + nu;
+    (4 * nx * nx + 8 * nx * nu + 2 * nu * nu + 2 * nb * nb + 30 * nb) as f64
+}
+
+/// SplitMix64 for reproducible benchmark inputs.
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        lo + (hi - lo) * ((z >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// Random walking states and commands in the training ranges (spec §3.4).
+pub fn random_inputs(params: &CentroidalParams, envs: usize, seed: u64) -> Vec<CentroidalInput> {
+    let mut rng = Rng(seed);
+    (0..envs)
+        .map(|_| {
+            let mut inp = CentroidalInput::standing(params);
+            let m = params.mass_kg as f32;
+            let (vx, vy, wz) = (rng.uniform(-0.5, 1.0) as f32, rng.uniform(-0.75, 0.75) as f32, rng.uniform(-1.0, 1.0) as f32);
+            inp.command_body = [vx, vy, wz];
+            inp.gait_phase_rad = rng.uniform(0.0, std::f64::consts::TAU) as f32;
+            inp.base_yaw_rad = rng.uniform(-3.1, 3.1) as f32;
+            inp.com_world_m = [rng.uniform(-2.0, 2.0) as f32, rng.uniform(-2.0, 2.0) as f32, inp.com_world_m[2] + rng.uniform(-0.03, 0.03) as f32];
+            let (s, c) = inp.base_yaw_rad.sin_cos();
+            let h = params.hip_offset_m as f32;
+            for (f, side) in [(0usize, 1.0f32), (1, -1.0)] {
+                inp.foot_pos_world_m[f] = [
+                    inp.com_world_m[0] - side * h * s + rng.uniform(-0.1, 0.1) as f32,
+                    inp.com_world_m[1] + side * h * c + rng.uniform(-0.1, 0.1) as f32,
+                    0.0,
+                ];
+            }
+            let sc = rng.uniform(0.7, 1.1) as f32;
+            inp.lin_mom_world_kgmps = [m * (vx * c - vy * s) * sc, m * (vx * s + vy * c) * sc, rng.uniform(-2.0, 2.0) as f32];
+            inp.ang_mom_world_kgm2ps = [rng.uniform(-1.0, 1.0) as f32, rng.uniform(-1.0, 1.0) as f32, rng.uniform(-0.5, 0.5) as f32];
+            inp
+        })
+        .collect()
+}
+
+/// Moves each input one MPC step along its plan (x̂₁ becomes the new measurement).
+pub fn advance_inputs(params: &CentroidalParams, inputs: &mut [CentroidalInput], sols: &[EnvSolution]) {
+    for (inp, sol) in inputs.iter_mut().zip(sols) {
+        if let Some(x) = sol.x.first().filter(|x| x.len() == NX && x.iter().all(|v| v.is_finite())) {
+            let f = |i: usize| x.get(i).copied().unwrap_or(0.0) as f32;
+            inp.com_world_m = [f(0), f(1), f(2)];
+            inp.lin_mom_world_kgmps = [f(3), f(4), f(5)];
+            inp.ang_mom_world_kgm2ps = [f(6), f(7), f(8)];
+        }
+        inp.gait_phase_rad += (std::f64::consts::TAU * params.dt_secs / params.gait_period_secs) as f32;
+        inp.base_yaw_rad += inp.command_body[2] * params.dt_secs as f32;
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| !x.is_nan());
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v.get(n / 2).copied().unwrap_or(f64::NAN),
+        n => (v.get(n / 2 - 1).copied().unwrap_or(f64::NAN) + v.get(n / 2).copied().unwrap_or(f64::NAN)) / 2.0,
+    }
+}
+
+/// Accuracy of `sols` against Clarabel on the first `k` problems; returns (median rel u0
+/// error, max CoM error, Clarabel seconds for those k).
+fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(f64, f64, f64), MpcError> {
+    let settings = ClarabelSettings::default();
+    let t = Instant::now();
+    let refs: Vec<EnvSolution> =
+        problems.iter().take(k).enumerate().map(|(i, p)| solve_clarabel(p, i, &settings)).collect::<Result<_, _>>()?;
+    let secs = t.elapsed().as_secs_f64();
+    let mut rel = Vec::new();
+    let mut com: f64 = 0.0;
+    for (a, r) in sols.iter().zip(&refs) {
+        let (Some(ua), Some(ur)) = (a.u.first(), r.u.first()) else { continue };
+        let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+        rel.push(d / nr.max(1.0));
+        for (xa, xr) in a.x.iter().zip(&r.x) {
+            for (p, q) in xa.iter().zip(xr).take(3) {
+                com = com.max((p - q).abs());
+            }
+        }
+    }
+    Ok((median(rel), com, secs))
+}
+
+fn timed_solve(
+    solver: &mut PiMpcSolver<f32>,
+    problems: &[MpcProblem],
+    warm: WarmStart,
+    repeats: usize,
+    before_each: &mut dyn FnMut(&mut PiMpcSolver<f32>),
+) -> Result<(f64, Vec<EnvSolution>), MpcError> {
+    let mut times = Vec::new();
+    let mut sols = Vec::new();
+    for _ in 0..repeats.max(1) {
+        before_each(solver);
+        let t = Instant::now();
+        let s = solver.solve(problems, warm)?;
+        times.push(t.elapsed().as_secs_f64());
+        sols = s.to_vec();
+    }
+    Ok((median(times), sols))
+}
+
+/// Runs every (envs, horizon) case: a cold solve with a fixed iteration count and a
+/// warm-started closed-loop solve with a residual stop, each checked against Clarabel.
+pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Result<Vec<BenchRow>, MpcError> {
+    let mut rows = Vec::new();
+    for &n in &cfg.horizons {
+        for &envs in &cfg.envs {
+            let params = CentroidalParams { horizon_steps: n, ..CentroidalParams::themis() };
+            let nu = params.nu();
+            let mut inputs = random_inputs(&params, envs, cfg.seed);
+            let problems: Vec<MpcProblem> = inputs.iter().map(|i| build_centroidal_problem(&params, i, &vec![0.0; nu]).0).collect();
+            let sample = if cfg.clarabel_sample == 0 { envs } else { cfg.clarabel_sample.min(envs) };
+            let repeats = if envs * n <= 5120 { 5 } else { 1 };
+            let flops = flops_per_stage_iteration(NX, nu) * (n * envs) as f64;
+
+            // cold, fixed iterations
+            let cold = PiMpcSettings { rho: cfg.rho, eps: 0.0, max_iter: cfg.cold_iters, ..PiMpcSettings::default() };
+            let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
+            let (t_cold, sols) = timed_solve(&mut solver, &problems, WarmStart::Cold, repeats, &mut |_| {})?;
+            let (rel, com, csecs) = accuracy(&problems, &sols, sample)?;
+            let clarabel_secs = csecs * envs as f64 / sample.max(1) as f64;
+            let it = median(sols.iter().map(|s| s.iterations as f64).collect());
+            let row = BenchRow {
+                envs,
+                horizon: n,
+                mode: "cold",
+                time_secs: t_cold,
+                iters_median: it,
+                residual_median: median(sols.iter().map(|s| s.residual).collect()),
+                u0_rel_err_median: rel,
+                com_err_max_m: com,
+                clarabel_secs,
+                clarabel_envs: sample,
+                gflops: flops * it / t_cold / 1e9,
+            };
+            progress(&row);
+            rows.push(row);
+
+            // warm closed loop: converge, step along the plan, re-plan warm-started
+            let warm = PiMpcSettings { rho: cfg.rho, eps: cfg.warm_eps, max_iter: cfg.warm_max_iter, ..PiMpcSettings::default() };
+            solver.set_settings(warm)?;
+            let first = solver.solve(&problems, WarmStart::Cold)?.to_vec();
+            advance_inputs(&params, &mut inputs, &first);
+            let next: Vec<MpcProblem> = inputs
+                .iter()
+                .zip(&first)
+                .map(|(i, s)| build_centroidal_problem(&params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
+                .collect();
+            // each repeat re-solves from the same warm start: restore it by re-running the first solve
+            let mut restore = |s: &mut PiMpcSolver<f32>| {
+                let _ = s.solve(&problems, WarmStart::Cold);
+            };
+            let (t_warm, sols) = timed_solve(&mut solver, &next, WarmStart::Shifted, repeats, &mut restore)?;
+            let (rel, com, csecs) = accuracy(&next, &sols, sample)?;
+            let it = median(sols.iter().map(|s| s.iterations as f64).collect());
+            let row = BenchRow {
+                envs,
+                horizon: n,
+                mode: "warm",
+                time_secs: t_warm,
+                iters_median: it,
+                residual_median: median(sols.iter().map(|s| s.residual).collect()),
+                u0_rel_err_median: rel,
+                com_err_max_m: com,
+                clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
+                clarabel_envs: sample,
+                gflops: flops * it / t_warm / 1e9,
+            };
+            progress(&row);
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+/// Number of rayon worker threads the solver uses.
+pub fn threads() -> usize {
+    rayon::current_num_threads()
+}
+
+/// Header of the table printed by `mpcrl bench mpc`.
+pub fn table_header() -> String {
+    format!(
+        "{:>6} {:>4} {:>5} {:>11} {:>6} {:>9} {:>10} {:>9} {:>13} {:>9} {:>8}",
+        "envs", "N", "mode", "batch [ms]", "iters", "residual", "u0 relerr", "CoM [mm]", "Clarabel [s]", "speed-up", "GFLOP/s"
+    )
+}
+
+/// One table line.
+pub fn table_row(r: &BenchRow) -> String {
+    format!(
+        "{:>6} {:>4} {:>5} {:>11.2} {:>6.0} {:>9.1e} {:>10.1e} {:>9.2} {:>13.3} {:>8.1}x {:>8.1}",
+        r.envs,
+        r.horizon,
+        r.mode,
+        r.time_secs * 1e3,
+        r.iters_median,
+        r.residual_median,
+        r.u0_rel_err_median,
+        r.com_err_max_m * 1e3,
+        r.clarabel_secs,
+        r.clarabel_secs / r.time_secs,
+        r.gflops
+    )
+}
