@@ -1053,6 +1053,23 @@ mod tests {
     }
 
     #[test]
+    fn recorder_can_move_to_a_sim_thread() {
+        fn assert_send<T: Send>() {}
+        assert_send::<Recorder>();
+    }
+
+    #[test]
+    fn options_parse_from_toml_with_documented_defaults() {
+        let o: RecorderOptions = toml::from_str("zstd_level = 1\ntf_envs = [0, 3]").expect("parses");
+        assert_eq!(o.zstd_level, 1);
+        assert_eq!(o.tf_envs, vec![0, 3]);
+        assert_eq!(o.chunk_size_bytes, 1 << 20);
+        assert_eq!(o.max_chunk_sim_ns, 1_000_000_000);
+        assert_eq!(o.max_chunk_wall_secs, Some(2.0));
+        assert!(toml::from_str::<RecorderOptions>("chunk_size = 5").is_err());
+    }
+
+    #[test]
     fn shape_errors_name_topic_field_and_expected_length() {
         let dir = std::env::temp_dir().join(format!("mpcrl-rec-shape-{}", std::process::id()));
         let _ = std::fs::create_dir_all(&dir);
