@@ -391,8 +391,43 @@ pub fn config_for_checkpoint(task: &str, checkpoint: &Path, overrides: &[String]
     Ok(tasks::apply_override_args(&base, overrides)?)
 }
 
-fn load_policy(env: &ManagerEnv, checkpoint: &Path) -> Result<OnPolicyRunner, EnvError> {
-    OnPolicyRunner::load_checkpoint(checkpoint, env.spec(), None).map_err(learner)
+/// Reads a checkpoint as a policy for inference at any batch size (the env count of the run
+/// that saved it need not match).
+pub fn load_policy(checkpoint: &Path) -> Result<OnPolicyRunner, EnvError> {
+    let ck = crate::rl::checkpoint::Checkpoint::read(checkpoint).map_err(learner)?;
+    let h = &ck.header;
+    let group = |name: &str, dim: usize| crate::rl::vec_env::ObsGroupSpec {
+        name: name.to_string(),
+        dim,
+        terms: vec![(name.to_string(), dim)],
+    };
+    let spec = crate::rl::vec_env::EnvSpec {
+        num_envs: h.env_num_envs,
+        action_dim: h.env_action_dim,
+        obs_groups: vec![
+            group(&h.config.actor_obs_group, h.actor_shape.input_dim),
+            group(&h.config.critic_obs_group, h.critic_shape.input_dim),
+        ],
+        step_dt_secs: 0.02,
+        max_episode_steps: 1,
+    };
+    ck.into_runner(&spec, None).map_err(learner)
+}
+
+fn check_policy_fits(env: &ManagerEnv, runner: &OnPolicyRunner, checkpoint: &Path) -> Result<(), EnvError> {
+    let want = runner.env_spec().group("actor").map(|g| g.dim);
+    let have = env.spec().group("actor").map(|g| g.dim);
+    if want != have || runner.env_spec().action_dim != env.spec().action_dim {
+        return Err(EnvError::Learner(format!(
+            "checkpoint {} expects actor observations of {:?} and {} actions; the task gives {:?} and {}",
+            checkpoint.display(),
+            want,
+            runner.env_spec().action_dim,
+            have,
+            env.spec().action_dim
+        )));
+    }
+    Ok(())
 }
 
 /// Rollout statistics of `play`.
@@ -419,7 +454,8 @@ pub fn play(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Result<PlayRepor
     let mut cfg = cfg.clone();
     tasks::to_play_mode(&mut cfg);
     let mut env = ManagerEnv::new(&cfg)?;
-    let runner = load_policy(&env, checkpoint)?;
+    let runner = load_policy(checkpoint)?;
+        check_policy_fits(&env, &runner, checkpoint)?;
     let n = env.spec().num_envs;
     let mut rep = PlayReport { steps, num_envs: n, ..PlayReport::default() };
     let mut sq = [0.0f64; 3];
@@ -490,7 +526,8 @@ pub fn eval_velocity_rmse(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Re
         c.env.commands.twist.rel_standing_envs = 0.0;
         c.env.commands.twist.rel_heading_envs = 0.0;
         let mut env = ManagerEnv::new(&c)?;
-        let runner = load_policy(&env, checkpoint)?;
+        let runner = load_policy(checkpoint)?;
+        check_policy_fits(&env, &runner, checkpoint)?;
         let n = env.spec().num_envs;
         let mut sq = [0.0; 3];
         let mut count = 0;
@@ -545,7 +582,8 @@ pub fn eval_push_recovery(
         c.env.episode_length_secs = 4.0;
         c.agent.algorithm.num_mini_batches = 1;
         let mut env = ManagerEnv::new(&c)?;
-        let runner = load_policy(&env, checkpoint)?;
+        let runner = load_policy(checkpoint)?;
+        check_policy_fits(&env, &runner, checkpoint)?;
         let n = env.spec().num_envs;
         for e in 0..n {
             env.commands_mut().set_fixed(e, Some([0.0; 3]));
@@ -586,23 +624,5 @@ pub fn eval_push_recovery(
 
 /// Exports the actor of a checkpoint (with its observation normaliser) to ONNX; no MPC.
 pub fn export_onnx(checkpoint: &Path, onnx: &Path) -> Result<(), EnvError> {
-    let ck = crate::rl::checkpoint::Checkpoint::read(checkpoint).map_err(learner)?;
-    let h = &ck.header;
-    let group = |name: &str, dim: usize| crate::rl::vec_env::ObsGroupSpec {
-        name: name.to_string(),
-        dim,
-        terms: vec![(name.to_string(), dim)],
-    };
-    let spec = crate::rl::vec_env::EnvSpec {
-        num_envs: h.env_num_envs,
-        action_dim: h.env_action_dim,
-        obs_groups: vec![
-            group(&h.config.actor_obs_group, h.actor_shape.input_dim),
-            group(&h.config.critic_obs_group, h.critic_shape.input_dim),
-        ],
-        step_dt_secs: 0.02,
-        max_episode_steps: 1,
-    };
-    let runner = ck.into_runner(&spec, None).map_err(learner)?;
-    runner.export_onnx(onnx).map_err(learner)
+    load_policy(checkpoint)?.export_onnx(onnx).map_err(learner)
 }
