@@ -32,8 +32,8 @@ pub use compare::{
 };
 pub use error::RecordingError;
 pub use reader::{
-    ChannelInfo, InspectReport, ReadFilter, Reader, RecordedMessage, RunInfo, Survival, TopicStats,
-    inspect, recover,
+    ChannelInfo, InspectReport, Payload, ReadFilter, Reader, RecordedMessage, RunInfo, Survival,
+    TopicStats, inspect, recover,
 };
 pub use schema::{
     BodyNames, BodyStates, Event, EventKind, IterationMetrics, LandmarkRewards, MpcPlans,

@@ -99,6 +99,55 @@ impl RecordedMessage {
     }
 }
 
+/// A decoded message of any schema this crate writes (for replay and viewers).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Payload {
+    /// `/sim/body_names`.
+    BodyNames(crate::schema::BodyNames),
+    /// `/sim/bodies`.
+    Bodies(crate::schema::BodyStates),
+    /// `/learn/term_names`.
+    TermNames(crate::schema::TermNames),
+    /// `/learn/reward_terms`.
+    RewardTerms(crate::schema::RewardTerms),
+    /// `/learn/landmark_rewards`.
+    LandmarkRewards(crate::schema::LandmarkRewards),
+    /// `/mpc/plan`.
+    MpcPlans(crate::schema::MpcPlans),
+    /// `/learn/iteration`.
+    Iteration(crate::schema::IterationMetrics),
+    /// `/events`.
+    Event(crate::schema::Event),
+    /// `/tf`.
+    FrameTransforms(foxglove::messages::FrameTransforms),
+    /// `/scene`.
+    SceneUpdate(foxglove::messages::SceneUpdate),
+    /// `/render/frame`.
+    Image(foxglove::messages::CompressedImage),
+    /// A schema this crate does not know: the raw bytes.
+    Unknown(Vec<u8>),
+}
+
+impl RecordedMessage {
+    /// Decodes the payload by its schema name; `path` only names the file in errors.
+    pub fn payload(&self, path: &Path) -> Result<Payload, RecordingError> {
+        Ok(match self.channel.schema_name.as_str() {
+            "mpcrl.v1.BodyNames" => Payload::BodyNames(self.decode(path)?),
+            "mpcrl.v1.BodyStates" => Payload::Bodies(self.decode(path)?),
+            "mpcrl.v1.TermNames" => Payload::TermNames(self.decode(path)?),
+            "mpcrl.v1.RewardTerms" => Payload::RewardTerms(self.decode(path)?),
+            "mpcrl.v1.LandmarkRewards" => Payload::LandmarkRewards(self.decode(path)?),
+            "mpcrl.v1.MpcPlans" => Payload::MpcPlans(self.decode(path)?),
+            "mpcrl.v1.IterationMetrics" => Payload::Iteration(self.decode(path)?),
+            "mpcrl.v1.Event" => Payload::Event(self.decode(path)?),
+            "foxglove.FrameTransforms" => Payload::FrameTransforms(self.decode(path)?),
+            "foxglove.SceneUpdate" => Payload::SceneUpdate(self.decode(path)?),
+            "foxglove.CompressedImage" => Payload::Image(self.decode(path)?),
+            _ => Payload::Unknown(self.data.clone()),
+        })
+    }
+}
+
 /// Which messages [`Reader`] yields. Default: every topic, all times.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ReadFilter {

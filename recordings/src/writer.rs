@@ -1060,7 +1060,8 @@ mod tests {
 
     #[test]
     fn options_parse_from_toml_with_documented_defaults() {
-        let o: RecorderOptions = toml::from_str("zstd_level = 1\ntf_envs = [0, 3]").expect("parses");
+        let o: RecorderOptions =
+            toml::from_str("zstd_level = 1\ntf_envs = [0, 3]").expect("parses");
         assert_eq!(o.zstd_level, 1);
         assert_eq!(o.tf_envs, vec![0, 3]);
         assert_eq!(o.chunk_size_bytes, 1 << 20);

@@ -270,6 +270,27 @@ fn every_message_type_round_trips_with_its_values() {
         "{arrow:?}"
     );
     assert_eq!(e.lines[0].points.len(), 2);
+
+    // The generic decoder picks the right type for every topic.
+    use mpcrl_recordings::Payload;
+    for m in &messages {
+        let payload = m.payload(p).expect("payload");
+        let ok = match m.channel.topic.as_str() {
+            topic::BODY_NAMES => matches!(payload, Payload::BodyNames(_)),
+            topic::BODIES => matches!(payload, Payload::Bodies(ref b) if b.position_m == pos),
+            topic::TERM_NAMES => matches!(payload, Payload::TermNames(_)),
+            topic::REWARD_TERMS => matches!(payload, Payload::RewardTerms(_)),
+            topic::LANDMARK_REWARDS => matches!(payload, Payload::LandmarkRewards(_)),
+            topic::MPC_PLAN => matches!(payload, Payload::MpcPlans(ref x) if x == &plans),
+            topic::ITERATION => matches!(payload, Payload::Iteration(ref x) if x == &metrics),
+            topic::EVENTS => matches!(payload, Payload::Event(_)),
+            topic::TF => matches!(payload, Payload::FrameTransforms(ref x) if x == &tf),
+            topic::SCENE => matches!(payload, Payload::SceneUpdate(ref x) if x == &update),
+            topic::FRAMES => matches!(payload, Payload::Image(ref x) if x == &frame),
+            _ => false,
+        };
+        assert!(ok, "{}: {payload:?}", m.channel.topic);
+    }
 }
 
 #[test]
