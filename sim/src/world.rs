@@ -850,7 +850,9 @@ impl EnvWorld {
                     let sign = if robot_is_1 { -1.0 } else { 1.0 };
                     for pt in &m.points {
                         let imp = pt.data.impulse;
-                        let f = (n * imp * sign + pt.data.warmstart_tangent_world * sign) * inv_dt;
+                        // The friction impulse is stored as applied to collider 2 (checked against
+                        // dp/dt = ΣF in the tests), the opposite convention of the normal one.
+                        let f = (n * imp * sign - pt.data.warmstart_tangent_world * sign) * inv_dt;
                         if imp > 0.0 {
                             if let Some(t) = touching.get_mut(bi) {
                                 *t = true;

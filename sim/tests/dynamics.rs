@@ -218,3 +218,61 @@ fn com_velocity_matches_finite_differences_while_standing() {
     assert!(v > 0.05, "the motion is too small to test");
     assert!(err <= 0.1 * v, "RMS error {err} vs RMS CoM speed {v}");
 }
+
+#[test]
+fn contact_forces_satisfy_newtons_law_under_a_horizontal_push() {
+    // dp/dt = F_push + Σ F_contact + m g, checked per physics step (decimation 1): this fixes the
+    // sign and size of the friction part of the contact wrench as well as the normal part.
+    let model = Arc::new(robots::biped().expect("biped loads"));
+    let cfg = SimConfig {
+        decimation: 1,
+        ..SimConfig::default()
+    };
+    let mut sim = BatchSim::new(model.clone(), cfg, 1, 8).expect("sim");
+    let q0 = model.default_joint_pos_rad();
+    for _ in 0..100 {
+        sim.step(&q0).expect("settle");
+    }
+    let push = [30.0, -20.0, 0.0];
+    sim.push(
+        0,
+        Push::Force {
+            force_world_n: push,
+            duration_secs: 1.0,
+        },
+    )
+    .expect("push");
+    let dt = sim.control_dt_secs();
+    let mut prev = sim.sensors(0).expect("env").linear_momentum_world_kgmps;
+    let (mut err2, mut f2) = (0.0f32, 0.0f32);
+    let mut friction_sum = [0.0f32; 2];
+    for k in 0..150 {
+        sim.step(&q0).expect("step");
+        let s = sim.sensors(0).expect("env");
+        let p = s.linear_momentum_world_kgmps;
+        let fc = s.total_foot_force_world_n();
+        let g = [0.0, 0.0, -9.81 * s.total_mass_kg];
+        if k >= 10 {
+            for i in 0..3 {
+                let lhs = (p[i] - prev[i]) / dt;
+                let rhs = push[i] + fc[i] + g[i];
+                err2 += (lhs - rhs).powi(2);
+                f2 += fc[i].powi(2);
+            }
+            if k < 60 {
+                friction_sum[0] += fc[0];
+                friction_sum[1] += fc[1];
+            }
+        }
+        prev = p;
+    }
+    let (err, f) = (err2.sqrt(), f2.sqrt());
+    assert!(
+        err <= 0.05 * f,
+        "Newton's law residual {err} N vs contact force {f} N (RMS sums)"
+    );
+    assert!(
+        friction_sum[0] < 0.0 && friction_sum[1] > 0.0,
+        "friction must oppose the push: {friction_sum:?}"
+    );
+}
