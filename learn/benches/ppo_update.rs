@@ -10,7 +10,8 @@
 // Run: `cargo bench -p mpcrl-learn --bench ppo_update` (needs `[[bench]] harness = false` in
 // `learn/Cargo.toml`) or `cargo run --release -p mpcrl-learn --example ppo_update`.
 // Environment: `PPO_BENCH_ROUNDS` (default 3), `PPO_BENCH_STEPS` (default 4),
-// `MATMUL_NUM_THREADS` (matrixmultiply threads; torch gets the same count),
+// `MATMUL_NUM_THREADS` (matrixmultiply threads; torch gets the same count; set
+// `RAYON_NUM_THREADS` to the same value for the element-wise passes),
 // `PPO_BENCH_TORCH_SCRIPT` (path of `scripts/bench/ppo_torch.py`). Needs `python3`
 // with `torch` for the baseline; without it only the Rust side is reported.
 
