@@ -364,6 +364,7 @@ pub fn adapt_learning_rate(lr: f32, kl: f32, algo: &AlgorithmConfig) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rl::config::PpoConfig;
 
     #[test]
     fn adaptive_learning_rate_rule() {
@@ -374,6 +375,43 @@ mod tests {
         assert_eq!(adapt_learning_rate(1e-3, 0.0, &algo), 1e-3); // kl = 0: unchanged
         assert_eq!(adapt_learning_rate(1.2e-5, 0.5, &algo), 1e-5); // 8e-6 clamped up
         assert_eq!(adapt_learning_rate(9e-3, 1e-4, &algo), 1e-2); // 1.35e-2 clamped down
+    }
+
+    fn tiny_update(adv_value: f32) -> (Vec<f32>, Vec<f32>, UpdateStats) {
+        let mut cfg = PpoConfig::default();
+        cfg.actor.hidden_dims = vec![4];
+        cfg.critic.hidden_dims = vec![4];
+        cfg.algorithm.num_mini_batches = 2;
+        cfg.algorithm.num_learning_epochs = 2;
+        let mut rng = Rng::seed_from_u64(3);
+        let policy = ActorCritic::new(&cfg, 3, 3, 2, &mut rng);
+        let before = policy.actor.params().to_vec();
+        let mut st = RolloutStorage::new(4, 2, 3, 3, 2);
+        st.actor_obs = (0..24).map(|i| i as f32 * 0.1).collect();
+        st.critic_obs = st.actor_obs.clone();
+        st.actions = (0..16).map(|i| (i as f32 * 0.37).sin()).collect();
+        st.mu = vec![0.0; 16];
+        st.sigma = vec![1.0; 16];
+        st.log_probs = vec![-2.0; 8];
+        st.values = vec![0.0; 8];
+        st.returns = vec![1.0; 8];
+        st.advantages = vec![adv_value; 8];
+        st.step = 2;
+        let mut ppo = Ppo::new(policy, cfg.algorithm.clone());
+        let stats = ppo.update(&st, &mut rng).expect("update");
+        (before, ppo.policy.actor.params().to_vec(), stats)
+    }
+
+    #[test]
+    fn nonfinite_gradients_are_skipped_and_counted() {
+        let (before, after, stats) = tiny_update(1.0);
+        assert_eq!(stats.num_updates, 4);
+        assert_eq!(stats.skipped_nonfinite_steps, 0);
+        assert_ne!(before, after, "finite data moves the parameters");
+        let (before, after, stats) = tiny_update(f32::NAN);
+        assert_eq!(stats.skipped_nonfinite_steps, 4);
+        assert_eq!(before, after, "NaN advantages must not touch the parameters");
+        assert!(stats.surrogate_loss.is_nan(), "the NaN stays visible in the metrics");
     }
 
     #[test]
@@ -402,8 +440,11 @@ pub struct UpdateStats {
     pub learning_rate: f32,
     /// Mean gradient norm before clipping.
     pub grad_norm: f32,
-    /// Gradient steps taken.
+    /// Gradient steps taken (mini-batches processed).
     pub num_updates: u32,
+    /// Mini-batch steps whose gradient was not finite and that were therefore not applied.
+    #[serde(default)]
+    pub skipped_nonfinite_steps: u32,
 }
 
 /// The PPO learner: policy, optimiser and settings.
@@ -508,14 +549,20 @@ impl Ppo {
                     &mut [&mut grads.actor, &mut grads.critic, &mut grads.std],
                     algo.max_grad_norm,
                 );
-                let ActorCritic {
-                    actor, critic, std, ..
-                } = &mut self.policy;
-                self.optimizer.step(&mut [
-                    (actor.params_mut(), &grads.actor),
-                    (critic.params_mut(), &grads.critic),
-                    (std.as_mut_slice(), &grads.std),
-                ])?;
+                if norm.is_finite() {
+                    let ActorCritic {
+                        actor, critic, std, ..
+                    } = &mut self.policy;
+                    self.optimizer.step(&mut [
+                        (actor.params_mut(), &grads.actor),
+                        (critic.params_mut(), &grads.critic),
+                        (std.as_mut_slice(), &grads.std),
+                    ])?;
+                } else {
+                    // A NaN/∞ gradient would poison every parameter and both Adam moments;
+                    // skip the step and report it instead (rsl_rl would apply it).
+                    stats.skipped_nonfinite_steps += 1;
+                }
                 sum_v += terms.value as f64;
                 sum_s += terms.surrogate as f64;
                 sum_e += terms.entropy as f64;
