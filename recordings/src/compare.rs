@@ -491,6 +491,8 @@ struct TopicState {
     queue_a: VecDeque<RecordedMessage>,
     queue_b: VecDeque<RecordedMessage>,
     paired: u64,
+    /// Log time of the first message that found no partner after the other file ended.
+    unpaired_time: Option<u64>,
 }
 
 fn field_report<'s>(
@@ -715,9 +717,11 @@ pub fn compare(
         queue_a: VecDeque::new(),
         queue_b: VecDeque::new(),
         paired: 0,
+        unpaired_time: None,
     };
     while !(done_a && done_b) {
         for side in [0, 1] {
+            let other_done = if side == 0 { done_b } else { done_a };
             let (reader, done) = if side == 0 {
                 (&mut ra, &mut done_a)
             } else {
@@ -757,6 +761,11 @@ pub fn compare(
                     };
                     compare_pair(state, x, y, tolerances, (pa, pb))?;
                 }
+                // The other file has ended: nothing can pair with this one, so only count it
+                // (memory stays bounded when comparing against a truncated file).
+                None if other_done => {
+                    state.unpaired_time.get_or_insert(msg.log_time_ns);
+                }
                 None => mine.push_back(msg),
             }
         }
@@ -765,7 +774,10 @@ pub fn compare(
     for (_, mut state) in topics {
         if state.report.messages_a != state.report.messages_b && !state.report.ignored {
             let extra = state.queue_a.front().or(state.queue_b.front());
-            let time = extra.map_or(0, |m| m.log_time_ns);
+            let time = extra
+                .map(|m| m.log_time_ns)
+                .or(state.unpaired_time)
+                .unwrap_or(0);
             let (ma, mb) = (state.report.messages_a, state.report.messages_b);
             let index = state.paired;
             let mut r = FieldReport::new("message_count", Tolerance::default());

@@ -134,5 +134,8 @@ fn a_truncated_run_differs_by_message_count() {
         .find(|f| f.field == "message_count")
         .expect("count divergence");
     assert_eq!(count.first_divergence.as_ref().map(|d| d.a), Some(120.0));
-    assert!(count.first_divergence.as_ref().is_some_and(|d| d.b < 120.0));
+    let d = count.first_divergence.as_ref().expect("divergence");
+    assert!(d.b < 120.0);
+    // The first unpaired message is the one right after b's last: its log time is step b * dt.
+    assert_eq!(d.log_time_ns, step_time_ns(d.b as u64, 0.02));
 }
