@@ -11,6 +11,7 @@
 /// One named observation group (`"actor"` is deployable, `"critic"` may be privileged).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObsGroupSpec {
+    /// Group name (`"actor"`, `"critic"`, …).
     pub name: String,
     /// Flat dimension of one env's observation.
     pub dim: usize,
@@ -21,8 +22,11 @@ pub struct ObsGroupSpec {
 /// Static facts about a vectorised env.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnvSpec {
+    /// Envs stepped together.
     pub num_envs: usize,
+    /// Action values per env.
     pub action_dim: usize,
+    /// The observation groups the env provides.
     pub obs_groups: Vec<ObsGroupSpec>,
     /// Seconds of simulated time per policy step.
     pub step_dt_secs: f32,
@@ -50,6 +54,7 @@ pub struct StepResult<'a> {
 
 /// A batch of environments stepped together.
 pub trait VecEnv {
+    /// Static facts (env count, action and observation sizes).
     fn spec(&self) -> &EnvSpec;
     /// Resets every env from `seed` (deterministic for the same seed and env count).
     fn reset_all(&mut self, seed: u64);
