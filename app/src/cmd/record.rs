@@ -1,13 +1,328 @@
-//! Subcommands of this area (being built).
+//! `mpcrl record`: a headless, seeded rollout of a task written to MCAP, and the [`McapHook`]
+//! that `train` and `record` attach to a [`ManagerEnv`] to stream its steps into a recording.
+//!
+//! Log time is simulation time: policy step `s` is written at `s · step_dt` in integer
+//! nanoseconds, so two runs of the same seed produce the same timestamps.
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex, MutexGuard};
 
+use anyhow::Context as _;
 use clap::Args;
+use mpcrl_learn::env::config::TaskConfig;
+use mpcrl_learn::env::manager_env::{ManagerEnv, StepHook, StepView};
+use mpcrl_learn::env::tasks;
+use mpcrl_learn::rl::runner::OnPolicyRunner;
+use mpcrl_learn::rl::vec_env::VecEnv;
+use mpcrl_recordings::{
+    Event, IterationMetrics, PlanBatch, Recorder, RecorderOptions, RecordingError, RecordingSummary, RunHeader, SolveStatus,
+};
 
+/// Record a headless, seeded rollout of a task (zero actions = the default pose under PD, or a
+/// trained policy) to an MCAP file.
 #[derive(Debug, Args)]
-pub struct RecordArgs {}
+pub struct RecordArgs {
+    /// Registered task name (or alias), e.g. `MPC-Guided-Locomotion-Biped`.
+    pub task: String,
+    /// Policy checkpoint (`model_<i>.pt`); without it the robot holds its default pose under PD.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Seed of the envs (overrides `agent.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Policy steps to record.
+    #[arg(long)]
+    pub steps: u64,
+    /// Output MCAP file.
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+    /// Add off-screen rendered frames (not available yet: the renderer is not wired to recordings).
+    #[arg(long)]
+    pub render: bool,
+    /// Dotted config overrides, e.g. `--env.scene.num-envs 4`.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub overrides: Vec<String>,
+}
 
 impl RecordArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl record` is not built yet")
+        if self.render {
+            anyhow::bail!("--render: off-screen frames are not wired into recordings yet; record without --render");
+        }
+        let mut cfg = tasks::resolve(&self.task, &self.overrides).with_context(|| format!("task {}", self.task))?;
+        if let Some(seed) = self.seed {
+            cfg.agent.seed = seed;
+        }
+        if self.checkpoint.is_some() {
+            tasks::to_play_mode(&mut cfg);
+        }
+        let summary = record_rollout(&cfg, self.checkpoint.as_deref(), self.steps, &self.output)?;
+        let total: u64 = summary.messages_per_topic.iter().map(|(_, n)| *n).sum();
+        println!(
+            "recorded {} policy steps of {} envs to {}: {} messages in {} chunks, {} bytes",
+            self.steps,
+            cfg.env.scene.num_envs,
+            self.output.display(),
+            total,
+            summary.chunks,
+            summary.file_bytes
+        );
+        Ok(ExitCode::SUCCESS)
     }
+}
+
+/// Runs `steps` policy steps of `cfg` (zero actions, or the deterministic actions of
+/// `checkpoint`) and records them to `output` with deterministic recorder options.
+pub fn record_rollout(
+    cfg: &TaskConfig,
+    checkpoint: Option<&Path>,
+    steps: u64,
+    output: &Path,
+) -> anyhow::Result<RecordingSummary> {
+    let mut env = ManagerEnv::new(cfg).context("building the environment")?;
+    let runner = match checkpoint {
+        Some(ck) => {
+            let spec = env.spec().clone();
+            Some(
+                OnPolicyRunner::load_checkpoint(ck, &spec, None)
+                    .with_context(|| format!("loading checkpoint {}", ck.display()))?,
+            )
+        }
+        None => None,
+    };
+    let handle = McapHandle::create(output, &env, cfg, RecorderOptions::deterministic())?;
+    env.add_hook(Box::new(handle.hook()));
+    env.reset_all(cfg.agent.seed);
+    let n = env.spec().num_envs;
+    let zeros = vec![0.0f32; n * env.spec().action_dim];
+    for _ in 0..steps {
+        let actions = match &runner {
+            Some(r) => {
+                let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+                r.act_inference(&obs, n).context("policy inference")?
+            }
+            None => zeros.clone(),
+        };
+        env.step(&actions);
+        handle.check()?;
+    }
+    drop(env);
+    handle.finish()
+}
+
+/// The recorder shared between the [`McapHook`] inside an env and the code that owns the run.
+struct Shared {
+    recorder: Option<Recorder>,
+    /// The first write error; later steps are skipped once one happened.
+    error: Option<RecordingError>,
+    step_dt_ns: u64,
+    bodies_per_env: usize,
+    positions: Vec<f32>,
+    orientations: Vec<f32>,
+}
+
+/// Owner side of a recording attached to an env: write iteration metrics and events, check for
+/// write errors, and finish the file.
+#[derive(Clone)]
+pub struct McapHandle {
+    shared: Arc<Mutex<Shared>>,
+}
+
+impl std::fmt::Debug for McapHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("McapHandle").finish_non_exhaustive()
+    }
+}
+
+impl McapHandle {
+    /// Creates `path` with a header describing `env` and `cfg` (resolved config, seed, bodies,
+    /// reward terms).
+    pub fn create(path: &Path, env: &ManagerEnv, cfg: &TaskConfig, options: RecorderOptions) -> anyhow::Result<Self> {
+        let model = env.model();
+        let terms = env.reward_terms();
+        let config_toml = tasks::to_toml_string(cfg).context("serialising the resolved config")?;
+        // The f32 step (0.02) widened to f64 reads 0.0199999995…; keep microsecond precision.
+        let step_dt_secs = (f64::from(env.spec().step_dt_secs) * 1e6).round() / 1e6;
+        let header = RunHeader {
+            task: cfg.task.clone(),
+            config_toml,
+            seeds: vec![cfg.agent.seed],
+            num_envs: u32::try_from(env.spec().num_envs).context("env count")?,
+            dt_secs: step_dt_secs,
+            git_rev: option_env!("MPCRL_GIT_REV").unwrap_or_default().to_string(),
+            body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
+            term_names: terms.names.clone(),
+            term_weights: terms.weights.clone(),
+            extra: Default::default(),
+        };
+        let recorder = Recorder::create_with_options(path, header, options)
+            .with_context(|| format!("creating recording {}", path.display()))?;
+        let shared = Shared {
+            recorder: Some(recorder),
+            error: None,
+            step_dt_ns: (step_dt_secs * 1e9).round() as u64,
+            bodies_per_env: model.bodies.len(),
+            positions: Vec::new(),
+            orientations: Vec::new(),
+        };
+        Ok(Self { shared: Arc::new(Mutex::new(shared)) })
+    }
+
+    /// The hook to add to the env with [`ManagerEnv::add_hook`].
+    pub fn hook(&self) -> McapHook {
+        McapHook { shared: Arc::clone(&self.shared) }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Fails with the first write error of the hook, if any.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let mut s = self.lock();
+        match s.error.take() {
+            Some(e) => Err(anyhow::Error::new(e).context("writing the recording")),
+            None => Ok(()),
+        }
+    }
+
+    /// Writes one training iteration's metrics at sim time `global_step · dt` and closes the chunk
+    /// (iteration boundaries are where a killed run should lose the least).
+    pub fn log_iteration(&self, global_step: u64, metrics: &IterationMetrics) -> anyhow::Result<()> {
+        let mut s = self.lock();
+        let t = global_step.saturating_mul(s.step_dt_ns);
+        if let Some(rec) = s.recorder.as_mut() {
+            rec.log_iteration(t, metrics)?;
+            rec.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes an event at sim time `global_step · dt`.
+    pub fn log_event(&self, global_step: u64, event: &Event) -> anyhow::Result<()> {
+        let mut s = self.lock();
+        let t = global_step.saturating_mul(s.step_dt_ns);
+        if let Some(rec) = s.recorder.as_mut() {
+            rec.log_event(t, event)?;
+        }
+        Ok(())
+    }
+
+    /// Finishes the file (summary, index) and returns what was written.
+    pub fn finish(self) -> anyhow::Result<RecordingSummary> {
+        let mut s = self.lock();
+        if let Some(e) = s.error.take() {
+            return Err(anyhow::Error::new(e).context("writing the recording"));
+        }
+        let rec = s.recorder.take().context("the recording was already finished")?;
+        Ok(rec.finish()?)
+    }
+}
+
+/// A [`StepHook`] that writes every policy step of an env to MCAP: body poses of all envs,
+/// reward terms (raw values and weights), MPC plans when the MPC solved, and reset events.
+pub struct McapHook {
+    shared: Arc<Mutex<Shared>>,
+}
+
+impl StepHook for McapHook {
+    fn post_step(&mut self, view: &StepView<'_>) {
+        let mut s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if s.error.is_some() {
+            return;
+        }
+        if let Err(e) = s.log_step(view) {
+            s.error = Some(e);
+        }
+    }
+}
+
+impl Shared {
+    fn log_step(&mut self, view: &StepView<'_>) -> Result<(), RecordingError> {
+        // Steps are numbered from 1 after `step`; the state after step s is at time s·dt.
+        let t = view.global_step.saturating_mul(self.step_dt_ns);
+        let num_envs = view.sim.num_envs();
+        self.positions.clear();
+        self.orientations.clear();
+        for env in 0..num_envs {
+            let poses = view.sim.body_poses(env).unwrap_or(&[]);
+            for b in 0..self.bodies_per_env {
+                let p = poses.get(b).copied().unwrap_or_default();
+                self.positions.extend_from_slice(&p.translation_m);
+                self.orientations.extend_from_slice(&p.rotation_xyzw);
+            }
+        }
+        let Some(rec) = self.recorder.as_mut() else { return Ok(()) };
+        rec.log_bodies(t, &self.positions, &self.orientations)?;
+        rec.log_reward_terms(t, &view.terms.raw, &view.terms.weights)?;
+        if view.mpc_solved {
+            if let Some(histories) = view.plans {
+                log_plans(rec, t, view, histories)?;
+            }
+        }
+        if !view.reset_envs.is_empty() {
+            let ids: Vec<u32> = view.reset_envs.iter().filter_map(|e| u32::try_from(*e).ok()).collect();
+            rec.log_event(t, &Event::reset(&ids))?;
+        }
+        Ok(())
+    }
+}
+
+/// Writes the newest plan of every env that has one. States are `[c (m), l (kg·m/s),
+/// k (kg·m²/s)]`; stage 0 is the measured centroidal state at the solve, stages 1…N the plan.
+fn log_plans(
+    rec: &mut Recorder,
+    t: u64,
+    view: &StepView<'_>,
+    histories: &[mpcrl_learn::env::plan::PlanHistory],
+) -> Result<(), RecordingError> {
+    const NX: usize = 9;
+    const NU: usize = 6;
+    let mut env_ids = Vec::new();
+    let mut states = Vec::new();
+    let mut inputs = Vec::new();
+    let mut horizon = None;
+    for (env, h) in histories.iter().enumerate() {
+        let (Some(plan), Some(sensors)) = (h.latest(), view.sim.sensors(env)) else { continue };
+        let n = plan.horizon();
+        if *horizon.get_or_insert(n) != n {
+            continue;
+        }
+        let Ok(id) = u32::try_from(env) else { continue };
+        env_ids.push(id);
+        states.extend_from_slice(&sensors.com_world_m);
+        states.extend_from_slice(&sensors.linear_momentum_world_kgmps);
+        states.extend_from_slice(&sensors.angular_momentum_com_world_kgm2ps);
+        let mass_kg = sensors.total_mass_kg;
+        for k in 0..n {
+            let c = plan.com_m.get(k).copied().unwrap_or([f32::NAN; 3]);
+            let v = plan.vel_m_s.get(k).copied().unwrap_or([f32::NAN; 3]);
+            let l = plan.ang_mom.get(k).copied().unwrap_or([f32::NAN; 3]);
+            states.extend_from_slice(&c);
+            states.extend_from_slice(&[v[0] * mass_kg, v[1] * mass_kg, v[2] * mass_kg]);
+            states.extend_from_slice(&l);
+        }
+        for k in 0..n {
+            let f = plan.foot_forces_n.get(k).copied().unwrap_or([[f32::NAN; 3]; 2]);
+            inputs.extend_from_slice(&f[0]);
+            inputs.extend_from_slice(&f[1]);
+        }
+    }
+    let Some(n) = horizon else { return Ok(()) };
+    let plans = env_ids.len();
+    let batch = PlanBatch {
+        horizon: u32::try_from(n).unwrap_or(u32::MAX),
+        state_dim: NX as u32,
+        input_dim: NU as u32,
+        num_landmarks: 0,
+        env_ids: &env_ids,
+        predicted_states: &states,
+        predicted_inputs: &inputs,
+        landmarks: &[],
+        status: &vec![SolveStatus::Unspecified; plans],
+        iterations: &vec![0; plans],
+        primal_residual: &vec![f32::NAN; plans],
+        dual_residual: &vec![f32::NAN; plans],
+    };
+    rec.log_mpc_plans(t, &batch)
 }
