@@ -7,9 +7,14 @@ the file's kp/kv/forcerange), 5 warm-up control steps. MuJoCo options per spec 3
 implicitfast, Newton, 10 iterations, 20 line-search iterations.
 
 Prints CPU us per env step (control rate) for a Python loop over MjData and, when available,
-for mujoco.rollout (C loop). Usage:
-  python3 scripts/bench/mujoco_sim.py --robot sim/models/biped12.xml --envs 1,64 --env-steps 6400
+for mujoco.rollout (C loop). With --mpcrl BIN it also runs `BIN bench sim` on the same file with
+one thread, interleaved with MuJoCo for --rounds rounds, and prints the CPU-time ratio
+mpcrl / MuJoCo rollout per round and its median. Usage:
+  python3 scripts/bench/mujoco_sim.py --robot sim/models/biped12.xml --envs 1,64 --env-steps 6400 \
+      --mpcrl target/release/mpcrl --rounds 3
 """
+import statistics
+import subprocess
 import argparse
 import math
 import time
@@ -109,16 +114,36 @@ def main():
     ap.add_argument("--envs", default="1,64")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--env-steps", type=int, default=6400)
+    ap.add_argument("--mpcrl", help="path of the mpcrl binary to compare against")
+    ap.add_argument("--rounds", type=int, default=1)
     a = ap.parse_args()
     m = setup(a.robot)
+    envs = [int(x) for x in a.envs.split(",")]
     print(f"mujoco {mujoco.__version__} robot {a.robot} nu {m.nu} nv {m.nv} mass {sum(m.body_mass):.2f} kg")
-    print(f"{'envs':>6} {'python CPU us/step':>20} {'python wall us/step':>20} {'rollout CPU us/step':>20} {'rollout wall us/step':>21}")
-    for n in [int(x) for x in a.envs.split(",")]:
-        steps = max(20, a.env_steps // n)
-        pc, pw, _ = python_loop(m, n, steps)
-        r = c_rollout(m, n, steps, a.threads)
-        rc, rw = (f"{r[0]:.1f}", f"{r[1]:.1f}") if r else ("n/a", "n/a")
-        print(f"{n:>6} {pc:>20.1f} {pw:>20.1f} {rc:>20} {rw:>21}")
+    ratios = {n: [] for n in envs}
+    for rnd in range(a.rounds):
+        print(f"--- round {rnd + 1}")
+        print(f"{'envs':>6} {'python CPU us/step':>20} {'python wall us/step':>20} {'rollout CPU us/step':>20} {'rollout wall us/step':>21} {'mpcrl CPU us/step':>18} {'ratio':>7}")
+        for n in envs:
+            steps = max(20, a.env_steps // n)
+            pc, pw, _ = python_loop(m, n, steps)
+            r = c_rollout(m, n, steps, a.threads)
+            rc, rw = (f"{r[0]:.1f}", f"{r[1]:.1f}") if r else ("n/a", "n/a")
+            mc, ratio = "n/a", "n/a"
+            if a.mpcrl:
+                out = subprocess.run([a.mpcrl, "bench", "sim", "--robot", a.robot, "--envs", str(n), "--threads", "1",
+                                      "--env-steps", str(a.env_steps)], capture_output=True, text=True, check=True).stdout
+                row = [ln.split() for ln in out.splitlines() if ln.split() and ln.split()[0] == str(n)]
+                if row:
+                    cpu = float(row[-1][3])
+                    base = r[0] if r else pc
+                    ratios[n].append(cpu / base)
+                    mc, ratio = f"{cpu:.1f}", f"{cpu / base:.2f}"
+            print(f"{n:>6} {pc:>20.1f} {pw:>20.1f} {rc:>20} {rw:>21} {mc:>18} {ratio:>7}")
+    if a.mpcrl:
+        for n in envs:
+            if ratios[n]:
+                print(f"envs {n}: median mpcrl/MuJoCo CPU ratio {statistics.median(ratios[n]):.2f} over {len(ratios[n])} rounds")
 
 
 if __name__ == "__main__":
