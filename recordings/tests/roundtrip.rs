@@ -433,3 +433,31 @@ fn same_spec_gives_byte_identical_files() {
     write_synthetic(dir.path("c.mcap"), &other).expect("write c");
     assert_ne!(a, std::fs::read(dir.path("c.mcap")).expect("c"));
 }
+
+#[test]
+fn repeated_flushes_and_empty_recordings_are_fine() {
+    let dir = TempDir::new("flushes");
+    let path = dir.path("f.mcap");
+    let mut rec = Recorder::create(&path, header()).expect("create");
+    rec.flush().expect("flush with nothing open");
+    rec.log_event(0, &Event::reset(&[0])).expect("event");
+    rec.flush().expect("flush");
+    rec.flush().expect("flush again");
+    let summary = rec.finish().expect("finish");
+    // Names (2) + event (1).
+    assert_eq!(summary.messages_per_topic.values().sum::<u64>(), 3);
+    let (messages, _, survival) = Reader::open(&path).expect("open").read_all().expect("read");
+    assert_eq!(messages.len(), 3);
+    assert!(survival.complete);
+    let empty = dir.path("empty.mcap");
+    Recorder::create(&empty, RunHeader::default())
+        .expect("create")
+        .finish()
+        .expect("finish");
+    let (messages, run, survival) = Reader::open(&empty)
+        .expect("open")
+        .read_all()
+        .expect("read");
+    assert!(messages.is_empty() && survival.complete && survival.time_range_ns.is_none());
+    assert_eq!(run.num_envs, 0);
+}
