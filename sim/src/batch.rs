@@ -43,7 +43,7 @@ impl std::fmt::Debug for BatchSim {
 }
 
 fn validate(config: &SimConfig) -> Result<(), SimError> {
-    if !(config.physics_dt_secs > 0.0 && config.physics_dt_secs.is_finite()) {
+    if !config.physics_dt_secs.is_finite() || config.physics_dt_secs <= 0.0 {
         return Err(SimError::Config {
             field: "physics_dt_secs",
             message: format!(
@@ -67,14 +67,16 @@ fn validate(config: &SimConfig) -> Result<(), SimError> {
         ("pushes.interval_secs", config.pushes.interval_secs),
         ("reset.base_z_m", config.reset.base_z_m),
     ] {
-        if !(range[0] <= range[1]) {
+        if range[0].is_nan() || range[1].is_nan() || range[0] > range[1] {
             return Err(SimError::Config {
                 field,
                 message: format!("expected [lo, hi] with lo <= hi, got {range:?}"),
             });
         }
     }
-    if config.pushes.enabled && !(config.pushes.interval_secs[0] > 0.0) {
+    if config.pushes.enabled
+        && (config.pushes.interval_secs[0].is_nan() || config.pushes.interval_secs[0] <= 0.0)
+    {
         return Err(SimError::Config {
             field: "pushes.interval_secs",
             message: "expected a positive lower bound".into(),

@@ -474,7 +474,7 @@ impl<'a, 'input> Parser<'a, 'input> {
             let mass = self
                 .floats_n::<1>(inn, "inertial", "mass", &ctx)?
                 .ok_or_else(|| self.err(inn, "missing mass"))?[0];
-            if !(mass >= 0.0) {
+            if mass.is_nan() || mass < 0.0 {
                 return Err(self.err(
                     inn,
                     format!("mass=\"{mass}\": expected a non-negative number"),
@@ -572,7 +572,7 @@ impl<'a, 'input> Parser<'a, 'input> {
                     .floats_n::<3>(j, "joint", "axis", ctx)?
                     .unwrap_or([0.0, 0.0, 1.0]);
                 let len = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     return Err(self.err(j, "axis must be a non-zero vector"));
                 }
                 let axis = [axis[0] / len, axis[1] / len, axis[2] / len];
@@ -807,10 +807,12 @@ impl<'a, 'input> Parser<'a, 'input> {
             ));
         }
         if root_free {
-            if let (Some(body), Some(p)) = (b.bodies.first_mut(), q.get(0..7)) {
+            if let (Some(body), Some(&[x, y, z, qw, qx, qy, qz])) =
+                (b.bodies.first_mut(), q.get(0..7))
+            {
                 body.parent_from_body = Pose3 {
-                    translation_m: [p[0], p[1], p[2]],
-                    rotation_xyzw: to_quat([p[4], p[5], p[6], p[3]]).to_array(),
+                    translation_m: [x, y, z],
+                    rotation_xyzw: to_quat([qx, qy, qz, qw]).to_array(),
                 };
             }
         }
