@@ -8,11 +8,22 @@ use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmSt
 
 fn main() {
     for (envs, n) in [(512usize, 10usize), (4096, 10), (512, 50)] {
-        let params = CentroidalParams { horizon_steps: n, ..CentroidalParams::themis() };
-        let problems: Vec<MpcProblem> =
-            random_inputs(&params, envs, 1).iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
-        let settings = PiMpcSettings { eps: 0.0, max_iter: 200, ..PiMpcSettings::default() };
-        let Ok(mut solver) = PiMpcSolver::<f32>::new(settings, envs, 9, 12, n) else { return };
+        let params = CentroidalParams {
+            horizon_steps: n,
+            ..CentroidalParams::themis()
+        };
+        let problems: Vec<MpcProblem> = random_inputs(&params, envs, 1)
+            .iter()
+            .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+            .collect();
+        let settings = PiMpcSettings {
+            eps: 0.0,
+            max_iter: 200,
+            ..PiMpcSettings::default()
+        };
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(settings, envs, 9, 12, n) else {
+            return;
+        };
         let mut times = Vec::new();
         for _ in 0..5 {
             let t = Instant::now();

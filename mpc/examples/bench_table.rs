@@ -3,7 +3,8 @@
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 
 fn list(arg: Option<String>, default: &[usize]) -> Vec<usize> {
-    arg.map(|s| s.split(',').filter_map(|t| t.trim().parse().ok()).collect()).unwrap_or_else(|| default.to_vec())
+    arg.map(|s| s.split(',').filter_map(|t| t.trim().parse().ok()).collect())
+        .unwrap_or_else(|| default.to_vec())
 }
 
 fn main() {
@@ -11,7 +12,12 @@ fn main() {
     let envs = list(args.next(), &[1, 64, 512, 4096]);
     let horizons = list(args.next(), &[10, 30, 50]);
     let rho = args.next().and_then(|s| s.parse().ok()).unwrap_or(1.0);
-    let cfg = BenchConfig { envs, horizons, rho, ..BenchConfig::default() };
+    let cfg = BenchConfig {
+        envs,
+        horizons,
+        rho,
+        ..BenchConfig::default()
+    };
     println!("{} rayon threads", mpcrl_mpc::bench::threads());
     println!("{}", table_header());
     if let Err(e) = run_bench(&cfg, |r| println!("{}", table_row(r))) {

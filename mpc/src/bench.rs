@@ -3,12 +3,12 @@
 
 use std::time::Instant;
 
+use crate::MpcError;
 use crate::centroidal::{CentroidalInput, CentroidalParams, NX, build_centroidal_problem};
 use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
 use crate::problem::MpcProblem;
 use crate::reference::{ClarabelSettings, solve_clarabel};
 use crate::solution::EnvSolution;
-use crate::MpcError;
 
 /// Benchmark configuration.
 #[derive(Clone, Debug, PartialEq)]
@@ -104,11 +104,19 @@ pub fn random_inputs(params: &CentroidalParams, envs: usize, seed: u64) -> Vec<C
         .map(|_| {
             let mut inp = CentroidalInput::standing(params);
             let m = params.mass_kg as f32;
-            let (vx, vy, wz) = (rng.uniform(-0.5, 1.0) as f32, rng.uniform(-0.75, 0.75) as f32, rng.uniform(-1.0, 1.0) as f32);
+            let (vx, vy, wz) = (
+                rng.uniform(-0.5, 1.0) as f32,
+                rng.uniform(-0.75, 0.75) as f32,
+                rng.uniform(-1.0, 1.0) as f32,
+            );
             inp.command_body = [vx, vy, wz];
             inp.gait_phase_rad = rng.uniform(0.0, std::f64::consts::TAU) as f32;
             inp.base_yaw_rad = rng.uniform(-3.1, 3.1) as f32;
-            inp.com_world_m = [rng.uniform(-2.0, 2.0) as f32, rng.uniform(-2.0, 2.0) as f32, inp.com_world_m[2] + rng.uniform(-0.03, 0.03) as f32];
+            inp.com_world_m = [
+                rng.uniform(-2.0, 2.0) as f32,
+                rng.uniform(-2.0, 2.0) as f32,
+                inp.com_world_m[2] + rng.uniform(-0.03, 0.03) as f32,
+            ];
             let (s, c) = inp.base_yaw_rad.sin_cos();
             let h = params.hip_offset_m as f32;
             for (f, side) in [(0usize, 1.0f32), (1, -1.0)] {
@@ -119,8 +127,16 @@ pub fn random_inputs(params: &CentroidalParams, envs: usize, seed: u64) -> Vec<C
                 ];
             }
             let sc = rng.uniform(0.7, 1.1) as f32;
-            inp.lin_mom_world_kgmps = [m * (vx * c - vy * s) * sc, m * (vx * s + vy * c) * sc, rng.uniform(-2.0, 2.0) as f32];
-            inp.ang_mom_world_kgm2ps = [rng.uniform(-1.0, 1.0) as f32, rng.uniform(-1.0, 1.0) as f32, rng.uniform(-0.5, 0.5) as f32];
+            inp.lin_mom_world_kgmps = [
+                m * (vx * c - vy * s) * sc,
+                m * (vx * s + vy * c) * sc,
+                rng.uniform(-2.0, 2.0) as f32,
+            ];
+            inp.ang_mom_world_kgm2ps = [
+                rng.uniform(-1.0, 1.0) as f32,
+                rng.uniform(-1.0, 1.0) as f32,
+                rng.uniform(-0.5, 0.5) as f32,
+            ];
             inp
         })
         .collect()
@@ -155,13 +171,19 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(f64, f64, f64), MpcError> {
     let settings = ClarabelSettings::default();
     let t = Instant::now();
-    let refs: Vec<EnvSolution> =
-        problems.iter().take(k).enumerate().map(|(i, p)| solve_clarabel(p, i, &settings)).collect::<Result<_, _>>()?;
+    let refs: Vec<EnvSolution> = problems
+        .iter()
+        .take(k)
+        .enumerate()
+        .map(|(i, p)| solve_clarabel(p, i, &settings))
+        .collect::<Result<_, _>>()?;
     let secs = t.elapsed().as_secs_f64();
     let mut rel = Vec::new();
     let mut com: f64 = 0.0;
     for (a, r) in sols.iter().zip(&refs) {
-        let (Some(ua), Some(ur)) = (a.u.first(), r.u.first()) else { continue };
+        let (Some(ua), Some(ur)) = (a.u.first(), r.u.first()) else {
+            continue;
+        };
         let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
         let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
         rel.push(d / nr.max(1.0));
@@ -199,16 +221,31 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
     let mut rows = Vec::new();
     for &n in &cfg.horizons {
         for &envs in &cfg.envs {
-            let params = CentroidalParams { horizon_steps: n, ..CentroidalParams::themis() };
+            let params = CentroidalParams {
+                horizon_steps: n,
+                ..CentroidalParams::themis()
+            };
             let nu = params.nu();
             let mut inputs = random_inputs(&params, envs, cfg.seed);
-            let problems: Vec<MpcProblem> = inputs.iter().map(|i| build_centroidal_problem(&params, i, &vec![0.0; nu]).0).collect();
-            let sample = if cfg.clarabel_sample == 0 { envs } else { cfg.clarabel_sample.min(envs) };
+            let problems: Vec<MpcProblem> = inputs
+                .iter()
+                .map(|i| build_centroidal_problem(&params, i, &vec![0.0; nu]).0)
+                .collect();
+            let sample = if cfg.clarabel_sample == 0 {
+                envs
+            } else {
+                cfg.clarabel_sample.min(envs)
+            };
             let repeats = if envs * n <= 5120 { 5 } else { 1 };
             let flops = flops_per_stage_iteration(NX, nu) * (n * envs) as f64;
 
             // cold, fixed iterations
-            let cold = PiMpcSettings { rho: cfg.rho, eps: 0.0, max_iter: cfg.cold_iters, ..PiMpcSettings::default() };
+            let cold = PiMpcSettings {
+                rho: cfg.rho,
+                eps: 0.0,
+                max_iter: cfg.cold_iters,
+                ..PiMpcSettings::default()
+            };
             let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
             let (t_cold, sols) = timed_solve(&mut solver, &problems, WarmStart::Cold, repeats, &mut |_| {})?;
             let (rel, com, csecs) = accuracy(&problems, &sols, sample)?;
@@ -231,7 +268,12 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
             rows.push(row);
 
             // warm closed loop: converge, step along the plan, re-plan warm-started
-            let warm = PiMpcSettings { rho: cfg.rho, eps: cfg.warm_eps, max_iter: cfg.warm_max_iter, ..PiMpcSettings::default() };
+            let warm = PiMpcSettings {
+                rho: cfg.rho,
+                eps: cfg.warm_eps,
+                max_iter: cfg.warm_max_iter,
+                ..PiMpcSettings::default()
+            };
             solver.set_settings(warm)?;
             let first = solver.solve(&problems, WarmStart::Cold)?.to_vec();
             advance_inputs(&params, &mut inputs, &first);

@@ -13,10 +13,10 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::MpcError;
 use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
 use crate::problem::{ConeGroup, ConeKind, FrictionCones, MpcProblem, Weights};
 use crate::solution::SolveStatus;
-use crate::MpcError;
 
 /// State dimension of the centroidal model.
 pub const NX: usize = 9;
@@ -187,14 +187,20 @@ impl CentroidalParams {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(MpcError::Config { field, reason: format!("expected finite > 0, got {v}") })
+                Err(MpcError::Config {
+                    field,
+                    reason: format!("expected finite > 0, got {v}"),
+                })
             }
         };
         let nonneg = |field: &'static str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(MpcError::Config { field, reason: format!("expected finite >= 0, got {v}") })
+                Err(MpcError::Config {
+                    field,
+                    reason: format!("expected finite >= 0, got {v}"),
+                })
             }
         };
         pos("mass_kg", self.mass_kg)?;
@@ -212,13 +218,23 @@ impl CentroidalParams {
         nonneg("hand_force_max_n", self.hand_force_max_n)?;
         nonneg("mu_hand", self.mu_hand)?;
         if !(self.duty_factor > 0.0 && self.duty_factor < 1.0) {
-            return Err(MpcError::Config { field: "duty_factor", reason: format!("expected in (0, 1), got {}", self.duty_factor) });
+            return Err(MpcError::Config {
+                field: "duty_factor",
+                reason: format!("expected in (0, 1), got {}", self.duty_factor),
+            });
         }
         if self.horizon_steps == 0 {
-            return Err(MpcError::Config { field: "horizon_steps", reason: "expected >= 1, got 0".into() });
+            return Err(MpcError::Config {
+                field: "horizon_steps",
+                reason: "expected >= 1, got 0".into(),
+            });
         }
         let w = &self.weights;
-        for (field, vs) in [("weights.q_com", w.q_com), ("weights.q_lin_mom", w.q_lin_mom), ("weights.q_ang_mom", w.q_ang_mom)] {
+        for (field, vs) in [
+            ("weights.q_com", w.q_com),
+            ("weights.q_lin_mom", w.q_lin_mom),
+            ("weights.q_ang_mom", w.q_ang_mom),
+        ] {
             for v in vs {
                 nonneg(field, v)?;
             }
@@ -231,7 +247,10 @@ impl CentroidalParams {
         for row in self.inertia_kgm2 {
             for v in row {
                 if !v.is_finite() {
-                    return Err(MpcError::Config { field: "inertia_kgm2", reason: format!("expected finite, got {v}") });
+                    return Err(MpcError::Config {
+                        field: "inertia_kgm2",
+                        reason: format!("expected finite, got {v}"),
+                    });
                 }
             }
         }
@@ -370,7 +389,9 @@ impl CentroidalPlan {
             } else {
                 (n - 2, n - 1)
             };
-            let (Some(xa), Some(xb)) = (self.states.get(a), self.states.get(b)) else { return [0.0; 3] };
+            let (Some(xa), Some(xb)) = (self.states.get(a), self.states.get(b)) else {
+                return [0.0; 3];
+            };
             [(xb[6] - xa[6]) / dt, (xb[7] - xa[7]) / dt, (xb[8] - xa[8]) / dt]
         };
         let (i, frac) = if n < 2 {
@@ -487,7 +508,10 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
                     ];
                     foot[f] = p;
                     if landing[f].is_none() {
-                        landing[f] = Some(LandingTarget { pos_world_m: [p[0] as f32, p[1] as f32, p[2] as f32], stage: k });
+                        landing[f] = Some(LandingTarget {
+                            pos_world_m: [p[0] as f32, p[1] as f32, p[2] as f32],
+                            stage: k,
+                        });
                     }
                 }
             }
@@ -583,7 +607,11 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
             for h in 0..2 {
                 if hand_on[h] {
                     let o = 12 + 3 * h;
-                    let lim = [(0.0, fh), (-params.mu_hand * fh, params.mu_hand * fh), (-params.mu_hand * fh, params.mu_hand * fh)];
+                    let lim = [
+                        (0.0, fh),
+                        (-params.mu_hand * fh, params.mu_hand * fh),
+                        (-params.mu_hand * fh, params.mu_hand * fh),
+                    ];
                     for (j, (l, hv)) in lim.iter().enumerate() {
                         lo[o + j] = *l;
                         hi[o + j] = *hv;
@@ -608,8 +636,21 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
     let cones = match params.friction_cone {
         FrictionConeMode::Box => None,
         mode => Some(FrictionCones {
-            kind: if mode == FrictionConeMode::Pyramid { ConeKind::Pyramid } else { ConeKind::SecondOrder },
-            groups: vec![ConeGroup { first_input: 0, mu: params.mu }, ConeGroup { first_input: 6, mu: params.mu }],
+            kind: if mode == FrictionConeMode::Pyramid {
+                ConeKind::Pyramid
+            } else {
+                ConeKind::SecondOrder
+            },
+            groups: vec![
+                ConeGroup {
+                    first_input: 0,
+                    mu: params.mu,
+                },
+                ConeGroup {
+                    first_input: 6,
+                    mu: params.mu,
+                },
+            ],
         }),
     };
     let mut up = u_prev.to_vec();
@@ -627,14 +668,27 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
         u_prev: up,
         x_ref,
         u_ref: vec![vec![0.0; nu]; n],
-        weights: Weights { q_diag, qf_diag, r_diag: r_diag.clone(), r_rate_diag: vec![w.r_rate; nu] },
+        weights: Weights {
+            q_diag,
+            qf_diag,
+            r_diag: r_diag.clone(),
+            r_rate_diag: vec![w.r_rate; nu],
+        },
         x_min: Vec::new(),
         x_max: Vec::new(),
         u_min,
         u_max,
         cones,
     };
-    (problem, ContactPlan { stance, footholds_world_m: footholds, landing_targets: landing, state_refs })
+    (
+        problem,
+        ContactPlan {
+            stance,
+            footholds_world_m: footholds,
+            landing_targets: landing,
+            state_refs,
+        },
+    )
 }
 
 /// The batched centroidal planner: builds every env's problem and solves the batch with
@@ -714,18 +768,29 @@ impl CentroidalPlanner {
     /// `NumericalError` plan for that env (its u_prev is kept).
     pub fn plan(&mut self, inputs: &[CentroidalInput]) -> Result<&[CentroidalPlan], MpcError> {
         if inputs.len() != self.num_envs {
-            return Err(MpcError::EnvCount { what: "CentroidalPlanner::plan", expected: self.num_envs, got: inputs.len() });
+            return Err(MpcError::EnvCount {
+                what: "CentroidalPlanner::plan",
+                expected: self.num_envs,
+                got: inputs.len(),
+            });
         }
         let params = &self.params;
-        let built: Vec<(MpcProblem, ContactPlan)> =
-            inputs.par_iter().zip(self.u_prev.par_iter()).map(|(inp, up)| build_centroidal_problem(params, inp, up)).collect();
+        let built: Vec<(MpcProblem, ContactPlan)> = inputs
+            .par_iter()
+            .zip(self.u_prev.par_iter())
+            .map(|(inp, up)| build_centroidal_problem(params, inp, up))
+            .collect();
         let mut contacts = Vec::with_capacity(built.len());
         self.problems.clear();
         for (p, c) in built {
             self.problems.push(p);
             contacts.push(c);
         }
-        let mode = if params.warm_start { WarmStart::Shifted } else { WarmStart::Cold };
+        let mode = if params.warm_start {
+            WarmStart::Shifted
+        } else {
+            WarmStart::Cold
+        };
         let sols = self.solver.solve(&self.problems, mode)?;
         let dt = params.dt_secs as f32;
         let hands = params.with_hands;

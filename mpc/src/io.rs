@@ -3,11 +3,11 @@
 
 use std::path::Path;
 
+use crate::MpcError;
 use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
 use crate::problem::ProblemBatch;
 use crate::reference::{ClarabelSettings, solve_clarabel_batch};
 use crate::solution::{EnvSolution, SolutionBatch, SolveStatus};
-use crate::MpcError;
 
 /// Which backend solves a batch file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,16 +22,25 @@ pub enum Backend {
 
 /// Reads and validates a batch JSON file.
 pub fn read_batch(path: &Path) -> Result<ProblemBatch, MpcError> {
-    let text = std::fs::read_to_string(path).map_err(|source| MpcError::Io { path: path.display().to_string(), source })?;
-    let batch: ProblemBatch = serde_json::from_str(&text)
-        .map_err(|source| MpcError::Json { context: format!("reading {}", path.display()), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| MpcError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let batch: ProblemBatch = serde_json::from_str(&text).map_err(|source| MpcError::Json {
+        context: format!("reading {}", path.display()),
+        source,
+    })?;
     batch.validate()?;
     Ok(batch)
 }
 
 /// Solves a batch with the chosen backend (cold start).
 pub fn solve_batch(batch: &ProblemBatch, backend: Backend, settings: PiMpcSettings) -> Result<SolutionBatch, MpcError> {
-    let (nx, nu, n) = batch.problems.first().map(|p| (p.nx, p.nu, p.horizon_steps)).unwrap_or((1, 1, 1));
+    let (nx, nu, n) = batch
+        .problems
+        .first()
+        .map(|p| (p.nx, p.nu, p.horizon_steps))
+        .unwrap_or((1, 1, 1));
     let envs = batch.problems.len();
     let (solver, solutions) = match backend {
         Backend::PiMpcF32 => {
@@ -42,15 +51,24 @@ pub fn solve_batch(batch: &ProblemBatch, backend: Backend, settings: PiMpcSettin
             let mut s = PiMpcSolver::<f64>::new(settings, envs, nx, nu, n)?;
             ("pimpc-f64", s.solve(&batch.problems, WarmStart::Cold)?.to_vec())
         }
-        Backend::Clarabel => ("clarabel", solve_clarabel_batch(&batch.problems, &ClarabelSettings::default())?),
+        Backend::Clarabel => (
+            "clarabel",
+            solve_clarabel_batch(&batch.problems, &ClarabelSettings::default())?,
+        ),
     };
-    Ok(SolutionBatch { solver: solver.into(), solutions })
+    Ok(SolutionBatch {
+        solver: solver.into(),
+        solutions,
+    })
 }
 
 /// Writes solutions as JSON.
 pub fn write_solutions(path: &Path, sols: &SolutionBatch) -> Result<(), MpcError> {
     let text = sols.to_json()?;
-    std::fs::write(path, text).map_err(|source| MpcError::Io { path: path.display().to_string(), source })
+    std::fs::write(path, text).map_err(|source| MpcError::Io {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 /// Per-env comparison with the reference.
@@ -72,7 +90,10 @@ pub struct CheckRow {
 pub fn check_against_reference(batch: &ProblemBatch, sols: &[EnvSolution]) -> Result<Vec<CheckRow>, MpcError> {
     let refs = solve_clarabel_batch(&batch.problems, &ClarabelSettings::default())?;
     let diff = |a: &[Vec<f64>], b: &[Vec<f64>]| {
-        a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs())).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+            .fold(0.0, f64::max)
     };
     Ok(sols
         .iter()

@@ -14,10 +14,10 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::MpcError;
 use crate::float::Real;
 use crate::problem::{ConeKind, MpcProblem, validate_slice};
 use crate::solution::{EnvSolution, SolveStatus};
-use crate::MpcError;
 
 /// Envs per SoA block (8 f32 = one 256-bit vector).
 pub const LANES: usize = 8;
@@ -42,11 +42,23 @@ pub struct PiMpcSettings {
     pub restart_eta: f64,
     /// Diagonal cost preconditioning (default true).
     pub precondition: bool,
+    /// Use the portable kernels even where AVX2+FMA is available (default false). The two
+    /// kernels round differently (fused vs separate multiply-add), so results differ in the
+    /// last bits between them; each is deterministic.
+    pub portable_kernels: bool,
 }
 
 impl Default for PiMpcSettings {
     fn default() -> Self {
-        Self { rho: 1.0, max_iter: 200, eps: 1e-3, accelerate: true, restart_eta: 0.999, precondition: true }
+        Self {
+            rho: 1.0,
+            max_iter: 200,
+            eps: 1e-3,
+            accelerate: true,
+            restart_eta: 0.999,
+            precondition: true,
+            portable_kernels: false,
+        }
     }
 }
 
@@ -54,16 +66,28 @@ impl PiMpcSettings {
     /// Checks ranges; errors name the field.
     pub fn validate(&self) -> Result<(), MpcError> {
         if !(self.rho.is_finite() && self.rho > 0.0) {
-            return Err(MpcError::Config { field: "rho", reason: format!("expected finite > 0, got {}", self.rho) });
+            return Err(MpcError::Config {
+                field: "rho",
+                reason: format!("expected finite > 0, got {}", self.rho),
+            });
         }
         if self.max_iter == 0 {
-            return Err(MpcError::Config { field: "max_iter", reason: "expected >= 1, got 0".into() });
+            return Err(MpcError::Config {
+                field: "max_iter",
+                reason: "expected >= 1, got 0".into(),
+            });
         }
         if !(self.eps.is_finite() && self.eps >= 0.0) {
-            return Err(MpcError::Config { field: "eps", reason: format!("expected finite >= 0, got {}", self.eps) });
+            return Err(MpcError::Config {
+                field: "eps",
+                reason: format!("expected finite >= 0, got {}", self.eps),
+            });
         }
         if !(self.restart_eta > 0.0 && self.restart_eta <= 1.0) {
-            return Err(MpcError::Config { field: "restart_eta", reason: format!("expected in (0, 1], got {}", self.restart_eta) });
+            return Err(MpcError::Config {
+                field: "restart_eta",
+                reason: format!("expected in (0, 1], got {}", self.restart_eta),
+            });
         }
         Ok(())
     }
@@ -133,13 +157,23 @@ impl<T: Real> PiMpcSolver<T> {
         settings.validate()?;
         for (field, v) in [("nx", nx), ("nu", nu), ("horizon_steps", horizon_steps)] {
             if v == 0 {
-                return Err(MpcError::Config { field, reason: "expected >= 1, got 0".into() });
+                return Err(MpcError::Config {
+                    field,
+                    reason: "expected >= 1, got 0".into(),
+                });
             }
         }
-        let dims = Dims { nx, nu, n: horizon_steps };
+        let dims = Dims {
+            nx,
+            nu,
+            n: horizon_steps,
+        };
         let blocks = num_envs.div_ceil(LANES);
         let warm = (0..blocks)
-            .map(|_| WarmBlock { y: vec![[T::ZERO; LANES]; SLOTS * horizon_steps * dims.nb()], valid: [false; LANES] })
+            .map(|_| WarmBlock {
+                y: vec![[T::ZERO; LANES]; SLOTS * horizon_steps * dims.nb()],
+                valid: [false; LANES],
+            })
             .collect();
         let solutions = (0..num_envs)
             .map(|_| EnvSolution {
@@ -150,7 +184,13 @@ impl<T: Real> PiMpcSolver<T> {
                 x: vec![vec![0.0; nx]; horizon_steps],
             })
             .collect();
-        Ok(Self { settings, dims, num_envs, warm, solutions })
+        Ok(Self {
+            settings,
+            dims,
+            num_envs,
+            warm,
+            solutions,
+        })
     }
 
     /// Number of envs.
@@ -173,7 +213,10 @@ impl<T: Real> PiMpcSolver<T> {
     /// Forgets the warm start of env `env`.
     pub fn reset_env(&mut self, env: usize) -> Result<(), MpcError> {
         if env >= self.num_envs {
-            return Err(MpcError::EnvIndex { index: env, num_envs: self.num_envs });
+            return Err(MpcError::EnvIndex {
+                index: env,
+                num_envs: self.num_envs,
+            });
         }
         if let Some(w) = self.warm.get_mut(env / LANES) {
             if let Some(v) = w.valid.get_mut(env % LANES) {
@@ -206,7 +249,11 @@ impl<T: Real> PiMpcSolver<T> {
     /// message names the field, env and stage).
     pub fn solve(&mut self, problems: &[MpcProblem], warm: WarmStart) -> Result<&[EnvSolution], MpcError> {
         if problems.len() != self.num_envs {
-            return Err(MpcError::EnvCount { what: "PiMpcSolver::solve", expected: self.num_envs, got: problems.len() });
+            return Err(MpcError::EnvCount {
+                what: "PiMpcSolver::solve",
+                expected: self.num_envs,
+                got: problems.len(),
+            });
         }
         if let Some(p0) = problems.first() {
             for (field, expected, got) in [
@@ -215,7 +262,12 @@ impl<T: Real> PiMpcSolver<T> {
                 ("horizon_steps", self.dims.n, p0.horizon_steps),
             ] {
                 if expected != got {
-                    return Err(MpcError::BatchMismatch { env: 0, field, expected, got });
+                    return Err(MpcError::BatchMismatch {
+                        env: 0,
+                        field,
+                        expected,
+                        got,
+                    });
                 }
             }
         }
@@ -234,7 +286,7 @@ impl<T: Real> PiMpcSolver<T> {
             .zip(self.solutions.par_chunks_mut(LANES))
             .zip(problems.par_chunks(LANES))
             .for_each_init(
-                || Scratch::<T>::new(dims, groups.len()),
+                || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels),
                 |scratch, ((wb, out), probs)| {
                     scratch.solve_block(&settings, &groups, cone_kind, probs, wb, warm, out);
                 },
@@ -248,7 +300,11 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
     let Some(first) = problems.first() else {
         return Ok(());
     };
-    let layout = |p: &MpcProblem| p.cones.as_ref().map(|c| (c.kind, c.groups.iter().map(|g| g.first_input).collect::<Vec<_>>()));
+    let layout = |p: &MpcProblem| {
+        p.cones
+            .as_ref()
+            .map(|c| (c.kind, c.groups.iter().map(|g| g.first_input).collect::<Vec<_>>()))
+    };
     let l0 = layout(first);
     for (env, p) in problems.iter().enumerate().skip(1) {
         if layout(p) != l0 {
@@ -292,6 +348,10 @@ struct Scratch<T: Real> {
     qlin: Vec<Lane<T>>,  // n * nb, linear cost of x̄_{s+1}
     qdiag: Vec<Lane<T>>, // n * nb, diagonal cost of x̄_{s+1}
     wrate: Vec<Lane<T>>, // nu
+    at: Vec<Lane<T>>,    // n * nx * nx, A_kᵀ (row-major)
+    bt: Vec<Lane<T>>,    // n * nu * nx, B_kᵀ (row-major)
+    hinv: Vec<Lane<T>>,  // (n-1) * nb * nb, dense H_k
+    minv: Vec<Lane<T>>,  // n * nu * nu, dense (W_Δu + ρB̄ᵀB̄)⁻¹
     lh: Vec<Lane<T>>,    // (n-1) * tri(nb)
     dh: Vec<Lane<T>>,    // (n-1) * nb (inverse diagonal of the factor)
     hn: Vec<Lane<T>>,    // nb, inverse of the terminal diagonal
@@ -344,10 +404,31 @@ fn splat<T: Real>(v: T) -> Lane<T> {
     [v; LANES]
 }
 
-/// y[i] += Σ_j m[i*cols + j] · x[j]
+/// y[i] += Σ_j m[i*cols + j] · x[j]. Rows are processed four at a time so four independent
+/// FMA chains are in flight (each x[j] load is shared by the four rows).
 #[inline(always)]
 fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
-    for (yi, row) in y.iter_mut().zip(m.chunks_exact(cols)) {
+    let mut ych = y.chunks_exact_mut(4);
+    let mut mch = m.chunks_exact(4 * cols);
+    for (y4, m4) in (&mut ych).zip(&mut mch) {
+        let (r0, rest) = m4.split_at(cols);
+        let (r1, rest) = rest.split_at(cols);
+        let (r2, r3) = rest.split_at(cols);
+        let (mut a0, mut a1, mut a2, mut a3) = (y4[0], y4[1], y4[2], y4[3]);
+        for ((((xj, m0), m1), m2), m3) in x.iter().zip(r0).zip(r1).zip(r2).zip(r3) {
+            for l in 0..LANES {
+                a0[l] = M::madd(m0[l], xj[l], a0[l]);
+                a1[l] = M::madd(m1[l], xj[l], a1[l]);
+                a2[l] = M::madd(m2[l], xj[l], a2[l]);
+                a3[l] = M::madd(m3[l], xj[l], a3[l]);
+            }
+        }
+        y4[0] = a0;
+        y4[1] = a1;
+        y4[2] = a2;
+        y4[3] = a3;
+    }
+    for (yi, row) in ych.into_remainder().iter_mut().zip(mch.remainder().chunks_exact(cols)) {
         let mut acc = *yi;
         for (mij, xj) in row.iter().zip(x) {
             for l in 0..LANES {
@@ -355,18 +436,6 @@ fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], c
             }
         }
         *yi = acc;
-    }
-}
-
-/// y[j] += Σ_i m[i*cols + j] · x[i]
-#[inline(always)]
-fn gemv_t_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], cols: usize) {
-    for (row, xi) in m.chunks_exact(cols).zip(x) {
-        for (yj, mij) in y.iter_mut().zip(row) {
-            for l in 0..LANES {
-                yj[l] = M::madd(mij[l], xi[l], yj[l]);
-            }
-        }
     }
 }
 
@@ -414,6 +483,20 @@ fn chol_solve<T: Real, M: Madd>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<
     }
 }
 
+/// Dense inverse (row-major) of L Lᵀ from its packed factor; `tmp` has length n.
+fn dense_inverse<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], out: &mut [Lane<T>], tmp: &mut [Lane<T>]) {
+    let n = tmp.len();
+    for j in 0..n {
+        for (i, t) in tmp.iter_mut().enumerate() {
+            *t = if i == j { [T::ONE; LANES] } else { [T::ZERO; LANES] };
+        }
+        chol_solve::<T, Plain>(lp, dinv, tmp);
+        if let Some(row) = out.get_mut(j * n..(j + 1) * n) {
+            row.copy_from_slice(tmp);
+        }
+    }
+}
+
 /// Cholesky of the dense symmetric `m` (n×n, row-major) into packed `lp` and `dinv`.
 fn chol_factor<T: Real>(m: &[Lane<T>], n: usize, lp: &mut [Lane<T>], dinv: &mut [Lane<T>]) {
     let mut off_i = 0;
@@ -422,7 +505,9 @@ fn chol_factor<T: Real>(m: &[Lane<T>], n: usize, lp: &mut [Lane<T>], dinv: &mut 
         for j in 0..=i {
             let mut s = m.get(i * n + j).copied().unwrap_or([T::ZERO; LANES]);
             for k in 0..j {
-                let (Some(a), Some(b)) = (lp.get(off_i + k), lp.get(off_j + k)) else { continue };
+                let (Some(a), Some(b)) = (lp.get(off_i + k), lp.get(off_j + k)) else {
+                    continue;
+                };
                 for l in 0..LANES {
                     s[l] -= a[l] * b[l];
                 }
@@ -465,7 +550,11 @@ fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi
     match kind {
         ConeKind::SecondOrder => {
             let r = (px * px + py * py).sqrt();
-            let tstar = if mu * pz >= r { pz } else { (pz + mu * r) / (T::ONE + mu * mu) };
+            let tstar = if mu * pz >= r {
+                pz
+            } else {
+                (pz + mu * r) / (T::ONE + mu * mu)
+            };
             let t = tstar.max(tlo).min(thi);
             let lim = mu * t;
             if r > lim && r > T::ZERO {
@@ -493,14 +582,17 @@ fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi
 }
 
 impl<T: Real> Scratch<T> {
-    fn new(d: Dims, ngroups: usize) -> Self {
+    fn new(d: Dims, ngroups: usize, portable: bool) -> Self {
         let (nx, nu, n, nb) = (d.nx, d.nu, d.n, d.nb());
         let z = || [T::ZERO; LANES];
         let v = |len: usize| vec![z(); len];
         #[cfg(target_arch = "x86_64")]
-        let fma = std::env::var_os("MPCRL_NO_FMA").is_none() && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+        let fma = !portable && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
         #[cfg(not(target_arch = "x86_64"))]
-        let fma = false;
+        let fma = {
+            let _ = portable;
+            false
+        };
         Self {
             d,
             fma,
@@ -512,6 +604,10 @@ impl<T: Real> Scratch<T> {
             qlin: v(n * nb),
             qdiag: v(n * nb),
             wrate: v(nu),
+            at: v(n * nx * nx),
+            bt: v(n * nu * nx),
+            hinv: v(n.saturating_sub(1) * nb * nb),
+            minv: v(n * nu * nu),
             lh: v(n.saturating_sub(1) * tri(nb)),
             dh: v(n.saturating_sub(1) * nb),
             hn: v(nb),
@@ -548,7 +644,13 @@ impl<T: Real> Scratch<T> {
                 for i in 0..nx {
                     let q = w.q_diag.get(i).copied().unwrap_or(0.0);
                     let qf = w.qf_diag.get(i).copied().unwrap_or(0.0);
-                    let wt = if q > 0.0 { q } else if qf > 0.0 { qf } else { 1.0 };
+                    let wt = if q > 0.0 {
+                        q
+                    } else if qf > 0.0 {
+                        qf
+                    } else {
+                        1.0
+                    };
                     s[i] = 1.0 / wt.sqrt();
                 }
                 for j in 0..nu {
@@ -573,7 +675,9 @@ impl<T: Real> Scratch<T> {
             for k in 0..n {
                 for i in 0..nx {
                     for c in 0..nx {
-                        let v = p.map(|p| p.a_k(k).get(i * nx + c).copied().unwrap_or(0.0) * sxs[c] / sxs[i]).unwrap_or(0.0);
+                        let v = p
+                            .map(|p| p.a_k(k).get(i * nx + c).copied().unwrap_or(0.0) * sxs[c] / sxs[i])
+                            .unwrap_or(0.0);
                         self.a[(k * nx + i) * nx + c][l] = T::from_f64(v);
                     }
                     for j in 0..nu {
@@ -591,7 +695,10 @@ impl<T: Real> Scratch<T> {
                     let (wq, r) = match p {
                         Some(p) => {
                             let wv = if k + 1 == n { &p.weights.qf_diag } else { &p.weights.q_diag };
-                            (wv.get(i).copied().unwrap_or(0.0), p.x_ref.get(k).and_then(|r| r.get(i)).copied().unwrap_or(0.0))
+                            (
+                                wv.get(i).copied().unwrap_or(0.0),
+                                p.x_ref.get(k).and_then(|r| r.get(i)).copied().unwrap_or(0.0),
+                            )
                         }
                         None => (1.0, 0.0),
                     };
@@ -617,13 +724,25 @@ impl<T: Real> Scratch<T> {
                             p.x_max.get(k).and_then(|v| v.get(i)).copied().unwrap_or(f64::INFINITY),
                         ),
                         Some(p) => (
-                            p.u_min.get(k).and_then(|v| v.get(i - nx)).copied().unwrap_or(f64::NEG_INFINITY),
+                            p.u_min
+                                .get(k)
+                                .and_then(|v| v.get(i - nx))
+                                .copied()
+                                .unwrap_or(f64::NEG_INFINITY),
                             p.u_max.get(k).and_then(|v| v.get(i - nx)).copied().unwrap_or(f64::INFINITY),
                         ),
                         None => (f64::NEG_INFINITY, f64::INFINITY),
                     };
-                    self.lo[k * nb + i][l] = if lo <= -crate::problem::NO_BOUND { -inf } else { T::from_f64(lo / s[i]) };
-                    self.hi[k * nb + i][l] = if hi >= crate::problem::NO_BOUND { inf } else { T::from_f64(hi / s[i]) };
+                    self.lo[k * nb + i][l] = if lo <= -crate::problem::NO_BOUND {
+                        -inf
+                    } else {
+                        T::from_f64(lo / s[i])
+                    };
+                    self.hi[k * nb + i][l] = if hi >= crate::problem::NO_BOUND {
+                        inf
+                    } else {
+                        T::from_f64(hi / s[i])
+                    };
                 }
             }
             for j in 0..nu {
@@ -639,7 +758,11 @@ impl<T: Real> Scratch<T> {
                 self.xbar0[i][l] = T::from_f64(v / s[i]);
             }
             for (gi, m) in self.mu.iter_mut().enumerate() {
-                let v = p.and_then(|p| p.cones.as_ref()).and_then(|c| c.groups.get(gi)).map(|g| g.mu).unwrap_or(0.0);
+                let v = p
+                    .and_then(|p| p.cones.as_ref())
+                    .and_then(|c| c.groups.get(gi))
+                    .map(|g| g.mu)
+                    .unwrap_or(0.0);
                 m[l] = T::from_f64(v);
             }
         }
@@ -673,7 +796,12 @@ impl<T: Real> Scratch<T> {
                     m[i * nu + j] = s;
                 }
             }
-            chol_factor(&self.mat[..nu * nu], nu, &mut self.lm[k * tri(nu)..(k + 1) * tri(nu)], &mut self.dm[k * nu..(k + 1) * nu]);
+            chol_factor(
+                &self.mat[..nu * nu],
+                nu,
+                &mut self.lm[k * tri(nu)..(k + 1) * tri(nu)],
+                &mut self.dm[k * nu..(k + 1) * nu],
+            );
         }
         // state factors, stage k = s + 1 uses Ā_k (data index k) and the cost of x̄_k (index s)
         for s in 0..n.saturating_sub(1) {
@@ -703,12 +831,43 @@ impl<T: Real> Scratch<T> {
                     m[j * nb + i] = acc;
                 }
             }
-            chol_factor(&self.mat[..nb * nb], nb, &mut self.lh[s * tri(nb)..(s + 1) * tri(nb)], &mut self.dh[s * nb..(s + 1) * nb]);
+            chol_factor(
+                &self.mat[..nb * nb],
+                nb,
+                &mut self.lh[s * tri(nb)..(s + 1) * tri(nb)],
+                &mut self.dh[s * nb..(s + 1) * nb],
+            );
         }
         for i in 0..nb {
             for l in 0..LANES {
                 self.hn[i][l] = T::ONE / (self.qdiag[(n - 1) * nb + i][l] + rho);
             }
+        }
+        // dense inverses from the factors (one solve per unit vector; symmetric) and the
+        // transposes of A_k, B_k, so every product in the iteration is a row-major dot product
+        for k in 0..n {
+            dense_inverse(
+                &self.lm[k * tri(nu)..(k + 1) * tri(nu)],
+                &self.dm[k * nu..(k + 1) * nu],
+                &mut self.minv[k * nu * nu..(k + 1) * nu * nu],
+                &mut self.t1[..nu],
+            );
+            for i in 0..nx {
+                for c in 0..nx {
+                    self.at[(k * nx + c) * nx + i] = self.a[(k * nx + i) * nx + c];
+                }
+                for j in 0..nu {
+                    self.bt[(k * nu + j) * nx + i] = self.b[(k * nx + i) * nu + j];
+                }
+            }
+        }
+        for s in 0..n.saturating_sub(1) {
+            dense_inverse(
+                &self.lh[s * tri(nb)..(s + 1) * tri(nb)],
+                &self.dh[s * nb..(s + 1) * nb],
+                &mut self.hinv[s * nb * nb..(s + 1) * nb * nb],
+                &mut self.t1[..nb],
+            );
         }
     }
 
@@ -736,16 +895,23 @@ impl<T: Real> Scratch<T> {
         // block 1a: Δu_s = ρ M_s⁻¹ B̄_sᵀ (v̂_s − β̂_s)
         for s in 0..n {
             let w = &mut self.t1[..nb];
-            let (v, be) = (&hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb], &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb]);
+            let (v, be) = (
+                &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
+                &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb],
+            );
             for i in 0..nb {
                 for l in 0..LANES {
                     w[i][l] = v[i][l] - be[i][l];
                 }
             }
+            let t = &mut self.t2[..nu];
+            t.copy_from_slice(&w[nx..nb]);
+            gemv_acc::<T, M>(t, &self.bt[s * nu * nx..(s + 1) * nu * nx], &w[..nx], nx);
             let du = &mut self.du[s * nu..(s + 1) * nu];
-            du.copy_from_slice(&w[nx..nb]);
-            gemv_t_acc::<T, M>(du, &self.b[s * nx * nu..(s + 1) * nx * nu], &w[..nx], nu);
-            chol_solve::<T, M>(&self.lm[s * tri(nu)..(s + 1) * tri(nu)], &self.dm[s * nu..(s + 1) * nu], du);
+            for d in du.iter_mut() {
+                *d = zero;
+            }
+            gemv_acc::<T, M>(du, &self.minv[s * nu * nu..(s + 1) * nu * nu], t, nu);
             for d in du.iter_mut() {
                 for l in 0..LANES {
                     d[l] *= rho;
@@ -756,7 +922,10 @@ impl<T: Real> Scratch<T> {
         for s in 0..n {
             let k = s + 1;
             let xb = &mut self.xbar[s * nb..(s + 1) * nb];
-            let (z, th) = (&hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb], &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb]);
+            let (z, th) = (
+                &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
+                &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb],
+            );
             let q = &self.qlin[s * nb..(s + 1) * nb];
             for i in 0..nb {
                 for l in 0..LANES {
@@ -783,9 +952,14 @@ impl<T: Real> Scratch<T> {
                         o[l] += yi[l];
                     }
                 }
-                gemv_t_acc::<T, M>(xbx, &self.a[k * nx * nx..(k + 1) * nx * nx], &y[..nx], nx);
-                gemv_t_acc::<T, M>(xbu, &self.b[k * nx * nu..(k + 1) * nx * nu], &y[..nx], nu);
-                chol_solve::<T, M>(&self.lh[s * tri(nb)..(s + 1) * tri(nb)], &self.dh[s * nb..(s + 1) * nb], xb);
+                gemv_acc::<T, M>(xbx, &self.at[k * nx * nx..(k + 1) * nx * nx], &y[..nx], nx);
+                gemv_acc::<T, M>(xbu, &self.bt[k * nu * nx..(k + 1) * nu * nx], &y[..nx], nx);
+                let rhs = &mut self.t2[..nb];
+                rhs.copy_from_slice(xb);
+                for x in xb.iter_mut() {
+                    *x = zero;
+                }
+                gemv_acc::<T, M>(xb, &self.hinv[s * nb * nb..(s + 1) * nb * nb], rhs, nb);
             } else {
                 for (o, h) in xb.iter_mut().zip(&self.hn) {
                     for l in 0..LANES {
@@ -805,7 +979,11 @@ impl<T: Real> Scratch<T> {
             let st = s * nb..(s + 1) * nb;
             // c = Ā_s x̄_s + ē_s − λ̂_s
             let c = &mut self.t1[..nb];
-            let xs: &[Lane<T>] = if s == 0 { &self.xbar0 } else { &self.xbar[(s - 1) * nb..s * nb] };
+            let xs: &[Lane<T>] = if s == 0 {
+                &self.xbar0
+            } else {
+                &self.xbar[(s - 1) * nb..s * nb]
+            };
             let e = &self.e[s * nx..(s + 1) * nx];
             let la = &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb];
             c[..nx].copy_from_slice(e);
@@ -865,7 +1043,12 @@ impl<T: Real> Scratch<T> {
                     }
                 }
             }
-            let (ov, oth, obe, ola) = (&mut ov_all[st.clone()], &mut oth_all[st.clone()], &mut obe_all[st.clone()], &mut ola_all[st.clone()]);
+            let (ov, oth, obe, ola) = (
+                &mut ov_all[st.clone()],
+                &mut oth_all[st.clone()],
+                &mut obe_all[st.clone()],
+                &mut ola_all[st.clone()],
+            );
             let (hz, hv, hth, hbe, hla) = (
                 &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
                 &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
@@ -949,7 +1132,11 @@ impl<T: Real> Scratch<T> {
                     let v = src[from * nb + i];
                     let d = &mut dst[s * nb + i];
                     for l in 0..LANES {
-                        d[l] = if mode != WarmStart::Cold && warm.valid[l] && ok[l] { v[l] } else { T::ZERO };
+                        d[l] = if mode != WarmStart::Cold && warm.valid[l] && ok[l] {
+                            v[l]
+                        } else {
+                            T::ZERO
+                        };
                     }
                 }
             }

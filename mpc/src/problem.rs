@@ -123,7 +123,13 @@ fn check_len(env: usize, field: &'static str, stage: Option<usize>, v: &[f64], e
     if v.len() == expected {
         Ok(())
     } else {
-        Err(MpcError::Dimension { env, field, stage, expected, got: v.len() })
+        Err(MpcError::Dimension {
+            env,
+            field,
+            stage,
+            expected,
+            got: v.len(),
+        })
     }
 }
 
@@ -148,7 +154,13 @@ fn check_weights(env: usize, field: &'static str, w: &[f64], len: usize, strictl
         let bad = if strictly_positive { v <= 0.0 } else { v < 0.0 };
         if bad {
             let want = if strictly_positive { "> 0" } else { ">= 0" };
-            return Err(MpcError::Value { env, field, stage: None, index, reason: format!("expected {want}, got {v}") });
+            return Err(MpcError::Value {
+                env,
+                field,
+                stage: None,
+                index,
+                reason: format!("expected {want}, got {v}"),
+            });
         }
     }
     Ok(())
@@ -197,7 +209,13 @@ impl MpcProblem {
         let (nx, nu, n) = (self.nx, self.nu, self.horizon_steps);
         for (field, v) in [("nx", nx), ("nu", nu), ("horizon_steps", n)] {
             if v == 0 {
-                return Err(MpcError::Value { env, field, stage: None, index: 0, reason: "expected >= 1, got 0".into() });
+                return Err(MpcError::Value {
+                    env,
+                    field,
+                    stage: None,
+                    index: 0,
+                    reason: "expected >= 1, got 0".into(),
+                });
             }
         }
         let shared_or_all = [1, n];
@@ -318,7 +336,9 @@ impl MpcProblem {
             && self.u_prev.iter().all(|x| x.is_finite())
             && fin(&self.x_ref)
             && fin(&self.u_ref)
-            && [&w.q_diag, &w.qf_diag, &w.r_diag, &w.r_rate_diag].iter().all(|v| v.iter().all(|x| x.is_finite()))
+            && [&w.q_diag, &w.qf_diag, &w.r_diag, &w.r_rate_diag]
+                .iter()
+                .all(|v| v.iter().all(|x| x.is_finite()))
             && not_nan(&self.x_min)
             && not_nan(&self.x_max)
             && not_nan(&self.u_min)
@@ -327,14 +347,20 @@ impl MpcProblem {
 
     /// Parses one problem from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, MpcError> {
-        let p: Self = serde_json::from_str(text).map_err(|source| MpcError::Json { context: "reading MpcProblem".into(), source })?;
+        let p: Self = serde_json::from_str(text).map_err(|source| MpcError::Json {
+            context: "reading MpcProblem".into(),
+            source,
+        })?;
         p.validate(0)?;
         Ok(p)
     }
 
     /// Serializes to pretty JSON.
     pub fn to_json(&self) -> Result<String, MpcError> {
-        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json { context: "writing MpcProblem".into(), source })
+        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json {
+            context: "writing MpcProblem".into(),
+            source,
+        })
     }
 }
 
@@ -363,14 +389,20 @@ impl ProblemBatch {
 
     /// Parses a batch from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, MpcError> {
-        let b: Self = serde_json::from_str(text).map_err(|source| MpcError::Json { context: "reading ProblemBatch".into(), source })?;
+        let b: Self = serde_json::from_str(text).map_err(|source| MpcError::Json {
+            context: "reading ProblemBatch".into(),
+            source,
+        })?;
         b.validate()?;
         Ok(b)
     }
 
     /// Serializes to pretty JSON.
     pub fn to_json(&self) -> Result<String, MpcError> {
-        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json { context: "writing ProblemBatch".into(), source })
+        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json {
+            context: "writing ProblemBatch".into(),
+            source,
+        })
     }
 }
 
@@ -386,7 +418,12 @@ pub fn validate_slice(problems: &[MpcProblem]) -> Result<(), MpcError> {
             ("horizon_steps", first.horizon_steps, p.horizon_steps),
         ] {
             if expected != got {
-                return Err(MpcError::BatchMismatch { env, field, expected, got });
+                return Err(MpcError::BatchMismatch {
+                    env,
+                    field,
+                    expected,
+                    got,
+                });
             }
         }
         p.validate(env)?;

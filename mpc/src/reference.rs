@@ -7,9 +7,9 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
+use crate::MpcError;
 use crate::problem::{ConeKind, MpcProblem, NO_BOUND};
 use crate::solution::{EnvSolution, SolveStatus};
-use crate::MpcError;
 
 /// Settings of the Clarabel reference.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,7 +22,10 @@ pub struct ClarabelSettings {
 
 impl Default for ClarabelSettings {
     fn default() -> Self {
-        Self { max_iter: 200, tol: 1e-8 }
+        Self {
+            max_iter: 200,
+            tol: 1e-8,
+        }
     }
 }
 
@@ -195,8 +198,10 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
         tol_feas: settings.tol,
         ..DefaultSettings::default()
     };
-    let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, cs)
-        .map_err(|e| MpcError::Reference { env, message: e.to_string() })?;
+    let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, cs).map_err(|e| MpcError::Reference {
+        env,
+        message: e.to_string(),
+    })?;
     solver.solve();
     let status = match solver.solution.status {
         SolverStatus::Solved => SolveStatus::Solved,
@@ -209,15 +214,29 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
         _ => SolveStatus::NumericalError,
     };
     let sol = &solver.solution;
-    let x = (1..=n).map(|k| (0..nx).map(|i| sol.x.get(xi(k, i)).copied().unwrap_or(f64::NAN)).collect()).collect();
-    let u = (0..n).map(|k| (0..nu).map(|j| sol.x.get(ui(k, j)).copied().unwrap_or(f64::NAN)).collect()).collect();
-    Ok(EnvSolution { status, iterations: sol.iterations, residual: sol.r_prim, u, x })
+    let x = (1..=n)
+        .map(|k| (0..nx).map(|i| sol.x.get(xi(k, i)).copied().unwrap_or(f64::NAN)).collect())
+        .collect();
+    let u = (0..n)
+        .map(|k| (0..nu).map(|j| sol.x.get(ui(k, j)).copied().unwrap_or(f64::NAN)).collect())
+        .collect();
+    Ok(EnvSolution {
+        status,
+        iterations: sol.iterations,
+        residual: sol.r_prim,
+        u,
+        x,
+    })
 }
 
 /// Solves every problem of a slice sequentially with Clarabel.
 pub fn solve_clarabel_batch(problems: &[MpcProblem], settings: &ClarabelSettings) -> Result<Vec<EnvSolution>, MpcError> {
     crate::problem::validate_slice(problems)?;
-    problems.iter().enumerate().map(|(env, p)| solve_clarabel(p, env, settings)).collect()
+    problems
+        .iter()
+        .enumerate()
+        .map(|(env, p)| solve_clarabel(p, env, settings))
+        .collect()
 }
 
 /// NaN outputs with [`SolveStatus::NumericalError`].

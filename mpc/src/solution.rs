@@ -64,11 +64,17 @@ pub struct SolutionBatch {
 impl SolutionBatch {
     /// Serializes to pretty JSON (NaN values become `null`).
     pub fn to_json(&self) -> Result<String, MpcError> {
-        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json { context: "writing SolutionBatch".into(), source })
+        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json {
+            context: "writing SolutionBatch".into(),
+            source,
+        })
     }
 
     /// Parses from JSON.
     pub fn from_json(text: &str) -> Result<Self, MpcError> {
-        serde_json::from_str(text).map_err(|source| MpcError::Json { context: "reading SolutionBatch".into(), source })
+        serde_json::from_str(text).map_err(|source| MpcError::Json {
+            context: "reading SolutionBatch".into(),
+            source,
+        })
     }
 }

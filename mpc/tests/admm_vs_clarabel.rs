@@ -5,7 +5,19 @@ use mpcrl_mpc::centroidal::build_centroidal_problem;
 use mpcrl_mpc::*;
 
 fn tight<T: Real>(n_env: usize, nx: usize, nu: usize, n: usize, rho: f64, eps: f64, iters: u32) -> PiMpcSolver<T> {
-    PiMpcSolver::<T>::new(PiMpcSettings { rho, eps, max_iter: iters, ..Default::default() }, n_env, nx, nu, n).unwrap()
+    PiMpcSolver::<T>::new(
+        PiMpcSettings {
+            rho,
+            eps,
+            max_iter: iters,
+            ..Default::default()
+        },
+        n_env,
+        nx,
+        nu,
+        n,
+    )
+    .unwrap()
 }
 
 fn rel_u0(a: &EnvSolution, r: &EnvSolution) -> f64 {
@@ -15,7 +27,10 @@ fn rel_u0(a: &EnvSolution, r: &EnvSolution) -> f64 {
 }
 
 fn com_err(a: &EnvSolution, r: &EnvSolution) -> f64 {
-    a.x.iter().zip(&r.x).map(|(p, q)| (0..3).map(|i| (p[i] - q[i]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max)
+    a.x.iter()
+        .zip(&r.x)
+        .map(|(p, q)| (0..3).map(|i| (p[i] - q[i]).abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -26,7 +41,11 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
     let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
     assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
     // some boxes must be active, or the test would not exercise the projection
-    let active = refs.iter().flat_map(|r| r.u.iter().flatten()).filter(|u| (u.abs() - 0.5).abs() < 1e-6).count();
+    let active = refs
+        .iter()
+        .flat_map(|r| r.u.iter().flatten())
+        .filter(|u| (u.abs() - 0.5).abs() < 1e-6)
+        .count();
     assert!(active > 10, "only {active} active bounds");
     let mut s64 = tight::<f64>(envs, nx, nu, n, 1.0, 1e-10, 20_000);
     let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
@@ -35,11 +54,19 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
         assert!(max_abs_diff(&a.u, &r.u) < 1e-5, "u diff {}", max_abs_diff(&a.u, &r.u));
         assert!(max_abs_diff(&a.x, &r.x) < 1e-5, "x diff {}", max_abs_diff(&a.x, &r.x));
     }
-    let mut s32 = tight::<f32>(envs, nx, nu, n, 1.0, 1e-5, 20_000);
-    let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
-    for (a, r) in sols.iter().zip(&refs) {
-        assert!(max_abs_diff(&a.u, &r.u) < 2e-3, "f32 u diff {}", max_abs_diff(&a.u, &r.u));
-        assert!(max_abs_diff(&a.x, &r.x) < 2e-3, "f32 x diff {}", max_abs_diff(&a.x, &r.x));
+    for portable_kernels in [false, true] {
+        let settings = PiMpcSettings {
+            eps: 1e-5,
+            max_iter: 20_000,
+            portable_kernels,
+            ..Default::default()
+        };
+        let mut s32 = PiMpcSolver::<f32>::new(settings, envs, nx, nu, n).unwrap();
+        let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
+        for (a, r) in sols.iter().zip(&refs) {
+            assert!(max_abs_diff(&a.u, &r.u) < 2e-3, "f32 u diff {}", max_abs_diff(&a.u, &r.u));
+            assert!(max_abs_diff(&a.x, &r.x) < 2e-3, "f32 x diff {}", max_abs_diff(&a.x, &r.x));
+        }
     }
 }
 
@@ -48,8 +75,9 @@ fn centroidal_matches_clarabel_f64_and_f32() {
     let params = CentroidalParams::themis();
     let mut rng = Rng(5);
     let envs = 16;
-    let probs: Vec<MpcProblem> =
-        (0..envs).map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0).collect();
+    let probs: Vec<MpcProblem> = (0..envs)
+        .map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0)
+        .collect();
     let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
     assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
     // f64 at residual 1e-7: first input within 1e-4 (relative), CoM trajectory within 0.1 mm
@@ -64,7 +92,13 @@ fn centroidal_matches_clarabel_f64_and_f32() {
     let mut s32 = tight::<f32>(envs, 9, 12, 10, 30.0, 1e-5, 30_000);
     let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
     for (a, r) in sols.iter().zip(&refs) {
-        assert!(rel_u0(a, r) < 5e-3, "f32 rel u0 {} (status {:?}, residual {})", rel_u0(a, r), a.status, a.residual);
+        assert!(
+            rel_u0(a, r) < 5e-3,
+            "f32 rel u0 {} (status {:?}, residual {})",
+            rel_u0(a, r),
+            a.status,
+            a.residual
+        );
         assert!(com_err(a, r) < 1e-3, "f32 com {}", com_err(a, r));
     }
 }
@@ -84,7 +118,12 @@ fn scalar_problem_has_the_hand_computed_solution() {
         u_prev: vec![up],
         x_ref: vec![vec![r]],
         u_ref: vec![vec![0.0]],
-        weights: Weights { q_diag: vec![0.0], qf_diag: vec![q], r_diag: vec![ru], r_rate_diag: vec![w] },
+        weights: Weights {
+            q_diag: vec![0.0],
+            qf_diag: vec![q],
+            r_diag: vec![ru],
+            r_rate_diag: vec![w],
+        },
         x_min: vec![],
         x_max: vec![],
         u_min: vec![vec![-10.0]],
@@ -132,12 +171,20 @@ fn cone_problem(kind: ConeKind) -> MpcProblem {
         u_prev: vec![0.0, 0.0, 9.81],
         x_ref: (1..=n).map(|_| vec![1.0, -0.5, 0.0, 0.0, 0.0]).collect(),
         u_ref: vec![vec![0.0; 3]; n],
-        weights: Weights { q_diag: vec![10.0, 10.0, 1.0, 1.0, 10.0], qf_diag: vec![50.0, 50.0, 5.0, 5.0, 50.0], r_diag: vec![1e-3; 3], r_rate_diag: vec![1e-2; 3] },
+        weights: Weights {
+            q_diag: vec![10.0, 10.0, 1.0, 1.0, 10.0],
+            qf_diag: vec![50.0, 50.0, 5.0, 5.0, 50.0],
+            r_diag: vec![1e-3; 3],
+            r_rate_diag: vec![1e-2; 3],
+        },
         x_min: vec![],
         x_max: vec![],
         u_min: vec![vec![-20.0, -20.0, 0.0]; n],
         u_max: vec![vec![20.0, 20.0, 30.0]; n],
-        cones: Some(FrictionCones { kind, groups: vec![ConeGroup { first_input: 0, mu: 0.5 }] }),
+        cones: Some(FrictionCones {
+            kind,
+            groups: vec![ConeGroup { first_input: 0, mu: 0.5 }],
+        }),
     }
 }
 
@@ -148,15 +195,27 @@ fn friction_cones_are_satisfied_and_match_clarabel() {
         let mut free = p.clone();
         free.cones = None;
         let c_free = solve_clarabel(&free, 0, &ClarabelSettings::default()).unwrap();
-        let violates = c_free.u.iter().any(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() > 0.5 * u[2] + 1e-3);
-        assert!(violates, "the box-only solution must leave the cone, or the test proves nothing");
+        let violates = c_free
+            .u
+            .iter()
+            .any(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() > 0.5 * u[2] + 1e-3);
+        assert!(
+            violates,
+            "the box-only solution must leave the cone, or the test proves nothing"
+        );
         let c = solve_clarabel(&p, 0, &ClarabelSettings::default()).unwrap();
         assert_eq!(c.status, SolveStatus::Solved);
         for precision in ["f64", "f32"] {
             let sol = if precision == "f64" {
-                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000).solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0].clone()
+                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000)
+                    .solve(std::slice::from_ref(&p), WarmStart::Cold)
+                    .unwrap()[0]
+                    .clone()
             } else {
-                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000).solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0].clone()
+                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000)
+                    .solve(std::slice::from_ref(&p), WarmStart::Cold)
+                    .unwrap()[0]
+                    .clone()
             };
             let tol = if precision == "f64" { 1e-5 } else { 2e-3 };
             let slack = if precision == "f64" { 1e-9 } else { 1e-5 };
@@ -169,7 +228,11 @@ fn friction_cones_are_satisfied_and_match_clarabel() {
                 assert!(u[2] <= 30.0 + slack && u[2] >= -slack);
             }
             let d = max_abs_diff(&sol.u, &c.u) / 30.0;
-            assert!(d < tol, "{kind:?} {precision}: relative input diff {d} (status {:?})", sol.status);
+            assert!(
+                d < tol,
+                "{kind:?} {precision}: relative input diff {d} (status {:?})",
+                sol.status
+            );
         }
     }
 }

@@ -5,19 +5,32 @@ use mpcrl_mpc::centroidal::build_centroidal_problem;
 use mpcrl_mpc::*;
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 #[test]
 fn one_step_matches_newton_euler_with_constant_forces() {
     for with_hands in [false, true] {
-        let params = CentroidalParams { with_hands, ..CentroidalParams::themis() };
+        let params = CentroidalParams {
+            with_hands,
+            ..CentroidalParams::themis()
+        };
         let nu = params.nu();
         let mut rng = Rng(21);
         let mut inp = random_centroidal_input(&mut rng, &params);
         inp.hands = [
-            HandInput { pos_world_m: [0.4, 0.2, 1.0], in_contact: true },
-            HandInput { pos_world_m: [0.4, -0.2, 1.1], in_contact: false },
+            HandInput {
+                pos_world_m: [0.4, 0.2, 1.0],
+                in_contact: true,
+            },
+            HandInput {
+                pos_world_m: [0.4, -0.2, 1.1],
+                in_contact: false,
+            },
         ];
         inp.external_force_world_n = [-20.0, 5.0, 0.0];
         let (p, contact) = build_centroidal_problem(&params, &inp, &vec![0.0; nu]);
@@ -27,7 +40,11 @@ fn one_step_matches_newton_euler_with_constant_forces() {
         let (c, l, k) = ([x0[0], x0[1], x0[2]], [x0[3], x0[4], x0[5]], [x0[6], x0[7], x0[8]]);
         // linearisation point: current xy, nominal height
         let cbar = [c[0], c[1], params.nominal_com_height_m];
-        let mut f_sum = [inp.external_force_world_n[0] as f64, inp.external_force_world_n[1] as f64, inp.external_force_world_n[2] as f64];
+        let mut f_sum = [
+            inp.external_force_world_n[0] as f64,
+            inp.external_force_world_n[1] as f64,
+            inp.external_force_world_n[2] as f64,
+        ];
         let mut k_dot = [0.0; 3];
         for foot in 0..2 {
             if !contact.stance[0][foot] {
@@ -68,7 +85,12 @@ fn one_step_matches_newton_euler_with_constant_forces() {
             }
         }
         for i in 0..9 {
-            assert!((got[i] - expect[i]).abs() < 1e-9 * (1.0 + expect[i].abs()), "hands {with_hands} row {i}: {} vs {}", got[i], expect[i]);
+            assert!(
+                (got[i] - expect[i]).abs() < 1e-9 * (1.0 + expect[i].abs()),
+                "hands {with_hands} row {i}: {} vs {}",
+                got[i],
+                expect[i]
+            );
         }
         // swing foot and non-contact hand are pinned to zero
         for (kk, st) in contact.stance.iter().enumerate() {
@@ -120,13 +142,27 @@ fn schedule_and_raibert_footholds_follow_the_formulas() {
 
 #[test]
 fn standing_plan_carries_the_weight() {
-    let params = CentroidalParams { solver: PiMpcSettings { eps: 1e-3, max_iter: 5000, rho: 30.0, ..Default::default() }, ..CentroidalParams::themis() };
+    let params = CentroidalParams {
+        solver: PiMpcSettings {
+            eps: 1e-3,
+            max_iter: 5000,
+            rho: 30.0,
+            ..Default::default()
+        },
+        ..CentroidalParams::themis()
+    };
     let mut planner = CentroidalPlanner::new(params.clone(), 2).unwrap();
     let mut inputs = vec![CentroidalInput::standing(&params); 2];
     inputs[1].gait_phase_rad = 1.0;
     let plans = planner.plan(&inputs).unwrap().to_vec();
     for plan in &plans {
-        assert_eq!(plan.status, SolveStatus::Solved, "residual {} after {}", plan.residual, plan.iterations);
+        assert_eq!(
+            plan.status,
+            SolveStatus::Solved,
+            "residual {} after {}",
+            plan.residual,
+            plan.iterations
+        );
         assert_eq!(plan.states.len(), 10);
         let fz: f32 = (0..2).map(|f| plan.foot_wrenches[0][f][2]).sum();
         assert!((fz - 37.0 * 9.81).abs() < 0.05 * 37.0 * 9.81, "fz {fz}");
@@ -148,7 +184,12 @@ fn standing_plan_carries_the_weight() {
 fn second_order_cone_planner_keeps_forces_in_the_cone() {
     let params = CentroidalParams {
         friction_cone: FrictionConeMode::SecondOrderCone,
-        solver: PiMpcSettings { eps: 1e-5, max_iter: 5000, rho: 30.0, ..Default::default() },
+        solver: PiMpcSettings {
+            eps: 1e-5,
+            max_iter: 5000,
+            rho: 30.0,
+            ..Default::default()
+        },
         ..CentroidalParams::themis()
     };
     let mut rng = Rng(8);
@@ -163,14 +204,20 @@ fn second_order_cone_planner_keeps_forces_in_the_cone() {
                 assert!(ft <= 0.6 * f[2] + 1e-2, "{f:?}");
             }
         }
-        let d = (0..2).flat_map(|f| (0..3).map(move |j| (f, j))).map(|(f, j)| (plan.foot_wrenches[0][f][j] as f64 - r.u[0][6 * f + j]).abs()).fold(0.0, f64::max);
+        let d = (0..2)
+            .flat_map(|f| (0..3).map(move |j| (f, j)))
+            .map(|(f, j)| (plan.foot_wrenches[0][f][j] as f64 - r.u[0][6 * f + j]).abs())
+            .fold(0.0, f64::max);
         assert!(d < 5.0, "u0 differs from Clarabel's SOC solution by {d} N");
     }
 }
 
 #[test]
 fn plan_sample_interpolates_and_clamps() {
-    let mut plan = CentroidalPlan { dt_secs: 0.1, ..Default::default() };
+    let mut plan = CentroidalPlan {
+        dt_secs: 0.1,
+        ..Default::default()
+    };
     for i in 0..4 {
         let v = i as f32;
         plan.states.push([v, 2.0 * v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, v * v]);

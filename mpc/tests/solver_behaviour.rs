@@ -7,25 +7,52 @@ use mpcrl_mpc::*;
 fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
     let params = CentroidalParams::themis();
     let mut rng = Rng(seed);
-    (0..envs).map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0).collect()
+    (0..envs)
+        .map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0)
+        .collect()
 }
 
 #[test]
 fn warm_start_cuts_iterations() {
     let probs = centroidal_batch(2, 16);
-    let settings = PiMpcSettings { eps: 1e-4, max_iter: 5000, rho: 30.0, ..Default::default() };
+    let settings = PiMpcSettings {
+        eps: 1e-4,
+        max_iter: 5000,
+        rho: 30.0,
+        ..Default::default()
+    };
     let mut s = PiMpcSolver::<f32>::new(settings, 16, 9, 12, 10).unwrap();
-    let cold: Vec<u32> = s.solve(&probs, WarmStart::Cold).unwrap().iter().map(|x| x.iterations).collect();
-    let warm: Vec<u32> = s.solve(&probs, WarmStart::Unshifted).unwrap().iter().map(|x| x.iterations).collect();
+    let cold: Vec<u32> = s
+        .solve(&probs, WarmStart::Cold)
+        .unwrap()
+        .iter()
+        .map(|x| x.iterations)
+        .collect();
+    let warm: Vec<u32> = s
+        .solve(&probs, WarmStart::Unshifted)
+        .unwrap()
+        .iter()
+        .map(|x| x.iterations)
+        .collect();
     let (c, w): (u32, u32) = (cold.iter().sum(), warm.iter().sum());
     assert!(w * 2 < c, "warm {w} vs cold {c} iterations");
 
     // Closed loop with the planner: shifted warm start vs cold, same inputs.
-    let params = CentroidalParams { solver: settings, ..CentroidalParams::themis() };
+    let params = CentroidalParams {
+        solver: settings,
+        ..CentroidalParams::themis()
+    };
     let mut rng = Rng(9);
     let mut inputs: Vec<CentroidalInput> = (0..8).map(|_| random_centroidal_input(&mut rng, &params)).collect();
     let mut warm_p = CentroidalPlanner::new(params.clone(), 8).unwrap();
-    let mut cold_p = CentroidalPlanner::new(CentroidalParams { warm_start: false, ..params.clone() }, 8).unwrap();
+    let mut cold_p = CentroidalPlanner::new(
+        CentroidalParams {
+            warm_start: false,
+            ..params.clone()
+        },
+        8,
+    )
+    .unwrap();
     let (mut wsum, mut csum) = (0u32, 0u32);
     for step in 0..6 {
         let wi: u32 = warm_p.plan(&inputs).unwrap().iter().map(|p| p.iterations).sum();
@@ -78,7 +105,13 @@ fn nan_input_fails_only_that_env() {
     inputs[2].com_world_m[0] = f32::NAN;
     let plans = planner.plan(&inputs).unwrap();
     assert_eq!(plans[2].status, SolveStatus::NumericalError);
-    assert!(plans.iter().enumerate().filter(|(i, _)| *i != 2).all(|(_, p)| p.status != SolveStatus::NumericalError && p.states[0][0].is_finite()));
+    assert!(
+        plans
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != 2)
+            .all(|(_, p)| p.status != SolveStatus::NumericalError && p.states[0][0].is_finite())
+    );
 }
 
 #[test]
@@ -93,12 +126,20 @@ fn bad_dimensions_name_field_env_and_stage() {
     probs[2].u_min[3][2] = 5.0;
     probs[2].u_max[3][2] = 1.0;
     let msg = ProblemBatch::new(probs).unwrap_err().to_string();
-    assert!(msg.starts_with("env 2: field `u_min` stage 3 index 2: lower bound 5 exceeds upper bound 1"), "{msg}");
+    assert!(
+        msg.starts_with("env 2: field `u_min` stage 3 index 2: lower bound 5 exceeds upper bound 1"),
+        "{msg}"
+    );
 
     let mut probs = centroidal_batch(4, 2);
     probs[0].weights.r_rate_diag[0] = 0.0;
-    let msg = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap_err().to_string();
-    assert!(msg.contains("env 0: field `weights.r_rate_diag` index 0: expected > 0"), "{msg}");
+    let msg = solve_clarabel_batch(&probs, &ClarabelSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("env 0: field `weights.r_rate_diag` index 0: expected > 0"),
+        "{msg}"
+    );
 
     let mut probs = centroidal_batch(4, 2);
     probs[1].x_ref.pop();
@@ -107,15 +148,31 @@ fn bad_dimensions_name_field_env_and_stage() {
 
     let probs = centroidal_batch(4, 2);
     let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
-    assert!(s.solve(&probs, WarmStart::Cold).unwrap_err().to_string().contains("expected 3 envs, got 2"));
-    let bad = PiMpcSettings { rho: -1.0, ..Default::default() };
-    assert!(PiMpcSolver::<f32>::new(bad, 1, 9, 12, 10).unwrap_err().to_string().contains("`rho`"));
+    assert!(
+        s.solve(&probs, WarmStart::Cold)
+            .unwrap_err()
+            .to_string()
+            .contains("expected 3 envs, got 2")
+    );
+    let bad = PiMpcSettings {
+        rho: -1.0,
+        ..Default::default()
+    };
+    assert!(
+        PiMpcSolver::<f32>::new(bad, 1, 9, 12, 10)
+            .unwrap_err()
+            .to_string()
+            .contains("`rho`")
+    );
 }
 
 #[test]
 fn json_round_trip() {
     let mut probs = centroidal_batch(6, 3);
-    let params = CentroidalParams { friction_cone: FrictionConeMode::SecondOrderCone, ..CentroidalParams::themis() };
+    let params = CentroidalParams {
+        friction_cone: FrictionConeMode::SecondOrderCone,
+        ..CentroidalParams::themis()
+    };
     probs.push(build_centroidal_problem(&params, &CentroidalInput::standing(&params), &[0.0; 12]).0);
     let batch = ProblemBatch::new(probs).unwrap();
     let text = batch.to_json().unwrap();
@@ -127,7 +184,10 @@ fn json_round_trip() {
     assert!(err.contains("unknown field `horizon`"), "{err}");
     // solutions too
     let mut s = PiMpcSolver::<f64>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
-    let sols = SolutionBatch { solver: "pimpc-f64".into(), solutions: s.solve(&batch.problems[..3], WarmStart::Cold).unwrap().to_vec() };
+    let sols = SolutionBatch {
+        solver: "pimpc-f64".into(),
+        solutions: s.solve(&batch.problems[..3], WarmStart::Cold).unwrap().to_vec(),
+    };
     assert_eq!(SolutionBatch::from_json(&sols.to_json().unwrap()).unwrap(), sols);
     // params
     let p = CentroidalParams::compact_biped();
@@ -151,7 +211,11 @@ fn bit_identical_for_repeat_and_thread_count() {
     let (a1, b1) = run(1);
     let (a2, b2) = run(2);
     let (a3, _) = run(2);
-    let bits = |v: &[EnvSolution]| v.iter().flat_map(|s| s.u.iter().chain(&s.x).flatten().map(|x| x.to_bits())).collect::<Vec<_>>();
+    let bits = |v: &[EnvSolution]| {
+        v.iter()
+            .flat_map(|s| s.u.iter().chain(&s.x).flatten().map(|x| x.to_bits()))
+            .collect::<Vec<_>>()
+    };
     assert_eq!(bits(&a1), bits(&a2));
     assert_eq!(bits(&b1), bits(&b2));
     assert_eq!(bits(&a2), bits(&a3));

@@ -73,7 +73,12 @@ impl SolveArgs {
             (SolverArg::Pimpc, PrecisionArg::F32) => Backend::PiMpcF32,
             (SolverArg::Pimpc, PrecisionArg::F64) => Backend::PiMpcF64,
         };
-        let settings = PiMpcSettings { max_iter: self.max_iter, eps: self.eps, rho: self.rho, ..PiMpcSettings::default() };
+        let settings = PiMpcSettings {
+            max_iter: self.max_iter,
+            eps: self.eps,
+            rho: self.rho,
+            ..PiMpcSettings::default()
+        };
         let t = std::time::Instant::now();
         let sols = solve_batch(&batch, backend, settings)?;
         let secs = t.elapsed().as_secs_f64();
@@ -83,10 +88,19 @@ impl SolveArgs {
             *counts.entry(s.status.name()).or_insert(0usize) += 1;
         }
         let summary: Vec<String> = counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
-        println!("{} envs solved by {} in {:.1} ms: {}", sols.solutions.len(), sols.solver, secs * 1e3, summary.join(", "));
+        println!(
+            "{} envs solved by {} in {:.1} ms: {}",
+            sols.solutions.len(),
+            sols.solver,
+            secs * 1e3,
+            summary.join(", ")
+        );
         println!("wrote {}", self.output.display());
         if self.check {
-            println!("{:>5} {:>16} {:>16} {:>14} {:>14}", "env", "status", "clarabel", "max |du|", "max |dx|");
+            println!(
+                "{:>5} {:>16} {:>16} {:>14} {:>14}",
+                "env", "status", "clarabel", "max |du|", "max |dx|"
+            );
             for r in check_against_reference(&batch, &sols.solutions)? {
                 println!(
                     "{:>5} {:>16} {:>16} {:>14.3e} {:>14.3e}",
@@ -103,7 +117,9 @@ impl SolveArgs {
 }
 
 fn parse_list(s: &str) -> Result<Vec<usize>, String> {
-    s.split(',').map(|t| t.trim().parse::<usize>().map_err(|e| format!("`{t}`: {e}"))).collect()
+    s.split(',')
+        .map(|t| t.trim().parse::<usize>().map_err(|e| format!("`{t}`: {e}")))
+        .collect()
 }
 
 #[derive(Debug, Args)]

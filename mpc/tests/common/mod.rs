@@ -80,12 +80,23 @@ pub fn random_centroidal_input(rng: &mut Rng, params: &CentroidalParams) -> Cent
             0.0,
         ];
     }
-    inp.lin_mom_world_kgmps = [m * (vx * c - vy * s) * 0.8, m * (vx * s + vy * c) * 0.8, rng.uniform(-2.0, 2.0) as f32];
-    inp.ang_mom_world_kgm2ps = [rng.uniform(-1.0, 1.0) as f32, rng.uniform(-1.0, 1.0) as f32, rng.uniform(-0.5, 0.5) as f32];
+    inp.lin_mom_world_kgmps = [
+        m * (vx * c - vy * s) * 0.8,
+        m * (vx * s + vy * c) * 0.8,
+        rng.uniform(-2.0, 2.0) as f32,
+    ];
+    inp.ang_mom_world_kgm2ps = [
+        rng.uniform(-1.0, 1.0) as f32,
+        rng.uniform(-1.0, 1.0) as f32,
+        rng.uniform(-0.5, 0.5) as f32,
+    ];
     inp
 }
 
 /// max_k ‖a_k − b_k‖∞ over a trajectory.
 pub fn max_abs_diff(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
-    a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs())).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0, f64::max)
 }
