@@ -29,6 +29,16 @@ pub struct GuiArgs {
     /// Close the window after this many seconds (smoke tests).
     #[arg(long)]
     pub quit_after_secs: Option<f64>,
+    /// Step as fast as possible instead of in real time, and print steps/s at exit.
+    #[arg(long)]
+    pub free_run: bool,
+    /// Run the session without a window for --quit-after-secs (default 5 s): the headless
+    /// baseline that --free-run with a window is compared against.
+    #[arg(long)]
+    pub no_window: bool,
+    /// Redraw rate while the session runs (frames/s).
+    #[arg(long, default_value_t = 30.0)]
+    pub max_fps: f64,
 }
 
 impl GuiArgs {
@@ -42,8 +52,21 @@ impl GuiArgs {
             seed: self.seed,
             start_running: self.run,
             quit_after_secs: self.quit_after_secs,
+            free_run: self.free_run,
+            no_window: self.no_window,
+            max_fps: self.max_fps,
         };
-        mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
+        let report = mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
+        let rate = if report.wall_secs > 0.0 { report.steps as f64 / report.wall_secs } else { 0.0 };
+        println!("session: {} control steps in {:.2} s ({rate:.0} steps/s)", report.steps, report.wall_secs);
+        if report.ui_frames > 0 {
+            println!(
+                "gui: {} frames drawn ({:.1} frames/s), {:.1} ms per frame in the app's UI code",
+                report.ui_frames,
+                report.ui_frames as f64 / report.wall_secs.max(1e-9),
+                report.ui_busy_secs * 1e3 / report.ui_frames as f64
+            );
+        }
         Ok(ExitCode::SUCCESS)
     }
 }

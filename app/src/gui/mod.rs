@@ -35,6 +35,25 @@ pub struct GuiOptions {
     pub start_running: bool,
     /// Close after this many seconds (smoke tests).
     pub quit_after_secs: Option<f64>,
+    /// Step as fast as possible instead of at `speed × real time` (training-style throughput).
+    pub free_run: bool,
+    /// Run the session thread without opening a window (the headless baseline for `free_run`).
+    pub no_window: bool,
+    /// Redraw rate while running (default [`DEFAULT_MAX_FPS`]).
+    pub max_fps: f64,
+}
+
+/// What a GUI run did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuiReport {
+    /// Control steps the session took.
+    pub steps: u64,
+    /// Wall time from session start to window close.
+    pub wall_secs: f64,
+    /// UI frames drawn (0 without a window).
+    pub ui_frames: u64,
+    /// Seconds spent building the UI and submitting the viewport render, over all frames.
+    pub ui_busy_secs: f64,
 }
 
 /// Why the GUI could not run.
@@ -104,6 +123,9 @@ pub const COMMAND_STEP_RAD_PER_S: f32 = 0.2;
 /// Impulse of the P key, forward in the env's world frame.
 pub const KEY_PUSH_N_S: f32 = 30.0;
 
+/// Default redraw rate while the session runs.
+pub const DEFAULT_MAX_FPS: f64 = 30.0;
+
 /// The workbench.
 #[derive(Debug)]
 pub struct WorkbenchApp {
@@ -127,6 +149,12 @@ pub struct WorkbenchApp {
     pub show_viewport: bool,
     started: Instant,
     quit_after_secs: Option<f64>,
+    /// Redraw rate while the session runs on its thread (default 30).
+    pub max_fps: f64,
+    /// UI frames drawn so far.
+    pub frames_drawn: Arc<std::sync::atomic::AtomicU64>,
+    /// Microseconds spent inside [`WorkbenchApp::show`] (panels + viewport render submit).
+    pub ui_busy_micros: Arc<std::sync::atomic::AtomicU64>,
     pending: Vec<SessionCommand>,
 }
 
@@ -151,6 +179,9 @@ impl WorkbenchApp {
             show_viewport: true,
             started: Instant::now(),
             quit_after_secs: None,
+            max_fps: DEFAULT_MAX_FPS,
+            frames_drawn: Arc::default(),
+            ui_busy_micros: Arc::default(),
             pending: Vec::new(),
         }
     }
@@ -268,6 +299,8 @@ impl WorkbenchApp {
     /// One UI frame (what `eframe::App::ui` calls), given eframe's wgpu state if any.
     pub fn show(&mut self, ui: &mut egui::Ui, render_state: Option<&egui_wgpu::RenderState>) {
         let ctx = ui.ctx().clone();
+        let show_started = Instant::now();
+        self.frames_drawn.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.handle_shortcuts(&ctx);
         for c in self.pending.drain(..) {
             self.link.send(c);
@@ -305,9 +338,14 @@ impl WorkbenchApp {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
         }
-        // The session advances on its own; keep drawing its frames.
-        if !frame.paused || matches!(self.link, SessionLink::Inline(_)) {
+        let busy = show_started.elapsed().as_micros() as u64;
+        self.ui_busy_micros.fetch_add(busy, std::sync::atomic::Ordering::Relaxed);
+        // The session advances on its own thread; redraw at most ~30 Hz while it runs so the
+        // software rasterizer leaves CPU to the sim (README "Design decisions").
+        if matches!(self.link, SessionLink::Inline(_)) {
             ctx.request_repaint();
+        } else if !frame.paused {
+            ctx.request_repaint_after(std::time::Duration::from_secs_f64(1.0 / self.max_fps.clamp(1.0, 240.0)));
         } else {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
@@ -321,21 +359,40 @@ impl eframe::App for WorkbenchApp {
     }
 }
 
-/// Open the workbench window (blocks until it closes).
-pub fn run_native(options: GuiOptions) -> Result<(), GuiError> {
+/// Open the workbench window (blocks until it closes), or with `no_window` just run the session
+/// thread for `quit_after_secs`.
+pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
     let env = build_env(&options.task, options.num_envs, options.seed)?;
     let mut session = Session::new(env, options.seed);
-    if options.start_running {
+    if options.start_running || options.free_run {
         session.submit(SessionCommand::SetPaused(false));
     }
     let handle = SessionHandle::spawn(session);
+    handle.set_free_run(options.free_run);
+    let counter = handle.step_counter();
+    let started = Instant::now();
+    if options.no_window {
+        std::thread::sleep(std::time::Duration::from_secs_f64(options.quit_after_secs.unwrap_or(5.0).max(0.0)));
+        let steps = counter.load(std::sync::atomic::Ordering::Relaxed);
+        drop(handle);
+        return Ok(GuiReport { steps, wall_secs: started.elapsed().as_secs_f64(), ui_frames: 0, ui_busy_secs: 0.0 });
+    }
     let mut app = WorkbenchApp::new(SessionLink::Threaded(handle));
     app.quit_after_secs = options.quit_after_secs;
+    app.max_fps = options.max_fps;
+    let frames_drawn = Arc::clone(&app.frames_drawn);
+    let ui_busy = Arc::clone(&app.ui_busy_micros);
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]).with_title("mpcrl workbench"),
         renderer: eframe::Renderer::Wgpu,
         ..eframe::NativeOptions::default()
     };
     eframe::run_native("mpcrl workbench", native, Box::new(move |_cc| Ok(Box::new(app))))
-        .map_err(|e| GuiError::Eframe(e.to_string()))
+        .map_err(|e| GuiError::Eframe(e.to_string()))?;
+    Ok(GuiReport {
+        steps: counter.load(std::sync::atomic::Ordering::Relaxed),
+        wall_secs: started.elapsed().as_secs_f64(),
+        ui_frames: frames_drawn.load(std::sync::atomic::Ordering::Relaxed),
+        ui_busy_secs: ui_busy.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6,
+    })
 }

@@ -61,9 +61,7 @@ impl Default for Viewport {
 
 fn init_backend(render_state: Option<&egui_wgpu::RenderState>) -> Backend {
     if let Some(rs) = render_state {
-        let info = rs.adapter.get_info();
-        let summary = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
-        let renderer = Renderer::from_device(rs.device.clone(), rs.queue.clone(), summary);
+        let renderer = Renderer::from_device(rs.device.clone(), rs.queue.clone(), &rs.adapter);
         return Backend::Native { renderer, egui: Arc::clone(&rs.renderer), texture: None };
     }
     match Renderer::headless() {

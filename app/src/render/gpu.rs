@@ -98,6 +98,7 @@ pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
     adapter_summary: String,
+    srgb_view: bool,
     globals: wgpu::Buffer,
     globals_bind_group: wgpu::BindGroup,
     mesh_pipeline: wgpu::RenderPipeline,
@@ -145,14 +146,16 @@ impl Renderer {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| RenderError::NoDevice(e.to_string()))?;
-        let info = adapter.get_info();
-        let summary = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
-        Ok(Self::build(device, queue, summary))
+        Ok(Self::from_device(device, queue, &adapter))
     }
 
     /// A renderer on an existing device (eframe's, so the target can be shown as an egui image).
-    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, adapter_summary: String) -> Self {
-        Self::build(device, queue, adapter_summary)
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, adapter: &wgpu::Adapter) -> Self {
+        let info = adapter.get_info();
+        let summary = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        // GL (llvmpipe) cannot reinterpret Rgba8Unorm as sRGB; the shaders encode there instead.
+        let srgb_view = adapter.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::VIEW_FORMATS);
+        Self::build(device, queue, summary, srgb_view)
     }
 
     /// Adapter name, backend and type, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan, Cpu)`.
@@ -170,7 +173,8 @@ impl Renderer {
         self.last_stats
     }
 
-    fn build(device: wgpu::Device, queue: wgpu::Queue, adapter_summary: String) -> Self {
+    fn build(device: wgpu::Device, queue: wgpu::Queue, adapter_summary: String, srgb_view: bool) -> Self {
+        let target_format = if srgb_view { RENDER_FORMAT } else { COLOR_FORMAT };
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("mpcrl scene shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
@@ -212,7 +216,7 @@ impl Renderer {
             bias: wgpu::DepthBiasState::default(),
         };
         let color_targets = [Some(wgpu::ColorTargetState {
-            format: RENDER_FORMAT,
+            format: target_format,
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
@@ -368,6 +372,7 @@ impl Renderer {
             device,
             queue,
             adapter_summary,
+            srgb_view,
             globals,
             globals_bind_group,
             mesh_pipeline,
@@ -426,7 +431,7 @@ impl Renderer {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::COPY_SRC
                 | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[RENDER_FORMAT],
+            view_formats: if self.srgb_view { &[RENDER_FORMAT] } else { &[] },
         });
         let depth = self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("scene depth"),
@@ -439,8 +444,11 @@ impl Renderer {
             view_formats: &[],
         });
         let color_view = color.create_view(&wgpu::TextureViewDescriptor::default());
-        let render_view =
-            color.create_view(&wgpu::TextureViewDescriptor { format: Some(RENDER_FORMAT), ..wgpu::TextureViewDescriptor::default() });
+        let render_view = if self.srgb_view {
+            color.create_view(&wgpu::TextureViewDescriptor { format: Some(RENDER_FORMAT), ..wgpu::TextureViewDescriptor::default() })
+        } else {
+            color.create_view(&wgpu::TextureViewDescriptor::default())
+        };
         let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
         self.target = Some(Target { width_px, height_px, color, color_view, render_view, depth_view });
         self.target_generation += 1;
@@ -547,7 +555,12 @@ impl Renderer {
             clip_from_world: scene.camera.clip_from_world(aspect).to_cols_array_2d(),
             light_dir_world: scene.light_dir_world.normalize_or(Vec3::Z).extend(0.0).to_array(),
             eye_world: scene.camera.eye_m().extend(1.0).to_array(),
-            grid: [ground.cell_m.max(1e-3), ground.half_size_m.max(1e-3), ground.height_m, 0.0],
+            grid: [
+                ground.cell_m.max(1e-3),
+                ground.half_size_m.max(1e-3),
+                ground.height_m,
+                if self.srgb_view { 0.0 } else { 1.0 },
+            ],
             grid_color: ground.color.0,
             grid_line_color: ground.line_color.0,
         };
@@ -559,8 +572,13 @@ impl Renderer {
         let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene") });
         let mut stats = DrawStats { instances: total_instances as u32, lines: segments as u32, draw_calls: 0 };
         {
-            // Linear clear colour; the sRGB view encodes it.
-            let [r, g, b, a] = scene.background.0;
+            // Linear clear colour for the sRGB view; pre-encoded without one.
+            let [r, g, b, a] = if self.srgb_view {
+                scene.background.0
+            } else {
+                let [sr, sg, sb] = scene.background.to_srgb8();
+                [f32::from(sr) / 255.0, f32::from(sg) / 255.0, f32::from(sb) / 255.0, scene.background.0[3]]
+            };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene pass"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {

@@ -1,18 +1,29 @@
 // Forward renderer of instanced unit meshes, unlit lines and a procedural ground grid.
 // Colours arrive in linear RGB and are written through an Rgba8UnormSrgb view, so the
-// rasterizer encodes them; the texture itself is Rgba8Unorm for egui-wgpu.
+// rasterizer encodes them; the texture itself is Rgba8Unorm for egui-wgpu. Where views cannot
+// reinterpret formats (GL), grid.w = 1 and the fragment stages encode instead.
 
 struct Globals {
     clip_from_world: mat4x4<f32>,
     light_dir_world: vec4<f32>,
     eye_world: vec4<f32>,
-    // x: cell size (m), y: half size (m), z: height (m), w: unused.
+    // x: cell size (m), y: half size (m), z: height (m), w: 1 = encode sRGB in the shader.
     grid: vec4<f32>,
     grid_color: vec4<f32>,
     grid_line_color: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> globals: Globals;
+
+fn encode(c: vec3<f32>) -> vec3<f32> {
+    if (globals.grid.w < 0.5) {
+        return c;
+    }
+    let x = clamp(c, vec3<f32>(0.0), vec3<f32>(1.0));
+    let lo = x * 12.92;
+    let hi = 1.055 * pow(x, vec3<f32>(1.0 / 2.4)) - 0.055;
+    return select(hi, lo, x <= vec3<f32>(0.0031308));
+}
 
 struct MeshIn {
     @location(0) position: vec3<f32>,
@@ -68,7 +79,7 @@ fn fs_mesh(f: MeshOut) -> @location(0) vec4<f32> {
     // Sky/ground hemisphere ambient so faces away from the light keep their shape.
     let hemi = 0.5 + 0.5 * n.z;
     let shade = 0.22 + 0.18 * hemi + 0.6 * diffuse;
-    return vec4<f32>(f.color.rgb * shade, f.color.a);
+    return vec4<f32>(encode(f.color.rgb * shade), f.color.a);
 }
 
 struct LineIn {
@@ -91,7 +102,7 @@ fn vs_line(v: LineIn) -> LineOut {
 
 @fragment
 fn fs_line(f: LineOut) -> @location(0) vec4<f32> {
-    return f.color;
+    return vec4<f32>(encode(f.color.rgb), f.color.a);
 }
 
 struct GroundOut {
@@ -126,5 +137,5 @@ fn fs_ground(f: GroundOut) -> @location(0) vec4<f32> {
     let dist = length(f.world - globals.eye_world.xyz);
     let fade = clamp(1.0 - dist / (globals.grid.y * 0.9), 0.0, 1.0);
     let c = mix(globals.grid_color.rgb, globals.grid_line_color.rgb, line * fade);
-    return vec4<f32>(c, 1.0);
+    return vec4<f32>(encode(c), 1.0);
 }

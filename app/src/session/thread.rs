@@ -11,6 +11,9 @@ use super::{Frame, Session, SessionCommand, SessionError};
 
 /// Longest the thread sleeps while paused before it looks at its channel again.
 const IDLE_POLL: Duration = Duration::from_millis(50);
+/// Shortest interval between two published frames while running: viewers draw at most ~120 Hz,
+/// and building a frame per step would cost the sim more than the step itself at 10k steps/s.
+const PUBLISH_INTERVAL: Duration = Duration::from_micros(8_333);
 
 /// A running session thread.
 #[derive(Debug)]
@@ -60,6 +63,11 @@ impl SessionHandle {
         self.steps.load(Ordering::Relaxed)
     }
 
+    /// A shared counter of steps taken (stays readable after the handle moves into a viewer).
+    pub fn step_counter(&self) -> Arc<AtomicU64> {
+        Arc::clone(&self.steps)
+    }
+
     /// Step as fast as possible instead of pacing to real time (true), or pace again (false).
     pub fn set_free_run(&self, free_run: bool) {
         self.free_run.store(free_run, Ordering::Relaxed);
@@ -99,6 +107,7 @@ fn run(
     free_run: Arc<AtomicBool>,
 ) -> Session {
     let mut next_step_at = Instant::now();
+    let mut last_publish = Instant::now();
     let mut window_start = (Instant::now(), session.step_count());
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -144,7 +153,11 @@ fn run(
                     session.set_measured_speed((sim / elapsed.as_secs_f64()) as f32);
                     window_start = (Instant::now(), session.step_count());
                 }
-                publish(&session, &latest);
+                // Always publish single steps and paced runs at low rates; throttle fast runs.
+                if was_paused || !session.wants_step() || last_publish.elapsed() >= PUBLISH_INTERVAL {
+                    publish(&session, &latest);
+                    last_publish = Instant::now();
+                }
             }
         } else if got_command {
             publish(&session, &latest);
