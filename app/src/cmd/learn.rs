@@ -1,40 +1,273 @@
-//! Subcommands of this area (being built).
+//! `mpcrl train | play | eval | export`: thin shells over `mpcrl_learn::env::train`.
+//!
+//! Every subcommand that takes a task accepts dotted config overrides after the task name
+//! (`--env.scene.num-envs 64 --agent.max-iterations 10 --seed 7`, kebab- or snake-case,
+//! `True/False` for booleans), plus its own flags listed in its help.
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::{bail, Context};
 use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use mpcrl_learn::env::{tasks, train};
 
+/// Splits `rest` into this command's own flags (`names`, each taking one value, or none when
+/// listed in `switches`) and the dotted overrides.
+fn split_flags(
+    rest: &[String],
+    names: &[&str],
+    switches: &[&str],
+) -> anyhow::Result<(Vec<(String, Option<String>)>, Vec<String>)> {
+    let mut own = Vec::new();
+    let mut overrides = Vec::new();
+    let mut i = 0;
+    while let Some(arg) = rest.get(i) {
+        let (key, inline) = match arg.split_once('=') {
+            Some((k, v)) => (k.to_string(), Some(v.to_string())),
+            None => (arg.clone(), None),
+        };
+        let bare = key.trim_start_matches("--");
+        if key.starts_with("--") && switches.contains(&bare) {
+            own.push((bare.to_string(), None));
+        } else if key.starts_with("--") && names.contains(&bare) {
+            let value = match inline {
+                Some(v) => v,
+                None => {
+                    i += 1;
+                    rest.get(i).cloned().with_context(|| format!("`{key}` needs a value"))?
+                }
+            };
+            own.push((bare.to_string(), Some(value)));
+        } else {
+            overrides.push(arg.clone());
+        }
+        i += 1;
+    }
+    Ok((own, overrides))
+}
+
+fn flag(own: &[(String, Option<String>)], name: &str) -> Option<String> {
+    own.iter().rev().find(|(n, _)| n == name).and_then(|(_, v)| v.clone())
+}
+
+fn switch(own: &[(String, Option<String>)], name: &str) -> bool {
+    own.iter().any(|(n, _)| n == name)
+}
+
+/// Arguments of `mpcrl train`.
 #[derive(Debug, Args)]
-pub struct TrainArgs {}
+#[command(after_help = "Own flags: --runs-dir DIR (default runs), --config FILE.toml (overlaid on the preset), \
+--no-progress. Everything else is a dotted override, e.g. --env.scene.num-envs 64 --agent.max-iterations 10 \
+--agent.resume True --agent.load-run <run> --agent.load-checkpoint model_<i>.pt --seed 7")]
+pub struct TrainArgs {
+    /// Registered task (`MPC-Guided-Locomotion-Biped`, `Locomotion-Biped`, `…-Themis`; the seed's
+    /// `Mjlab-…` names are aliases).
+    pub task: String,
+    /// Dotted overrides and the flags listed below.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub rest: Vec<String>,
+}
+
+fn resolve_with_file(task: &str, file: Option<String>, overrides: &[String]) -> anyhow::Result<mpcrl_learn::env::config::TaskConfig> {
+    let base = match file {
+        Some(f) => {
+            let text = std::fs::read_to_string(&f).with_context(|| format!("reading {f}"))?;
+            let mut c = tasks::from_toml_str(&text, &f)?;
+            let canonical = tasks::canonical_task_name(task)
+                .with_context(|| format!("unknown task `{task}`; registered: {}", tasks::TASKS.join(", ")))?;
+            c.task = canonical.to_string();
+            c
+        }
+        None => tasks::preset(task)?,
+    };
+    Ok(tasks::apply_override_args(&base, overrides)?)
+}
 
 impl TrainArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl train` is not built yet")
+        let (own, overrides) = split_flags(&self.rest, &["runs-dir", "config"], &["no-progress"])?;
+        let cfg = resolve_with_file(&self.task, flag(&own, "config"), &overrides)?;
+        let runs_dir = PathBuf::from(flag(&own, "runs-dir").unwrap_or_else(|| "runs".to_string()));
+        let bar = ProgressBar::new(cfg.agent.max_iterations as u64);
+        if switch(&own, "no-progress") {
+            bar.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        bar.set_style(
+            ProgressStyle::with_template("{bar:30} it {pos}/{len} | {msg} | {elapsed_precise} ETA {eta_precise}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        eprintln!(
+            "training {} on {} envs × {} steps, {} iterations max",
+            cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
+        );
+        let mut progress = |r: &train::IterationReport<'_>| {
+            let m = r.metrics;
+            let reward = m.mean_episode_reward.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
+            bar.set_position(r.iteration as u64);
+            bar.set_message(format!("{:.0} steps/s | mean reward {reward}", m.steps_per_sec));
+        };
+        let summary = train::train(&cfg, &runs_dir, &mut progress)?;
+        bar.finish_and_clear();
+        println!("run directory: {}", summary.run_dir.display());
+        println!("iterations: {}", summary.iterations);
+        println!("env steps: {}", summary.total_env_steps);
+        println!("wall time: {:.1} s", summary.wall_secs);
+        println!("last checkpoint: {}", summary.last_checkpoint.display());
+        if let Some(r) = &summary.resumed_from {
+            println!("resumed from: {}", r.display());
+        }
+        if summary.stopped_by_wall_clock {
+            println!("stopped by agent.max_wall_secs = {}", cfg.agent.max_wall_secs);
+        }
+        Ok(ExitCode::SUCCESS)
     }
 }
 
+/// Arguments of `mpcrl play`.
 #[derive(Debug, Args)]
-pub struct PlayArgs {}
+#[command(after_help = "Own flags: --checkpoint PATH (required), --steps N (default 500). Everything else is a \
+dotted override (e.g. --env.scene.num-envs 4).")]
+pub struct PlayArgs {
+    /// Registered task.
+    pub task: String,
+    /// `--checkpoint PATH`, `--steps N` and dotted overrides.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub rest: Vec<String>,
+}
+
+fn checkpoint_flag(own: &[(String, Option<String>)]) -> anyhow::Result<PathBuf> {
+    match flag(own, "checkpoint") {
+        Some(c) => Ok(PathBuf::from(c)),
+        None => bail!("`--checkpoint PATH` is required (a model_<i>.pt from a run directory)"),
+    }
+}
+
+fn steps_flag(own: &[(String, Option<String>)], default: u32) -> anyhow::Result<u32> {
+    match flag(own, "steps") {
+        Some(s) => s.parse().with_context(|| format!("--steps {s}: expected a whole number of policy steps")),
+        None => Ok(default),
+    }
+}
 
 impl PlayArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl play` is not built yet")
+        let (own, overrides) = split_flags(&self.rest, &["checkpoint", "steps"], &[])?;
+        let ck = checkpoint_flag(&own)?;
+        let steps = steps_flag(&own, 500)?;
+        let cfg = train::config_for_checkpoint(&self.task, &ck, &overrides)?;
+        let r = train::play(&cfg, &ck, steps)?;
+        println!("| metric | value |");
+        println!("|---|---|");
+        println!("| task | {} |", cfg.task);
+        println!("| envs × steps | {} × {} |", r.num_envs, r.steps);
+        println!("| mean step reward | {:.4} |", r.mean_step_reward);
+        println!("| falls | {} |", r.falls);
+        println!("| time-outs | {} |", r.timeouts);
+        println!("| RMSE vx [m/s] | {:.4} |", r.rmse[0]);
+        println!("| RMSE vy [m/s] | {:.4} |", r.rmse[1]);
+        println!("| RMSE wz [rad/s] | {:.4} |", r.rmse[2]);
+        println!("| track_lin_vel | {:.4} |", r.tracking[0]);
+        println!("| track_ang_vel | {:.4} |", r.tracking[1]);
+        Ok(ExitCode::SUCCESS)
     }
 }
 
+/// Arguments of `mpcrl eval`.
 #[derive(Debug, Args)]
-pub struct EvalArgs {}
+#[command(after_help = "Own flags: --checkpoint PATH (required), --protocol velocity-rmse|push-recovery (required), \
+--format markdown|csv (default markdown), --steps N (velocity-rmse, default 1000 = 20 s), \
+--max-force N and --force-step N (push-recovery, default 500 and 25), --push-secs S (default 0.2). \
+Everything else is a dotted override.")]
+pub struct EvalArgs {
+    /// Registered task.
+    pub task: String,
+    /// Own flags and dotted overrides.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub rest: Vec<String>,
+}
 
 impl EvalArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl eval` is not built yet")
+        let (own, overrides) = split_flags(
+            &self.rest,
+            &["checkpoint", "protocol", "format", "steps", "max-force", "force-step", "push-secs"],
+            &[],
+        )?;
+        let ck = checkpoint_flag(&own)?;
+        let csv = match flag(&own, "format").as_deref() {
+            None | Some("markdown") | Some("md") => false,
+            Some("csv") => true,
+            Some(f) => bail!("--format {f}: expected markdown or csv"),
+        };
+        let cfg = train::config_for_checkpoint(&self.task, &ck, &overrides)?;
+        let num = |name: &str, default: f32| -> anyhow::Result<f32> {
+            match flag(&own, name) {
+                Some(v) => v.parse().with_context(|| format!("--{name} {v}: expected a number")),
+                None => Ok(default),
+            }
+        };
+        match flag(&own, "protocol").as_deref() {
+            Some("velocity-rmse") => {
+                let rows = train::eval_velocity_rmse(&cfg, &ck, steps_flag(&own, 1000)?)?;
+                if csv {
+                    println!("distribution,rmse_vx_m_s,rmse_vy_m_s,rmse_wz_rad_s,falls,episodes");
+                    for r in &rows {
+                        println!("{},{:.5},{:.5},{:.5},{},{}", r.distribution, r.rmse[0], r.rmse[1], r.rmse[2], r.falls, r.episodes);
+                    }
+                } else {
+                    println!("| commands | RMSE vx [m/s] | RMSE vy [m/s] | RMSE ωz [rad/s] | falls | episodes |");
+                    println!("|---|---|---|---|---|---|");
+                    for r in &rows {
+                        println!(
+                            "| {} | {:.4} | {:.4} | {:.4} | {} | {} |",
+                            r.distribution, r.rmse[0], r.rmse[1], r.rmse[2], r.falls, r.episodes
+                        );
+                    }
+                }
+            }
+            Some("push-recovery") => {
+                let max = num("max-force", 500.0)?;
+                let step = num("force-step", 25.0)?;
+                if !(step > 0.0 && max >= step) {
+                    bail!("--force-step {step} / --max-force {max}: expected 0 < step ≤ max");
+                }
+                let mags: Vec<f32> = (1..=((max / step).floor() as u32)).map(|k| k as f32 * step).collect();
+                let rows = train::eval_push_recovery(&cfg, &ck, &mags, num("push-secs", 0.2)?)?;
+                if csv {
+                    println!("direction_deg,largest_survived_n");
+                    for r in &rows {
+                        println!("{},{}", r.direction_deg, r.largest_survived_n);
+                    }
+                } else {
+                    println!("| direction | largest survived push [N] |");
+                    println!("|---|---|");
+                    for r in &rows {
+                        println!("| {}° | {} |", r.direction_deg, r.largest_survived_n);
+                    }
+                }
+            }
+            Some(p) => bail!("--protocol {p}: expected velocity-rmse or push-recovery"),
+            None => bail!("`--protocol velocity-rmse|push-recovery` is required"),
+        }
+        Ok(ExitCode::SUCCESS)
     }
 }
 
+/// Arguments of `mpcrl export`.
 #[derive(Debug, Args)]
-pub struct ExportArgs {}
+pub struct ExportArgs {
+    /// The checkpoint (`model_<i>.pt`).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Where to write the actor as ONNX.
+    #[arg(long)]
+    pub onnx: PathBuf,
+}
 
 impl ExportArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        anyhow::bail!("`mpcrl export` is not built yet")
+        train::export_onnx(&self.checkpoint, &self.onnx)?;
+        println!("wrote {}", self.onnx.display());
+        Ok(ExitCode::SUCCESS)
     }
 }
