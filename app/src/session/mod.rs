@@ -9,6 +9,7 @@
 mod env;
 mod frame;
 mod params;
+mod sim_env;
 mod thread;
 
 use std::collections::VecDeque;
@@ -21,6 +22,7 @@ pub use frame::{
     BodyVisual, EventKind, Frame, Landmark, PlanView, SessionEvent, SolverView, RECENT_EVENTS,
 };
 pub use params::{ParamClass, ParamSpec};
+pub use sim_env::{SimStandEnv, KICK_INTERVAL_SECS};
 pub use thread::SessionHandle;
 
 /// Errors of session commands (reported in the next frame's `last_error`, never a panic).
@@ -61,6 +63,12 @@ pub enum SessionError {
         task: String,
         /// Registered names.
         known: String,
+    },
+    /// The env's own library failed (model load, sim construction).
+    #[error("session: env failed: {reason}")]
+    Env {
+        /// The library's message.
+        reason: String,
     },
     /// The session thread is gone.
     #[error("session: the session thread has stopped")]
@@ -110,24 +118,25 @@ pub enum SessionCommand {
 }
 
 /// Task names [`build_env`] knows.
-pub const TASKS: [&str; 1] = ["stand"];
+pub const TASKS: [&str; 3] = ["stand", "biped-stand", "themis-stand"];
 
-/// Build a registered task's env. `stand`: [`StandEnv`] (standing humanoids under PD with
-/// random perturbations).
+/// Build a registered task's env. `stand`: [`StandEnv`] (pendulum humanoids with a plan and
+/// landmarks); `biped-stand`, `themis-stand`: [`SimStandEnv`] (the rapier robots of `mpcrl-sim`
+/// holding their default pose under PD).
 pub fn build_env(task: &str, num_envs: u32, seed: u64) -> Result<Box<dyn SessionEnv>, SessionError> {
+    if !(1..=1024).contains(&num_envs) {
+        return Err(SessionError::ParamOutOfRange {
+            path: "env.num_envs".into(),
+            value: f64::from(num_envs),
+            min: 1.0,
+            max: 1024.0,
+            integer: true,
+        });
+    }
     match task {
-        "stand" => {
-            if !(1..=1024).contains(&num_envs) {
-                return Err(SessionError::ParamOutOfRange {
-                    path: "env.num_envs".into(),
-                    value: f64::from(num_envs),
-                    min: 1.0,
-                    max: 1024.0,
-                    integer: true,
-                });
-            }
-            Ok(Box::new(StandEnv::new(StandConfig { num_envs, ..StandConfig::default() }, seed)))
-        }
+        "stand" => Ok(Box::new(StandEnv::new(StandConfig { num_envs, ..StandConfig::default() }, seed))),
+        "biped-stand" => Ok(Box::new(SimStandEnv::new("biped", num_envs, seed)?)),
+        "themis-stand" => Ok(Box::new(SimStandEnv::new("themis", num_envs, seed)?)),
         _ => Err(SessionError::UnknownTask { task: task.to_owned(), known: TASKS.join(", ") }),
     }
 }

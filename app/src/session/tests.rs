@@ -192,3 +192,27 @@ fn running_thread_paces_to_real_time() {
     assert!((10..=30).contains(&steps), "{steps} steps in 0.5 s");
     drop(handle);
 }
+
+/// The sim adapter: one pose per visual shape, taken from the sim's body poses, and a push on
+/// one env moves that env's base along the impulse (the other env is the control).
+#[test]
+fn sim_stand_env_publishes_sim_poses_and_applies_pushes() {
+    let mut s = Session::new(build_env("biped-stand", 2, 4).expect("biped"), 4);
+    let f0 = s.frame();
+    assert!(!f0.bodies.is_empty());
+    assert_eq!(f0.body_poses.len(), 2 * f0.bodies.len());
+    assert_eq!(f0.bodies[0].name, "pelvis");
+    let z0 = f0.env_poses(0)[0].translation_m.z;
+    s.submit(SessionCommand::Push { env: 1, impulse_n_s: Vec3::new(0.0, 40.0, 0.0) });
+    for _ in 0..10 {
+        s.submit(SessionCommand::StepOnce);
+        s.tick();
+    }
+    let f = s.frame();
+    let base = |env: u32| f.env_poses(env)[0].translation_m;
+    let d0 = base(0) - f0.env_poses(0)[0].translation_m;
+    let d1 = base(1) - f0.env_poses(1)[0].translation_m;
+    assert!(d1.y - d0.y > 0.02, "pushed base moved {d1} vs unpushed {d0}");
+    assert!(base(0).z > 0.5 * z0, "PD keeps the unpushed robot up: z {} from {z0}", base(0).z);
+    assert!(f.env_terms(0).iter().all(|v| v.is_finite()));
+}
