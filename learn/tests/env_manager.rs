@@ -99,3 +99,31 @@ fn same_seed_is_bit_identical() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn live_and_rebuild_edits_apply_and_restart_edits_are_refused() {
+    use mpcrl_learn::env::config::LandmarkMode;
+    use mpcrl_learn::env::params::{param_class, param_specs, ParamClass};
+    let mut env = small("MPC-Guided-Locomotion-Biped", &[]);
+    assert_eq!(env.apply_edit("env.rewards.mpc_com.weight", "0.5").unwrap(), ParamClass::Live);
+    assert_eq!(env.reward_terms().weights[0], 0.5);
+    assert_eq!(env.apply_edit("--env.mpc.landmark-mode", "time_aligned").unwrap(), ParamClass::Live);
+    assert_eq!(env.config().env.mpc.landmark_mode, LandmarkMode::TimeAligned);
+    assert_eq!(env.apply_edit("env.commands.twist.ranges.lin_vel_x_m_s", "[0.0, 0.5]").unwrap(), ParamClass::Live);
+    assert_eq!(env.config().env.commands.twist.ranges.lin_vel_x_m_s, [0.0, 0.5]);
+    assert_eq!(env.apply_edit("env.mpc.params.horizon_steps", "12").unwrap(), ParamClass::Rebuild);
+    let a = vec![0.0; 4 * env.spec().action_dim];
+    for _ in 0..6 {
+        env.step(&a);
+    }
+    let h = env.mpc().unwrap().history(0).unwrap();
+    assert_eq!(h.latest().unwrap().horizon(), 12, "the rebuilt planner plans 12 stages");
+    let e = env.apply_edit("env.scene.num_envs", "8").unwrap_err();
+    assert!(e.to_string().contains("env.scene.num_envs") && e.to_string().contains("restart"), "{e}");
+    let e = env.apply_edit("env.rewards.mpc_com.weight", "heavy").unwrap_err();
+    assert!(e.to_string().contains("a number"), "{e}");
+    assert_eq!(param_class("env.decimation"), ParamClass::Restart);
+    let specs = param_specs(env.config());
+    assert!(specs.iter().any(|s| s.path == "env.mpc.params.horizon_steps" && s.class == ParamClass::Rebuild));
+    assert!(specs.iter().any(|s| s.path == "env.rewards.pose.weight" && s.class == ParamClass::Live));
+}

@@ -646,6 +646,27 @@ impl ManagerEnv {
         }
     }
 
+    /// Replaces the command sampling ranges (Live; next resample).
+    pub fn set_command_ranges(&mut self, ranges: super::config::VelocityRanges) {
+        self.cfg.env.commands.twist.ranges = ranges.clone();
+        self.commands.set_ranges(ranges);
+    }
+
+    /// Switches the landmark matching mode (Live).
+    pub fn set_landmark_mode(&mut self, mode: super::config::LandmarkMode) {
+        self.cfg.env.mpc.landmark_mode = mode;
+    }
+
+    /// Replaces the MPC parameters (Rebuild: the planner is rebuilt in place, plans kept).
+    pub fn set_mpc_params(&mut self, params: mpcrl_mpc::CentroidalParams) -> Result<(), EnvError> {
+        let Some(m) = self.mpc.as_mut() else {
+            return Err(EnvError::Mpc("this task has no MPC (env.mpc.enabled = false)".into()));
+        };
+        m.set_params(params.clone())?;
+        self.cfg.env.mpc.params = params;
+        Ok(())
+    }
+
     /// Switches observation noise of both groups (play/eval switch it off).
     pub fn set_observation_noise(&mut self, on: bool) {
         self.actor.set_noise(on);

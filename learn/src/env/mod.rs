@@ -14,6 +14,7 @@ pub mod math;
 pub mod mpc_term;
 pub mod observations;
 pub mod overrides;
+pub mod params;
 pub mod plan;
 pub mod png;
 pub mod rewards;

@@ -107,6 +107,14 @@ impl MpcCommandTerm {
         std::mem::take(&mut self.stats)
     }
 
+    /// Live parameter edit (the planner keeps warm starts unless the horizon changes).
+    pub fn set_params(&mut self, params: mpcrl_mpc::CentroidalParams) -> Result<(), EnvError> {
+        self.planner.set_params(params.clone()).map_err(|e| EnvError::Mpc(e.to_string()))?;
+        self.inertia_inv = inverse3(params.inertia_kgm2);
+        self.cfg.params = params;
+        Ok(())
+    }
+
     /// Episode reset of env `env`: forget its plans, zero u_prev and its warm start.
     pub fn reset_env(&mut self, env: usize) {
         if let Some(h) = self.histories.get_mut(env) {
