@@ -18,13 +18,14 @@ pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 /// The view format the pipelines render through (linear shading, sRGB storage).
 pub const RENDER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// Tessellation of the unit meshes: chosen so 64 humanoids stay cheap on a software rasterizer
-/// (README "Design decisions" has the measurements).
-const SPHERE_SEGMENTS: u32 = 16;
-const SPHERE_RINGS: u32 = 8;
-const CYLINDER_SEGMENTS: u32 = 16;
-const CAPSULE_SEGMENTS: u32 = 12;
-const CAPSULE_RINGS: u32 = 3;
+/// Tessellation of the unit meshes at two levels of detail: (sphere segments, sphere rings,
+/// cylinder segments, capsule segments, capsule rings per cap). Shapes farther than
+/// [`LOD_DISTANCE_M`] from the eye use the coarse level; on a software rasterizer this halves the
+/// frame time of 64 humanoids (README "Design decisions").
+const TESSELLATION: [(u32, u32, u32, u32, u32); LODS] = [(16, 8, 16, 12, 3), (10, 5, 10, 8, 2)];
+const LODS: usize = 2;
+/// Eye distance beyond which shapes use the coarse mesh.
+pub const LOD_DISTANCE_M: f32 = 8.0;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -64,6 +65,7 @@ enum MeshKind {
 }
 
 const MESH_KINDS: usize = 4;
+const MESH_SLOTS: usize = MESH_KINDS * LODS;
 
 struct GpuMesh {
     vertices: wgpu::Buffer,
@@ -105,7 +107,8 @@ pub struct Renderer {
     capsule_pipeline: wgpu::RenderPipeline,
     line_pipeline: wgpu::RenderPipeline,
     ground_pipeline: wgpu::RenderPipeline,
-    meshes: [GpuMesh; MESH_KINDS],
+    /// Index `kind + MESH_KINDS * lod`.
+    meshes: Vec<GpuMesh>,
     instance_buffer: wgpu::Buffer,
     instance_capacity: usize,
     line_buffer: wgpu::Buffer,
@@ -113,7 +116,7 @@ pub struct Renderer {
     target: Option<Target>,
     target_generation: u64,
     // Reused CPU staging to keep steady-state frames allocation-free.
-    instances_by_kind: [Vec<Instance>; MESH_KINDS],
+    instances_by_kind: [Vec<Instance>; MESH_SLOTS],
     line_vertices: Vec<LineVertex>,
     last_stats: DrawStats,
 }
@@ -358,12 +361,13 @@ impl Renderer {
             }),
             index_count: m.indices.len() as u32,
         };
-        let meshes = [
-            upload(mesh::unit_cube(), "cube"),
-            upload(mesh::unit_sphere(SPHERE_SEGMENTS, SPHERE_RINGS), "sphere"),
-            upload(mesh::unit_cylinder(CYLINDER_SEGMENTS), "cylinder"),
-            upload(mesh::unit_capsule(CAPSULE_SEGMENTS, CAPSULE_RINGS), "capsule"),
-        ];
+        let mut meshes = Vec::with_capacity(MESH_SLOTS);
+        for (sphere_segments, sphere_rings, cylinder_segments, capsule_segments, capsule_rings) in TESSELLATION {
+            meshes.push(upload(mesh::unit_cube(), "cube"));
+            meshes.push(upload(mesh::unit_sphere(sphere_segments, sphere_rings), "sphere"));
+            meshes.push(upload(mesh::unit_cylinder(cylinder_segments), "cylinder"));
+            meshes.push(upload(mesh::unit_capsule(capsule_segments, capsule_rings), "capsule"));
+        }
         let instance_capacity = 1024;
         let line_capacity = 1024;
         let instance_buffer = Self::instance_buffer(&device, instance_capacity);
@@ -470,14 +474,16 @@ impl Renderer {
         for list in &mut self.instances_by_kind {
             list.clear();
         }
+        let eye = scene.camera.eye_m();
         for inst in &scene.shapes {
             let base = inst.world_from_shape.to_mat4();
             let color = inst.color.0;
+            let lod = usize::from(inst.world_from_shape.translation_m.distance(eye) > LOD_DISTANCE_M);
             let mut push = |kind: MeshKind, local: Mat4, params: [f32; 4]| {
                 let m = base * local;
                 let normal = Mat3::from_mat4(m).inverse().transpose();
                 let n = normal.to_cols_array_2d();
-                if let Some(list) = self.instances_by_kind.get_mut(kind as usize) {
+                if let Some(list) = self.instances_by_kind.get_mut(kind as usize + MESH_KINDS * lod) {
                     list.push(Instance {
                         world_from_mesh: m.to_cols_array_2d(),
                         normal_from_mesh: n.map(|c| [c[0], c[1], c[2], 0.0]),
@@ -532,7 +538,7 @@ impl Renderer {
             self.line_capacity = segments.next_power_of_two();
             self.line_buffer = Self::line_buffer(&self.device, self.line_capacity);
         }
-        let mut ranges = [(0u32, 0u32); MESH_KINDS];
+        let mut ranges = [(0u32, 0u32); MESH_SLOTS];
         let mut offset = 0usize;
         for (range, list) in ranges.iter_mut().zip(self.instances_by_kind.iter()) {
             if !list.is_empty() {
@@ -613,7 +619,7 @@ impl Renderer {
             pass.set_vertex_buffer(1, self.instance_buffer.slice(..));
             for (kind, (mesh, (start, end))) in self.meshes.iter().zip(ranges).enumerate() {
                 if end > start {
-                    if kind == MeshKind::Capsule as usize {
+                    if kind % MESH_KINDS == MeshKind::Capsule as usize {
                         pass.set_pipeline(&self.capsule_pipeline);
                     } else {
                         pass.set_pipeline(&self.mesh_pipeline);
