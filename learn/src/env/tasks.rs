@@ -142,6 +142,10 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.agent.max_wall_secs = 3300.0;
             cfg.agent.policy.actor_hidden_dims = vec![256, 128, 64];
             cfg.agent.policy.critic_hidden_dims = vec![256, 128, 64];
+            // With std 1.0 the biped falls within ~40 steps and the step reward is negative
+            // (−0.28 per step against +0.18 standing still, measured over 16 envs × 200
+            // steps), so early PPO learns to fall sooner; std 0.3 keeps it positive (+0.06).
+            cfg.agent.policy.init_noise_std = 0.3;
             cfg.agent.algorithm.num_mini_batches = 2;
             cfg.agent.algorithm.num_learning_epochs = 4;
         }
