@@ -81,22 +81,20 @@ pub enum MpcError {
         reason: String,
     },
     /// JSON (de)serialization failed.
-    #[error("JSON {context}: {source}")]
+    #[error("JSON {context}: {error}")]
     Json {
         /// What was being read or written.
         context: String,
-        /// Underlying error.
-        #[source]
-        source: serde_json::Error,
+        /// Underlying error (in the message, not chained, so it prints once).
+        error: serde_json::Error,
     },
     /// File I/O failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// File path.
         path: String,
-        /// Underlying error.
-        #[source]
-        source: std::io::Error,
+        /// Underlying error (in the message, not chained, so it prints once).
+        error: std::io::Error,
     },
     /// The Clarabel reference could not be set up.
     #[error("env {env}: Clarabel setup failed: {message}")]

@@ -22,13 +22,13 @@ pub enum Backend {
 
 /// Reads and validates a batch JSON file.
 pub fn read_batch(path: &Path) -> Result<ProblemBatch, MpcError> {
-    let text = std::fs::read_to_string(path).map_err(|source| MpcError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| MpcError::Io {
         path: path.display().to_string(),
-        source,
+        error,
     })?;
-    let batch: ProblemBatch = serde_json::from_str(&text).map_err(|source| MpcError::Json {
+    let batch: ProblemBatch = serde_json::from_str(&text).map_err(|error| MpcError::Json {
         context: format!("reading {}", path.display()),
-        source,
+        error,
     })?;
     batch.validate()?;
     Ok(batch)
@@ -65,9 +65,9 @@ pub fn solve_batch(batch: &ProblemBatch, backend: Backend, settings: PiMpcSettin
 /// Writes solutions as JSON.
 pub fn write_solutions(path: &Path, sols: &SolutionBatch) -> Result<(), MpcError> {
     let text = sols.to_json()?;
-    std::fs::write(path, text).map_err(|source| MpcError::Io {
+    std::fs::write(path, text).map_err(|error| MpcError::Io {
         path: path.display().to_string(),
-        source,
+        error,
     })
 }
 

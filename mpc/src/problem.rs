@@ -347,9 +347,9 @@ impl MpcProblem {
 
     /// Parses one problem from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, MpcError> {
-        let p: Self = serde_json::from_str(text).map_err(|source| MpcError::Json {
+        let p: Self = serde_json::from_str(text).map_err(|error| MpcError::Json {
             context: "reading MpcProblem".into(),
-            source,
+            error,
         })?;
         p.validate(0)?;
         Ok(p)
@@ -357,9 +357,9 @@ impl MpcProblem {
 
     /// Serializes to pretty JSON.
     pub fn to_json(&self) -> Result<String, MpcError> {
-        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json {
+        serde_json::to_string_pretty(self).map_err(|error| MpcError::Json {
             context: "writing MpcProblem".into(),
-            source,
+            error,
         })
     }
 }
@@ -389,9 +389,9 @@ impl ProblemBatch {
 
     /// Parses a batch from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, MpcError> {
-        let b: Self = serde_json::from_str(text).map_err(|source| MpcError::Json {
+        let b: Self = serde_json::from_str(text).map_err(|error| MpcError::Json {
             context: "reading ProblemBatch".into(),
-            source,
+            error,
         })?;
         b.validate()?;
         Ok(b)
@@ -399,9 +399,9 @@ impl ProblemBatch {
 
     /// Serializes to pretty JSON.
     pub fn to_json(&self) -> Result<String, MpcError> {
-        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json {
+        serde_json::to_string_pretty(self).map_err(|error| MpcError::Json {
             context: "writing ProblemBatch".into(),
-            source,
+            error,
         })
     }
 }

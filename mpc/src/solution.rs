@@ -64,17 +64,17 @@ pub struct SolutionBatch {
 impl SolutionBatch {
     /// Serializes to pretty JSON (NaN values become `null`).
     pub fn to_json(&self) -> Result<String, MpcError> {
-        serde_json::to_string_pretty(self).map_err(|source| MpcError::Json {
+        serde_json::to_string_pretty(self).map_err(|error| MpcError::Json {
             context: "writing SolutionBatch".into(),
-            source,
+            error,
         })
     }
 
     /// Parses from JSON.
     pub fn from_json(text: &str) -> Result<Self, MpcError> {
-        serde_json::from_str(text).map_err(|source| MpcError::Json {
+        serde_json::from_str(text).map_err(|error| MpcError::Json {
             context: "reading SolutionBatch".into(),
-            source,
+            error,
         })
     }
 }

@@ -224,3 +224,29 @@ fn bit_identical_for_repeat_and_thread_count() {
     let alone = s.solve(&probs[3..4], WarmStart::Cold).unwrap().to_vec();
     assert_eq!(bits(&alone), bits(&a1[3..4]));
 }
+
+#[test]
+fn batch_file_solve_and_reference_check() {
+    use mpcrl_mpc::io::{Backend, check_against_reference, read_batch, solve_batch, write_solutions};
+    let dir = std::env::temp_dir().join(format!("mpcrl_mpc_io_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("batch.json");
+    let mut rng = Rng(4);
+    let batch = ProblemBatch::new((0..3).map(|_| random_ltv(&mut rng, 3, 2, 4)).collect()).unwrap();
+    std::fs::write(&input, batch.to_json().unwrap()).unwrap();
+    let read = read_batch(&input).unwrap();
+    assert_eq!(read, batch);
+    let settings = PiMpcSettings { eps: 1e-9, max_iter: 20_000, ..Default::default() };
+    let sols = solve_batch(&read, Backend::PiMpcF64, settings).unwrap();
+    let out = dir.join("solution.json");
+    write_solutions(&out, &sols).unwrap();
+    let back = SolutionBatch::from_json(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(back, sols);
+    for row in check_against_reference(&read, &sols.solutions).unwrap() {
+        assert_eq!(row.reference_status, SolveStatus::Solved);
+        assert!(row.max_input_diff < 1e-5 && row.max_state_diff < 1e-5, "{row:?}");
+    }
+    let err = read_batch(&dir.join("missing.json")).unwrap_err().to_string();
+    assert!(err.contains("missing.json"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
