@@ -127,3 +127,18 @@ fn live_and_rebuild_edits_apply_and_restart_edits_are_refused() {
     assert!(specs.iter().any(|s| s.path == "env.mpc.params.horizon_steps" && s.class == ParamClass::Rebuild));
     assert!(specs.iter().any(|s| s.path == "env.rewards.pose.weight" && s.class == ParamClass::Live));
 }
+
+#[test]
+fn themis_task_has_the_spec_dimensions() {
+    // Spec §3.5: actor 95 dims, critic 116 dims for the 28-joint robot.
+    let mut env = small("Mjlab-MPC-Guided-Locomotion-Themis", &["--env.scene.num-envs", "2"]);
+    assert_eq!(env.spec().action_dim, 28);
+    assert_eq!(env.spec().group("actor").unwrap().dim, 95);
+    assert_eq!(env.spec().group("critic").unwrap().dim, 116);
+    let a = vec![0.0; 2 * 28];
+    for _ in 0..6 {
+        let r = env.step(&a);
+        assert!(r.rewards.iter().all(|x| x.is_finite()));
+    }
+    assert_eq!(env.mpc().unwrap().history(0).unwrap().len(), 2);
+}
