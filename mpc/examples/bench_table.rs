@@ -1,5 +1,5 @@
 //! The `mpcrl bench mpc` table without the app: `cargo run --release -p mpcrl-mpc --example
-//! bench_table -- <envs,...> <horizons,...> [rho]`.
+//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale]`.
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 
 fn list(arg: Option<String>, default: &[usize]) -> Vec<usize> {
@@ -11,11 +11,13 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let envs = list(args.next(), &[1, 64, 512, 4096]);
     let horizons = list(args.next(), &[10, 30, 50]);
-    let rho = args.next().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let rho = args.next().and_then(|s| s.parse().ok()).unwrap_or(3.0);
+    let input_scale = args.next().and_then(|s| s.parse().ok()).unwrap_or(0.05);
     let cfg = BenchConfig {
         envs,
         horizons,
         rho,
+        input_scale,
         ..BenchConfig::default()
     };
     println!("{} rayon threads", mpcrl_mpc::bench::threads());

@@ -14,14 +14,16 @@ fn main() {
     let Ok(refs) = solve_clarabel_batch(&problems, &ClarabelSettings::default()) else {
         return;
     };
-    for accelerate in [true, false] {
-        for rho in [0.1, 0.3, 1.0, 3.0, 10.0, 30.0] {
-            for iters in [200u32, 600] {
+    for input_scale in [1.0, 0.1, 0.05] {
+        let accelerate = true;
+        for rho in [1.0, 3.0, 10.0] {
+            for iters in [200u32] {
                 let settings = PiMpcSettings {
                     rho,
                     eps: 0.0,
                     max_iter: iters,
                     accelerate,
+                    input_scale,
                     ..PiMpcSettings::default()
                 };
                 let Ok(mut s) = PiMpcSolver::<f32>::new(settings, envs, 9, 12, 10) else {

@@ -23,8 +23,10 @@ pub struct BenchConfig {
     pub warm_eps: f64,
     /// Iteration cap of the warm-started solve (default 200).
     pub warm_max_iter: u32,
-    /// ADMM penalty (default 1.0).
+    /// ADMM penalty (default 3.0, the centroidal planner default).
     pub rho: f64,
+    /// Input scaling factor (default 0.05, the centroidal planner default; 1.0 = reference).
+    pub input_scale: f64,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
     pub clarabel_sample: usize,
@@ -40,7 +42,8 @@ impl Default for BenchConfig {
             cold_iters: 200,
             warm_eps: 1e-3,
             warm_max_iter: 200,
-            rho: 1.0,
+            rho: 3.0,
+            input_scale: 0.05,
             clarabel_sample: 64,
             seed: 0,
         }

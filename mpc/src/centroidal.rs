@@ -118,7 +118,8 @@ pub struct CentroidalParams {
     pub friction_cone: FrictionConeMode,
     /// Cost weights.
     pub weights: CentroidalWeights,
-    /// π^n MPC settings.
+    /// π^n MPC settings (default: 200 iterations, eps 1e-3, ρ = 3, input_scale = 0.05 — the
+    /// measured best at 200 iterations on centroidal QPs; the reference uses ρ = 1, scale 1).
     pub solver: PiMpcSettings,
     /// Warm start each solve from the env's previous solution shifted by one stage (default true).
     pub warm_start: bool,
@@ -154,7 +155,11 @@ impl CentroidalParams {
             mu_hand: 0.6,
             friction_cone: FrictionConeMode::Box,
             weights: CentroidalWeights::default(),
-            solver: PiMpcSettings::default(),
+            solver: PiMpcSettings {
+                rho: 3.0,
+                input_scale: 0.05,
+                ..PiMpcSettings::default()
+            },
             warm_start: true,
         }
     }

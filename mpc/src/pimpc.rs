@@ -46,6 +46,9 @@ pub struct PiMpcSettings {
     /// kernels round differently (fused vs separate multiply-add), so results differ in the
     /// last bits between them; each is deterministic.
     pub portable_kernels: bool,
+    /// Factor on the cost-based input scaling D_u = diag(1/√R) (default 1.0 = spec §2.8).
+    /// The centroidal planner uses 0.05 with ρ = 3 (see `mpc/README.md`, design decision 7).
+    pub input_scale: f64,
 }
 
 impl Default for PiMpcSettings {
@@ -58,6 +61,7 @@ impl Default for PiMpcSettings {
             restart_eta: 0.999,
             precondition: true,
             portable_kernels: false,
+            input_scale: 1.0,
         }
     }
 }
@@ -69,6 +73,12 @@ impl PiMpcSettings {
             return Err(MpcError::Config {
                 field: "rho",
                 reason: format!("expected finite > 0, got {}", self.rho),
+            });
+        }
+        if !(self.input_scale.is_finite() && self.input_scale > 0.0) {
+            return Err(MpcError::Config {
+                field: "input_scale",
+                reason: format!("expected finite > 0, got {}", self.input_scale),
             });
         }
         if self.max_iter == 0 {
@@ -657,7 +667,7 @@ impl<T: Real> Scratch<T> {
                     let r = w.r_diag.get(j).copied().unwrap_or(0.0);
                     let rr = w.r_rate_diag.get(j).copied().unwrap_or(1.0);
                     let wt = if r > 0.0 { r } else { rr };
-                    s[nx + j] = 1.0 / wt.sqrt();
+                    s[nx + j] = settings.input_scale / wt.sqrt();
                 }
                 // a cone triple shares one scale so the cone keeps its shape
                 for &g in groups {

@@ -236,3 +236,42 @@ fn friction_cones_are_satisfied_and_match_clarabel() {
         }
     }
 }
+
+/// The planner's default settings (f32, ρ = 3, input_scale = 0.05, 200 iterations, cold) reach
+/// the accuracy target on the benchmark family: median relative u₀ error ≤ 5e-3.
+#[test]
+fn planner_defaults_reach_5e3_in_200_iterations() {
+    let params = CentroidalParams::themis();
+    let envs = 48;
+    let probs: Vec<MpcProblem> = mpcrl_mpc::bench::random_inputs(&params, envs, 0)
+        .iter()
+        .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
+    let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
+    let settings = PiMpcSettings {
+        eps: 0.0,
+        ..params.solver
+    };
+    assert_eq!(settings.max_iter, 200);
+    let mut s = PiMpcSolver::<f32>::new(settings, envs, 9, 12, 10).unwrap();
+    let sols = s.solve(&probs, WarmStart::Cold).unwrap();
+    let mut rel: Vec<f64> = sols.iter().zip(&refs).map(|(a, r)| rel_u0(a, r)).collect();
+    rel.sort_by(f64::total_cmp);
+    assert!(rel[envs / 2] < 5e-3, "median rel u0 {}", rel[envs / 2]);
+    // the same iterations with the reference scaling (ρ = 1, input_scale = 1) are far worse
+    let mut s = PiMpcSolver::<f32>::new(
+        PiMpcSettings {
+            eps: 0.0,
+            ..PiMpcSettings::default()
+        },
+        envs,
+        9,
+        12,
+        10,
+    )
+    .unwrap();
+    let sols = s.solve(&probs, WarmStart::Cold).unwrap();
+    let mut rel_ref: Vec<f64> = sols.iter().zip(&refs).map(|(a, r)| rel_u0(a, r)).collect();
+    rel_ref.sort_by(f64::total_cmp);
+    assert!(rel_ref[envs / 2] > 5.0 * rel[envs / 2]);
+}

@@ -236,7 +236,11 @@ fn batch_file_solve_and_reference_check() {
     std::fs::write(&input, batch.to_json().unwrap()).unwrap();
     let read = read_batch(&input).unwrap();
     assert_eq!(read, batch);
-    let settings = PiMpcSettings { eps: 1e-9, max_iter: 20_000, ..Default::default() };
+    let settings = PiMpcSettings {
+        eps: 1e-9,
+        max_iter: 20_000,
+        ..Default::default()
+    };
     let sols = solve_batch(&read, Backend::PiMpcF64, settings).unwrap();
     let out = dir.join("solution.json");
     write_solutions(&out, &sols).unwrap();

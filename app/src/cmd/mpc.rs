@@ -52,6 +52,9 @@ pub struct SolveArgs {
     /// ADMM penalty rho.
     #[arg(long, default_value_t = 1.0)]
     rho: f64,
+    /// Factor on the cost-based input scaling (1.0 = reference pi^n MPC).
+    #[arg(long, default_value_t = 1.0)]
+    input_scale: f64,
     /// Also solve with Clarabel and print the per-env differences.
     #[arg(long)]
     check: bool,
@@ -77,6 +80,7 @@ impl SolveArgs {
             max_iter: self.max_iter,
             eps: self.eps,
             rho: self.rho,
+            input_scale: self.input_scale,
             ..PiMpcSettings::default()
         };
         let t = std::time::Instant::now();
@@ -140,8 +144,11 @@ pub struct BenchMpcArgs {
     #[arg(long, default_value_t = 200)]
     warm_max_iter: u32,
     /// ADMM penalty rho.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 3.0)]
     rho: f64,
+    /// Factor on the cost-based input scaling (1.0 = reference pi^n MPC).
+    #[arg(long, default_value_t = 0.05)]
+    input_scale: f64,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.
     #[arg(long, default_value_t = 64)]
     clarabel_sample: usize,
@@ -161,6 +168,7 @@ impl BenchMpcArgs {
             warm_eps: self.warm_eps,
             warm_max_iter: self.warm_max_iter,
             rho: self.rho,
+            input_scale: self.input_scale,
             clarabel_sample: self.clarabel_sample,
             seed: self.seed,
         };
