@@ -5,8 +5,8 @@
 
 use eframe::egui;
 use egui::accesskit::Role;
-use egui_kittest::kittest::{NodeT, Queryable};
 use egui_kittest::Harness;
+use egui_kittest::kittest::{NodeT, Queryable};
 use mpcrl_app::gui::WorkbenchApp;
 use mpcrl_app::session::{EventKind, ParamClass};
 
@@ -19,7 +19,11 @@ fn harness(num_envs: u32, viewport: bool) -> Harness<'static, WorkbenchApp> {
 }
 
 fn steps(h: &Harness<'_, WorkbenchApp>) -> u64 {
-    h.state().link.inline().expect("inline session").step_count()
+    h.state()
+        .link
+        .inline()
+        .expect("inline session")
+        .step_count()
 }
 
 #[test]
@@ -28,20 +32,38 @@ fn reward_weight_slider_changes_the_session_weight_and_records_an_edit() {
     h.run_steps(2);
     let session = h.state().link.inline().expect("inline");
     assert_eq!(session.param("rewards.upright.weight"), Some(1.0));
-    h.get_by_role_and_label(Role::Slider, "rewards.upright.weight").set_value_accesskit(2.5);
+    h.get_by_role_and_label(Role::Slider, "rewards.upright.weight")
+        .set_value_accesskit(2.5);
     h.run_steps(3);
     let session = h.state().link.inline().expect("inline");
     assert_eq!(session.param("rewards.upright.weight"), Some(2.5));
-    assert_eq!(h.state().frame.term_weights[0], 2.5, "the next frame carries the new weight");
+    assert_eq!(
+        h.state().frame.term_weights[0],
+        2.5,
+        "the next frame carries the new weight"
+    );
     let edits: Vec<_> = session
         .events()
         .iter()
         .filter_map(|e| match &e.kind {
-            EventKind::ParamEdit { path, old, new, class } => Some((path.clone(), *old, *new, *class)),
+            EventKind::ParamEdit {
+                path,
+                old,
+                new,
+                class,
+            } => Some((path.clone(), *old, *new, *class)),
             _ => None,
         })
         .collect();
-    assert_eq!(edits, vec![("rewards.upright.weight".to_owned(), 1.0, 2.5, ParamClass::Live)]);
+    assert_eq!(
+        edits,
+        vec![(
+            "rewards.upright.weight".to_owned(),
+            1.0,
+            2.5,
+            ParamClass::Live
+        )]
+    );
     // The editor shows the edit in its event list and the badge for the class.
     h.get_by_label_contains("rewards.upright.weight 1 -> 2.5");
     assert!(!h.get_all_by_label("LIVE").collect::<Vec<_>>().is_empty());
@@ -100,29 +122,48 @@ fn inspector_lists_the_selected_envs_landmarks() {
             mean(a).total_cmp(&mean(b))
         })
         .expect("envs");
-    let rows: Vec<String> = h.get_all_by_label_contains("mean landmark reward").filter_map(|n| n.accesskit_node().label()).collect();
-    assert!(rows.first().is_some_and(|r| r.starts_with(&format!("env {worst:>3}"))), "{rows:?}");
+    let rows: Vec<String> = h
+        .get_all_by_label_contains("mean landmark reward")
+        .filter_map(|n| n.accesskit_node().label())
+        .collect();
+    assert!(
+        rows.first()
+            .is_some_and(|r| r.starts_with(&format!("env {worst:>3}"))),
+        "{rows:?}"
+    );
 }
 
 #[test]
 fn help_overlay_lists_every_command_shortcut() {
     let mut h = harness(1, false);
     h.run_steps(1);
-    assert!(h.query_by_label("Shift+Tab").is_none(), "help is closed at start");
+    assert!(
+        h.query_by_label("Shift+Tab").is_none(),
+        "help is closed at start"
+    );
     h.key_press(egui::Key::F1);
     h.run_steps(2);
     for c in mpcrl_app::gui::Command::ALL {
-        assert!(h.query_all_by_label(c.label()).next().is_some(), "help lists {c:?}");
-        assert!(h.query_all_by_label(&c.shortcut_text()).next().is_some(), "help shows the shortcut of {c:?}");
+        assert!(
+            h.query_all_by_label(c.label()).next().is_some(),
+            "help lists {c:?}"
+        );
+        assert!(
+            h.query_all_by_label(&c.shortcut_text()).next().is_some(),
+            "help shows the shortcut of {c:?}"
+        );
     }
 }
 
 #[test]
 fn workbench_renders_with_the_viewport() {
-    let mut h = Harness::builder().with_size(egui::Vec2::new(1400.0, 900.0)).wgpu().build_ui_state(
-        |ui, app: &mut WorkbenchApp| app.show(ui, None),
-        WorkbenchApp::inline("stand", 4, 3).expect("stand"),
-    );
+    let mut h = Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .wgpu()
+        .build_ui_state(
+            |ui, app: &mut WorkbenchApp| app.show(ui, None),
+            WorkbenchApp::inline("stand", 4, 3).expect("stand"),
+        );
     h.run_steps(3);
     let image = match h.render() {
         Ok(i) => i,
@@ -134,7 +175,10 @@ fn workbench_renders_with_the_viewport() {
     };
     let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("ui_workbench.png");
     image.save(&out).expect("save artefact");
-    assert!(h.state().viewport.adapter().is_some(), "viewport drew through the renderer");
+    assert!(
+        h.state().viewport.adapter().is_some(),
+        "viewport drew through the renderer"
+    );
     // The centre of the window is the viewport: it shows the scene, not a flat panel colour.
     let (w, h_px) = image.dimensions();
     let mut colours = std::collections::HashSet::new();
@@ -143,5 +187,10 @@ fn workbench_renders_with_the_viewport() {
             colours.insert(image.get_pixel(x, y).0);
         }
     }
-    assert!(colours.len() > 20, "viewport region has {} distinct colours; artefact at {}", colours.len(), out.display());
+    assert!(
+        colours.len() > 20,
+        "viewport region has {} distinct colours; artefact at {}",
+        colours.len(),
+        out.display()
+    );
 }

@@ -44,7 +44,10 @@ pub struct GuiArgs {
 impl GuiArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
         if self.checkpoint.is_some() || self.train {
-            anyhow::bail!("`mpcrl gui --checkpoint/--train` needs the learn crate's trainer and checkpoints, which are not wired in yet; run `mpcrl gui {}` to watch the PD-held env", self.task);
+            anyhow::bail!(
+                "`mpcrl gui --checkpoint/--train` needs the learn crate's trainer and checkpoints, which are not wired in yet; run `mpcrl gui {}` to watch the PD-held env",
+                self.task
+            );
         }
         let options = mpcrl_app::gui::GuiOptions {
             task: self.task,
@@ -57,8 +60,15 @@ impl GuiArgs {
             max_fps: self.max_fps,
         };
         let report = mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
-        let rate = if report.wall_secs > 0.0 { report.steps as f64 / report.wall_secs } else { 0.0 };
-        println!("session: {} control steps in {:.2} s ({rate:.0} steps/s)", report.steps, report.wall_secs);
+        let rate = if report.wall_secs > 0.0 {
+            report.steps as f64 / report.wall_secs
+        } else {
+            0.0
+        };
+        println!(
+            "session: {} control steps in {:.2} s ({rate:.0} steps/s)",
+            report.steps, report.wall_secs
+        );
         if report.ui_frames > 0 {
             println!(
                 "gui: {} frames drawn ({:.1} frames/s), {:.1} ms per frame in the app's UI code",
@@ -110,13 +120,19 @@ pub struct RenderArgs {
 impl RenderArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
         if self.task.ends_with(".mcap") {
-            anyhow::bail!("replaying recordings ({}) is not built yet; render a task such as `stand`", self.task);
+            anyhow::bail!(
+                "replaying recordings ({}) is not built yet; render a task such as `stand`",
+                self.task
+            );
         }
         if self.out.is_none() && !self.bench {
             anyhow::bail!("`mpcrl render` needs --out <folder> (or --bench)");
         }
         let (envs, frames) = if self.bench {
-            (if self.envs == 16 { 64 } else { self.envs }, if self.frames == 10 { 120 } else { self.frames })
+            (
+                if self.envs == 16 { 64 } else { self.envs },
+                if self.frames == 10 { 120 } else { self.frames },
+            )
         } else {
             (self.envs, self.frames)
         };
@@ -138,12 +154,22 @@ impl RenderArgs {
             envs, job.width_px, job.height_px, report.instances, report.lines
         );
         if !report.written.is_empty() {
-            println!("wrote {} PNGs to {}", report.written.len(), job.out_dir.as_deref().map(|p| p.display().to_string()).unwrap_or_default());
+            println!(
+                "wrote {} PNGs to {}",
+                report.written.len(),
+                job.out_dir
+                    .as_deref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default()
+            );
         }
         if self.bench {
             let fps = |s: f64| if s > 0.0 { 1.0 / s } else { f64::INFINITY };
             let viewport = report.median_scene_secs + report.median_render_secs;
-            println!("median scene build: {:.2} ms", report.median_scene_secs * 1e3);
+            println!(
+                "median scene build: {:.2} ms",
+                report.median_scene_secs * 1e3
+            );
             println!(
                 "median render (GPU done): {:.2} ms -> viewport {:.1} frames/s ({:.2}x the 30 frames/s target)",
                 report.median_render_secs * 1e3,

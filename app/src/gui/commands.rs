@@ -112,7 +112,9 @@ impl Command {
     /// Tooltip.
     pub fn tooltip(self) -> &'static str {
         match self {
-            Self::TogglePause => "Pause or resume stepping; commands still apply at the next step boundary",
+            Self::TogglePause => {
+                "Pause or resume stepping; commands still apply at the next step boundary"
+            }
             Self::StepOnce => "Advance exactly one control step (pauses first)",
             Self::SpeedDown => "Halve simulated seconds per wall second (down to 1/32)",
             Self::SpeedUp => "Double simulated seconds per wall second (up to 8)",
@@ -121,8 +123,12 @@ impl Command {
             Self::PrevEnv => "Select the previous env",
             Self::ToggleFollow => "Keep the camera target on the selected env",
             Self::ToggleAllEnvs => "Draw the grid of all envs, or only the selected env",
-            Self::ToggleOverlays => "CoM plan, landmarks (coloured by weight), footholds, forces, command",
-            Self::Push => "Apply a 30 N s forward impulse to the selected env (recorded as an event)",
+            Self::ToggleOverlays => {
+                "CoM plan, landmarks (coloured by weight), footholds, forces, command"
+            }
+            Self::Push => {
+                "Apply a 30 N s forward impulse to the selected env (recorded as an event)"
+            }
             Self::CommandForward => "Forward command +0.1 m/s",
             Self::CommandBackward => "Forward command -0.1 m/s",
             Self::CommandLeft => "Lateral command +0.1 m/s",
@@ -169,14 +175,24 @@ impl Command {
             Key::ArrowRight => "Right".to_owned(),
             k => k.name().to_owned(),
         };
-        if s.modifiers.shift { format!("Shift+{key}") } else { key }
+        if s.modifiers.shift {
+            format!("Shift+{key}")
+        } else {
+            key
+        }
     }
 
     /// The menu it belongs to.
     pub fn menu(self) -> Menu {
         match self {
-            Self::TogglePause | Self::StepOnce | Self::SpeedDown | Self::SpeedUp | Self::Reset => Menu::Sim,
-            Self::NextEnv | Self::PrevEnv | Self::ToggleFollow | Self::ToggleAllEnvs | Self::ToggleOverlays => Menu::View,
+            Self::TogglePause | Self::StepOnce | Self::SpeedDown | Self::SpeedUp | Self::Reset => {
+                Menu::Sim
+            }
+            Self::NextEnv
+            | Self::PrevEnv
+            | Self::ToggleFollow
+            | Self::ToggleAllEnvs
+            | Self::ToggleOverlays => Menu::View,
             Self::Push
             | Self::CommandForward
             | Self::CommandBackward
@@ -198,7 +214,10 @@ mod tests {
     fn shortcuts_are_unique_and_match_the_brief() {
         let mut seen = std::collections::HashSet::new();
         for c in Command::ALL {
-            assert!(seen.insert((c.shortcut().modifiers.shift, c.shortcut().logical_key)), "{c:?} reuses a shortcut");
+            assert!(
+                seen.insert((c.shortcut().modifiers.shift, c.shortcut().logical_key)),
+                "{c:?} reuses a shortcut"
+            );
         }
         assert_eq!(Command::TogglePause.shortcut_text(), "Space");
         assert_eq!(Command::StepOnce.shortcut_text(), "Right");

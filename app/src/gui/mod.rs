@@ -17,10 +17,12 @@ use egui::RichText;
 use glam::Vec3;
 
 pub use commands::{Command, Menu};
-pub use panels::{CurvesPanel, EnvSort, InspectorPanel, ParamsPanel, SolverPanel, View, CURVE_CAPACITY};
-pub use viewport::{Viewport, MAX_PUSH_N_S, PUSH_N_S_PER_POINT};
+pub use panels::{
+    CURVE_CAPACITY, CurvesPanel, EnvSort, InspectorPanel, ParamsPanel, SolverPanel, View,
+};
+pub use viewport::{MAX_PUSH_N_S, PUSH_N_S_PER_POINT, Viewport};
 
-use crate::session::{build_env, Frame, Session, SessionCommand, SessionError, SessionHandle};
+use crate::session::{Frame, Session, SessionCommand, SessionError, SessionHandle, build_env};
 
 /// How `mpcrl gui` starts.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,7 +168,8 @@ impl WorkbenchApp {
             SessionLink::Threaded(h) => h.latest(),
         };
         let mut viewport = Viewport::default();
-        viewport.camera = crate::render::overview_camera(frame.num_envs, viewport.options.env_spacing_m);
+        viewport.camera =
+            crate::render::overview_camera(frame.num_envs, viewport.options.env_spacing_m);
         Self {
             link,
             frame,
@@ -189,7 +192,9 @@ impl WorkbenchApp {
     /// An app with an inline session over `task` (what the UI tests use).
     pub fn inline(task: &str, num_envs: u32, seed: u64) -> Result<Self, SessionError> {
         let env = build_env(task, num_envs, seed)?;
-        Ok(Self::new(SessionLink::Inline(Box::new(Session::new(env, seed)))))
+        Ok(Self::new(SessionLink::Inline(Box::new(Session::new(
+            env, seed,
+        )))))
     }
 
     /// Run a workbench command.
@@ -205,7 +210,10 @@ impl WorkbenchApp {
             Command::Reset => Some(SessionCommand::Reset),
             Command::NextEnv => Some(SessionCommand::NextEnv),
             Command::PrevEnv => Some(SessionCommand::PrevEnv),
-            Command::Push => Some(SessionCommand::Push { env: f.selected_env, impulse_n_s: Vec3::new(KEY_PUSH_N_S, 0.0, 0.0) }),
+            Command::Push => Some(SessionCommand::Push {
+                env: f.selected_env,
+                impulse_n_s: Vec3::new(KEY_PUSH_N_S, 0.0, 0.0),
+            }),
             Command::CommandForward => Some(twist([vx + COMMAND_STEP_MPS, vy, wz])),
             Command::CommandBackward => Some(twist([vx - COMMAND_STEP_MPS, vy, wz])),
             Command::CommandLeft => Some(twist([vx, vy + COMMAND_STEP_MPS, wz])),
@@ -242,7 +250,10 @@ impl WorkbenchApp {
         // Shift+Tab before Tab: consume_shortcut matches modifiers loosely.
         let mut order: Vec<Command> = Command::ALL.to_vec();
         order.sort_by_key(|c| !c.shortcut().modifiers.shift);
-        let fired: Vec<Command> = order.into_iter().filter(|c| ctx.input_mut(|i| i.consume_shortcut(&c.shortcut()))).collect();
+        let fired: Vec<Command> = order
+            .into_iter()
+            .filter(|c| ctx.input_mut(|i| i.consume_shortcut(&c.shortcut())))
+            .collect();
         for c in fired {
             self.execute(c);
         }
@@ -250,7 +261,12 @@ impl WorkbenchApp {
 
     fn menu_bar(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
-            for (menu, title) in [(Menu::Sim, "Sim"), (Menu::View, "View"), (Menu::Command, "Command"), (Menu::Help, "Help")] {
+            for (menu, title) in [
+                (Menu::Sim, "Sim"),
+                (Menu::View, "View"),
+                (Menu::Command, "Command"),
+                (Menu::Help, "Help"),
+            ] {
                 ui.menu_button(title, |ui| {
                     for c in Command::ALL.into_iter().filter(|c| c.menu() == menu) {
                         let button = egui::Button::new(c.label()).shortcut_text(c.shortcut_text());
@@ -263,36 +279,65 @@ impl WorkbenchApp {
             }
             ui.separator();
             let f = &self.frame;
-            let state = if f.paused { RichText::new("PAUSED").strong().color(egui::Color32::from_rgb(230, 180, 60)) } else { RichText::new("RUNNING").strong().color(egui::Color32::from_rgb(90, 200, 110)) };
+            let state = if f.paused {
+                RichText::new("PAUSED")
+                    .strong()
+                    .color(egui::Color32::from_rgb(230, 180, 60))
+            } else {
+                RichText::new("RUNNING")
+                    .strong()
+                    .color(egui::Color32::from_rgb(90, 200, 110))
+            };
             ui.label(state);
-            if ui.button(if f.paused { "Run" } else { "Pause" }).on_hover_text(Command::TogglePause.tooltip()).clicked() {
+            if ui
+                .button(if f.paused { "Run" } else { "Pause" })
+                .on_hover_text(Command::TogglePause.tooltip())
+                .clicked()
+            {
                 self.execute(Command::TogglePause);
             }
-            if ui.button("Step").on_hover_text(Command::StepOnce.tooltip()).clicked() {
+            if ui
+                .button("Step")
+                .on_hover_text(Command::StepOnce.tooltip())
+                .clicked()
+            {
                 self.execute(Command::StepOnce);
             }
             let f = &self.frame;
             ui.label(format!("step {}  t = {:.2} s", f.step, f.sim_time_secs));
-            ui.label(format!("speed {}x (actual {:.2}x)", f.speed, f.measured_speed)).on_hover_text("target vs measured real-time factor");
-            ui.label(format!("env {}/{}  {}", f.selected_env, f.num_envs, f.env_name));
-            ui.label(format!("cmd [{:.1} m/s, {:.1} m/s, {:.1} rad/s]", f.command_twist[0], f.command_twist[1], f.command_twist[2]));
+            ui.label(format!(
+                "speed {}x (actual {:.2}x)",
+                f.speed, f.measured_speed
+            ))
+            .on_hover_text("target vs measured real-time factor");
+            ui.label(format!(
+                "env {}/{}  {}",
+                f.selected_env, f.num_envs, f.env_name
+            ));
+            ui.label(format!(
+                "cmd [{:.1} m/s, {:.1} m/s, {:.1} rad/s]",
+                f.command_twist[0], f.command_twist[1], f.command_twist[2]
+            ));
         });
     }
 
     fn help_overlay(&mut self, ctx: &egui::Context) {
         let mut open = self.show_help;
-        egui::Window::new("Keyboard shortcuts").open(&mut open).collapsible(false).show(ctx, |ui| {
-            egui::Grid::new("help_grid").striped(true).show(ui, |ui| {
-                for c in Command::ALL {
-                    ui.monospace(c.shortcut_text());
-                    ui.label(c.label()).on_hover_text(c.tooltip());
+        egui::Window::new("Keyboard shortcuts")
+            .open(&mut open)
+            .collapsible(false)
+            .show(ctx, |ui| {
+                egui::Grid::new("help_grid").striped(true).show(ui, |ui| {
+                    for c in Command::ALL {
+                        ui.monospace(c.shortcut_text());
+                        ui.label(c.label()).on_hover_text(c.tooltip());
+                        ui.end_row();
+                    }
+                    ui.monospace("ctrl-drag");
+                    ui.label("push the robot under the cursor");
                     ui.end_row();
-                }
-                ui.monospace("ctrl-drag");
-                ui.label("push the robot under the cursor");
-                ui.end_row();
+                });
             });
-        });
         self.show_help = open;
     }
 
@@ -300,7 +345,8 @@ impl WorkbenchApp {
     pub fn show(&mut self, ui: &mut egui::Ui, render_state: Option<&egui_wgpu::RenderState>) {
         let ctx = ui.ctx().clone();
         let show_started = Instant::now();
-        self.frames_drawn.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.frames_drawn
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.handle_shortcuts(&ctx);
         for c in self.pending.drain(..) {
             self.link.send(c);
@@ -311,17 +357,30 @@ impl WorkbenchApp {
         let frame = Arc::clone(&self.frame);
         let mut commands = Vec::new();
         egui::Panel::top("menu").show(ui, |ui| self.menu_bar(ui));
-        egui::Panel::left("params").resizable(true).default_size(330.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().id_salt("params_scroll").show(ui, |ui| self.params.ui(ui, &frame, &mut commands));
-        });
-        egui::Panel::right("inspector").resizable(true).default_size(300.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().id_salt("inspector_scroll").show(ui, |ui| {
-                self.solver.ui(ui, &frame, &mut commands);
-                ui.separator();
-                self.inspector.ui(ui, &frame, &mut commands);
+        egui::Panel::left("params")
+            .resizable(true)
+            .default_size(330.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical()
+                    .id_salt("params_scroll")
+                    .show(ui, |ui| self.params.ui(ui, &frame, &mut commands));
             });
-        });
-        egui::Panel::bottom("curves").resizable(true).default_size(190.0).show(ui, |ui| self.curves.ui(ui, &frame, &mut commands));
+        egui::Panel::right("inspector")
+            .resizable(true)
+            .default_size(300.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical()
+                    .id_salt("inspector_scroll")
+                    .show(ui, |ui| {
+                        self.solver.ui(ui, &frame, &mut commands);
+                        ui.separator();
+                        self.inspector.ui(ui, &frame, &mut commands);
+                    });
+            });
+        egui::Panel::bottom("curves")
+            .resizable(true)
+            .default_size(190.0)
+            .show(ui, |ui| self.curves.ui(ui, &frame, &mut commands));
         egui::CentralPanel::default().show(ui, |ui| {
             if self.show_viewport {
                 self.viewport.ui(ui, &frame, render_state, &mut commands);
@@ -339,13 +398,16 @@ impl WorkbenchApp {
             }
         }
         let busy = show_started.elapsed().as_micros() as u64;
-        self.ui_busy_micros.fetch_add(busy, std::sync::atomic::Ordering::Relaxed);
+        self.ui_busy_micros
+            .fetch_add(busy, std::sync::atomic::Ordering::Relaxed);
         // The session advances on its own thread; redraw at most ~30 Hz while it runs so the
         // software rasterizer leaves CPU to the sim (README "Design decisions").
         if matches!(self.link, SessionLink::Inline(_)) {
             ctx.request_repaint();
         } else if !frame.paused {
-            ctx.request_repaint_after(std::time::Duration::from_secs_f64(1.0 / self.max_fps.clamp(1.0, 240.0)));
+            ctx.request_repaint_after(std::time::Duration::from_secs_f64(
+                1.0 / self.max_fps.clamp(1.0, 240.0),
+            ));
         } else {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
@@ -372,10 +434,17 @@ pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
     let counter = handle.step_counter();
     let started = Instant::now();
     if options.no_window {
-        std::thread::sleep(std::time::Duration::from_secs_f64(options.quit_after_secs.unwrap_or(5.0).max(0.0)));
+        std::thread::sleep(std::time::Duration::from_secs_f64(
+            options.quit_after_secs.unwrap_or(5.0).max(0.0),
+        ));
         let steps = counter.load(std::sync::atomic::Ordering::Relaxed);
         drop(handle);
-        return Ok(GuiReport { steps, wall_secs: started.elapsed().as_secs_f64(), ui_frames: 0, ui_busy_secs: 0.0 });
+        return Ok(GuiReport {
+            steps,
+            wall_secs: started.elapsed().as_secs_f64(),
+            ui_frames: 0,
+            ui_busy_secs: 0.0,
+        });
     }
     let mut app = WorkbenchApp::new(SessionLink::Threaded(handle));
     app.quit_after_secs = options.quit_after_secs;
@@ -383,12 +452,18 @@ pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
     let frames_drawn = Arc::clone(&app.frames_drawn);
     let ui_busy = Arc::clone(&app.ui_busy_micros);
     let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1440.0, 900.0]).with_title("mpcrl workbench"),
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1440.0, 900.0])
+            .with_title("mpcrl workbench"),
         renderer: eframe::Renderer::Wgpu,
         ..eframe::NativeOptions::default()
     };
-    eframe::run_native("mpcrl workbench", native, Box::new(move |_cc| Ok(Box::new(app))))
-        .map_err(|e| GuiError::Eframe(e.to_string()))?;
+    eframe::run_native(
+        "mpcrl workbench",
+        native,
+        Box::new(move |_cc| Ok(Box::new(app))),
+    )
+    .map_err(|e| GuiError::Eframe(e.to_string()))?;
     Ok(GuiReport {
         steps: counter.load(std::sync::atomic::Ordering::Relaxed),
         wall_secs: started.elapsed().as_secs_f64(),

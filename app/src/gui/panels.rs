@@ -39,54 +39,93 @@ impl View for ParamsPanel {
 
     fn ui(&mut self, ui: &mut egui::Ui, frame: &Frame, commands: &mut Vec<SessionCommand>) {
         ui.heading(self.title());
-        egui::Grid::new("params_grid").num_columns(2).striped(true).show(ui, |ui| {
-            for spec in &frame.params {
-                let badge = RichText::new(spec.class.badge()).small().strong().color(badge_color(spec.class));
-                ui.label(badge).on_hover_text(spec.class.explanation());
-                let live = spec.class == ParamClass::Live;
-                let mut value = if live { spec.value } else { *self.pending.get(&spec.path).unwrap_or(&spec.value) };
-                let before = value;
-                ui.vertical(|ui| {
-                    let unit = if spec.unit.is_empty() { String::new() } else { format!(" [{}]", spec.unit) };
-                    let mut slider = egui::Slider::new(&mut value, spec.min..=spec.max).text(format!("{}{unit}", spec.path));
-                    if spec.integer {
-                        slider = slider.integer();
-                    }
-                    ui.add(slider).on_hover_text(&spec.doc);
-                    ui.horizontal(|ui| {
-                        let speed = if spec.integer { 1.0 } else { (spec.max - spec.min) / 500.0 };
-                        ui.add(egui::DragValue::new(&mut value).range(spec.min..=spec.max).speed(speed))
-                            .on_hover_text(format!("type a value for {}", spec.path));
-                        if !live {
-                            let changed = (value - spec.value).abs() > 0.0;
-                            let apply = ui.add_enabled(changed, egui::Button::new(format!("Apply ({})", spec.class.badge().to_lowercase())));
-                            if apply.on_hover_text(spec.class.explanation()).clicked() {
-                                commands.push(SessionCommand::EditParam { path: spec.path.clone(), value });
-                                self.pending.remove(&spec.path);
-                            }
-                        }
-                    });
-                });
-                if spec.integer {
-                    value = value.round();
-                }
-                if value != before {
-                    if live {
-                        commands.push(SessionCommand::EditParam { path: spec.path.clone(), value });
+        egui::Grid::new("params_grid")
+            .num_columns(2)
+            .striped(true)
+            .show(ui, |ui| {
+                for spec in &frame.params {
+                    let badge = RichText::new(spec.class.badge())
+                        .small()
+                        .strong()
+                        .color(badge_color(spec.class));
+                    ui.label(badge).on_hover_text(spec.class.explanation());
+                    let live = spec.class == ParamClass::Live;
+                    let mut value = if live {
+                        spec.value
                     } else {
-                        self.pending.insert(spec.path.clone(), value);
+                        *self.pending.get(&spec.path).unwrap_or(&spec.value)
+                    };
+                    let before = value;
+                    ui.vertical(|ui| {
+                        let unit = if spec.unit.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" [{}]", spec.unit)
+                        };
+                        let mut slider = egui::Slider::new(&mut value, spec.min..=spec.max)
+                            .text(format!("{}{unit}", spec.path));
+                        if spec.integer {
+                            slider = slider.integer();
+                        }
+                        ui.add(slider).on_hover_text(&spec.doc);
+                        ui.horizontal(|ui| {
+                            let speed = if spec.integer {
+                                1.0
+                            } else {
+                                (spec.max - spec.min) / 500.0
+                            };
+                            ui.add(
+                                egui::DragValue::new(&mut value)
+                                    .range(spec.min..=spec.max)
+                                    .speed(speed),
+                            )
+                            .on_hover_text(format!("type a value for {}", spec.path));
+                            if !live {
+                                let changed = (value - spec.value).abs() > 0.0;
+                                let apply = ui.add_enabled(
+                                    changed,
+                                    egui::Button::new(format!(
+                                        "Apply ({})",
+                                        spec.class.badge().to_lowercase()
+                                    )),
+                                );
+                                if apply.on_hover_text(spec.class.explanation()).clicked() {
+                                    commands.push(SessionCommand::EditParam {
+                                        path: spec.path.clone(),
+                                        value,
+                                    });
+                                    self.pending.remove(&spec.path);
+                                }
+                            }
+                        });
+                    });
+                    if spec.integer {
+                        value = value.round();
                     }
+                    if value != before {
+                        if live {
+                            commands.push(SessionCommand::EditParam {
+                                path: spec.path.clone(),
+                                value,
+                            });
+                        } else {
+                            self.pending.insert(spec.path.clone(), value);
+                        }
+                    }
+                    ui.end_row();
                 }
-                ui.end_row();
-            }
-        });
+            });
         if let Some(err) = &frame.last_error {
             ui.colored_label(Color32::from_rgb(230, 90, 80), err);
         }
         ui.separator();
         ui.label(RichText::new(format!("Events logged: {}", frame.event_count)).small());
         for e in frame.recent_events.iter().rev().take(6) {
-            ui.label(RichText::new(format!("step {}: {}", e.step, describe_event(&e.kind))).small().monospace());
+            ui.label(
+                RichText::new(format!("step {}: {}", e.step, describe_event(&e.kind)))
+                    .small()
+                    .monospace(),
+            );
         }
     }
 }
@@ -94,11 +133,28 @@ impl View for ParamsPanel {
 fn describe_event(kind: &crate::session::EventKind) -> String {
     use crate::session::EventKind as K;
     match kind {
-        K::ParamEdit { path, old, new, class } => format!("{path} {old} -> {new} ({})", class.badge().to_lowercase()),
+        K::ParamEdit {
+            path,
+            old,
+            new,
+            class,
+        } => format!("{path} {old} -> {new} ({})", class.badge().to_lowercase()),
         K::Reset { seed } => format!("reset (seed {seed})"),
-        K::Push { env, impulse_n_s } => format!("push env {env} [{:.0}, {:.0}] N s", impulse_n_s[0], impulse_n_s[1]),
-        K::CommandVelocity { twist } => format!("command [{:.1}, {:.1}, {:.1}]", twist[0], twist[1], twist[2]),
-        K::Pause { paused } => if *paused { "paused".into() } else { "resumed".into() },
+        K::Push { env, impulse_n_s } => format!(
+            "push env {env} [{:.0}, {:.0}] N s",
+            impulse_n_s[0], impulse_n_s[1]
+        ),
+        K::CommandVelocity { twist } => format!(
+            "command [{:.1}, {:.1}, {:.1}]",
+            twist[0], twist[1], twist[2]
+        ),
+        K::Pause { paused } => {
+            if *paused {
+                "paused".into()
+            } else {
+                "resumed".into()
+            }
+        }
         K::Speed { speed } => format!("speed {speed}x"),
         K::SelectEnv { env } => format!("select env {env}"),
     }
@@ -133,9 +189,17 @@ impl CurvesPanel {
         let t = frame.sim_time_secs;
         for term in 0..n_terms {
             let w = f64::from(frame.term_weights.get(term).copied().unwrap_or(0.0));
-            let sum: f64 = (0..frame.num_envs).map(|e| f64::from(frame.env_terms(e).get(term).copied().unwrap_or(0.0))).sum();
+            let sum: f64 = (0..frame.num_envs)
+                .map(|e| f64::from(frame.env_terms(e).get(term).copied().unwrap_or(0.0)))
+                .sum();
             let mean = w * sum / f64::from(frame.num_envs.max(1));
-            let sel = w * f64::from(frame.env_terms(frame.selected_env).get(term).copied().unwrap_or(0.0));
+            let sel = w * f64::from(
+                frame
+                    .env_terms(frame.selected_env)
+                    .get(term)
+                    .copied()
+                    .unwrap_or(0.0),
+            );
             for (curves, v) in [(&mut self.mean, mean), (&mut self.selected, sel)] {
                 if let Some(c) = curves.get_mut(term) {
                     c.push_back([t, v]);
@@ -163,21 +227,45 @@ impl View for CurvesPanel {
         self.sample(frame);
         ui.horizontal(|ui| {
             ui.strong(self.title());
-            ui.label(RichText::new("weighted value per step: solid = mean over envs, thin = selected env").small());
+            ui.label(
+                RichText::new(
+                    "weighted value per step: solid = mean over envs, thin = selected env",
+                )
+                .small(),
+            );
             if self.dropped {
-                ui.label(RichText::new(format!("(showing the last {CURVE_CAPACITY} samples)")).small().italics());
+                ui.label(
+                    RichText::new(format!("(showing the last {CURVE_CAPACITY} samples)"))
+                        .small()
+                        .italics(),
+                );
             }
         });
-        Plot::new("reward_curves").legend(Legend::default()).height(ui.available_height().max(80.0)).show(ui, |plot| {
-            for (i, name) in self.names.iter().enumerate() {
-                if let Some(c) = self.mean.get(i) {
-                    plot.line(Line::new(format!("{name} (mean)"), c.iter().copied().collect::<Vec<_>>()).width(2.0));
+        Plot::new("reward_curves")
+            .legend(Legend::default())
+            .height(ui.available_height().max(80.0))
+            .show(ui, |plot| {
+                for (i, name) in self.names.iter().enumerate() {
+                    if let Some(c) = self.mean.get(i) {
+                        plot.line(
+                            Line::new(
+                                format!("{name} (mean)"),
+                                c.iter().copied().collect::<Vec<_>>(),
+                            )
+                            .width(2.0),
+                        );
+                    }
+                    if let Some(c) = self.selected.get(i) {
+                        plot.line(
+                            Line::new(
+                                format!("{name} (env {})", frame.selected_env),
+                                c.iter().copied().collect::<Vec<_>>(),
+                            )
+                            .width(1.0),
+                        );
+                    }
                 }
-                if let Some(c) = self.selected.get(i) {
-                    plot.line(Line::new(format!("{name} (env {})", frame.selected_env), c.iter().copied().collect::<Vec<_>>()).width(1.0));
-                }
-            }
-        });
+            });
     }
 }
 
@@ -229,25 +317,36 @@ impl View for InspectorPanel {
         if landmarks.is_empty() {
             ui.label("This env has no plan, so no landmarks.");
         } else {
-            egui::Grid::new("landmarks_grid").num_columns(5).striped(true).show(ui, |ui| {
-                for h in ["landmark", "stage", "weight", "error [m]", "reward"] {
-                    ui.strong(h);
-                }
-                ui.end_row();
-                for (i, l) in landmarks.iter().enumerate() {
-                    ui.label(format!("L{i}"));
-                    ui.label(l.stage.to_string());
-                    ui.label(format!("{:.2}", l.weight));
-                    ui.label(format!("{:.4}", l.error_m));
-                    ui.label(format!("{:.3}", l.reward));
+            egui::Grid::new("landmarks_grid")
+                .num_columns(5)
+                .striped(true)
+                .show(ui, |ui| {
+                    for h in ["landmark", "stage", "weight", "error [m]", "reward"] {
+                        ui.strong(h);
+                    }
                     ui.end_row();
-                }
-            });
-            Plot::new("landmark_history").height(110.0).include_y(0.0).include_y(1.0).legend(Legend::default()).show(ui, |plot| {
-                for (i, h) in self.history.iter().enumerate() {
-                    plot.line(Line::new(format!("L{i} reward"), h.iter().copied().collect::<Vec<_>>()));
-                }
-            });
+                    for (i, l) in landmarks.iter().enumerate() {
+                        ui.label(format!("L{i}"));
+                        ui.label(l.stage.to_string());
+                        ui.label(format!("{:.2}", l.weight));
+                        ui.label(format!("{:.4}", l.error_m));
+                        ui.label(format!("{:.3}", l.reward));
+                        ui.end_row();
+                    }
+                });
+            Plot::new("landmark_history")
+                .height(110.0)
+                .include_y(0.0)
+                .include_y(1.0)
+                .legend(Legend::default())
+                .show(ui, |plot| {
+                    for (i, h) in self.history.iter().enumerate() {
+                        plot.line(Line::new(
+                            format!("L{i} reward"),
+                            h.iter().copied().collect::<Vec<_>>(),
+                        ));
+                    }
+                });
         }
         ui.separator();
         ui.horizontal(|ui| {
@@ -258,20 +357,33 @@ impl View for InspectorPanel {
         let mut rows: Vec<(u32, f32)> = (0..frame.num_envs)
             .map(|e| {
                 let r = frame.env_landmark_rewards(e);
-                (e, if r.is_empty() { 0.0 } else { r.iter().sum::<f32>() / r.len() as f32 })
+                (
+                    e,
+                    if r.is_empty() {
+                        0.0
+                    } else {
+                        r.iter().sum::<f32>() / r.len() as f32
+                    },
+                )
             })
             .collect();
         if self.sort == EnvSort::WorstFirst {
             rows.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         }
-        egui::ScrollArea::vertical().max_height(220.0).id_salt("env_rows").show(ui, |ui| {
-            for (env, mean) in rows {
-                let text = format!("env {env:>3}  mean landmark reward {mean:.3}");
-                if ui.selectable_label(env == frame.selected_env, text).clicked() {
-                    commands.push(SessionCommand::SelectEnv(env));
+        egui::ScrollArea::vertical()
+            .max_height(220.0)
+            .id_salt("env_rows")
+            .show(ui, |ui| {
+                for (env, mean) in rows {
+                    let text = format!("env {env:>3}  mean landmark reward {mean:.3}");
+                    if ui
+                        .selectable_label(env == frame.selected_env, text)
+                        .clicked()
+                    {
+                        commands.push(SessionCommand::SelectEnv(env));
+                    }
                 }
-            }
-        });
+            });
     }
 }
 
@@ -290,7 +402,14 @@ impl View for SolverPanel {
             Some(s) => {
                 let ok = s.status == "Solved";
                 ui.label(format!("solver: {}", s.solver));
-                ui.colored_label(if ok { Color32::from_rgb(90, 200, 110) } else { Color32::from_rgb(230, 150, 60) }, format!("status: {}", s.status));
+                ui.colored_label(
+                    if ok {
+                        Color32::from_rgb(90, 200, 110)
+                    } else {
+                        Color32::from_rgb(230, 150, 60)
+                    },
+                    format!("status: {}", s.status),
+                );
                 ui.label(format!("iterations: {}", s.iterations));
                 ui.label(format!("solve time: {:.3} ms", s.solve_time_secs * 1e3));
             }

@@ -12,12 +12,21 @@ use eframe::egui_wgpu;
 use egui::{Color32, Pos2, Rect, Sense, Vec2};
 use glam::Vec3;
 
-use crate::render::{draw_offset_m, scene_from_frame, OrbitCamera, RenderError, Renderer, ViewOptions};
+use crate::render::{
+    OrbitCamera, RenderError, Renderer, ViewOptions, draw_offset_m, scene_from_frame,
+};
 use crate::session::{Frame, SessionCommand};
 
 enum Backend {
-    Native { renderer: Renderer, egui: Arc<RwLock<egui_wgpu::Renderer>>, texture: Option<(egui::TextureId, u64)> },
-    Cpu { renderer: Renderer, texture: Option<egui::TextureHandle> },
+    Native {
+        renderer: Renderer,
+        egui: Arc<RwLock<egui_wgpu::Renderer>>,
+        texture: Option<(egui::TextureId, u64)>,
+    },
+    Cpu {
+        renderer: Renderer,
+        texture: Option<egui::TextureHandle>,
+    },
     Unavailable(String),
 }
 
@@ -42,7 +51,10 @@ pub struct Viewport {
 
 impl std::fmt::Debug for Viewport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Viewport").field("camera", &self.camera).field("options", &self.options).finish_non_exhaustive()
+        f.debug_struct("Viewport")
+            .field("camera", &self.camera)
+            .field("options", &self.options)
+            .finish_non_exhaustive()
     }
 }
 
@@ -62,10 +74,17 @@ impl Default for Viewport {
 fn init_backend(render_state: Option<&egui_wgpu::RenderState>) -> Backend {
     if let Some(rs) = render_state {
         let renderer = Renderer::from_device(rs.device.clone(), rs.queue.clone(), &rs.adapter);
-        return Backend::Native { renderer, egui: Arc::clone(&rs.renderer), texture: None };
+        return Backend::Native {
+            renderer,
+            egui: Arc::clone(&rs.renderer),
+            texture: None,
+        };
     }
     match Renderer::headless() {
-        Ok(renderer) => Backend::Cpu { renderer, texture: None },
+        Ok(renderer) => Backend::Cpu {
+            renderer,
+            texture: None,
+        },
         Err(e) => Backend::Unavailable(e.to_string()),
     }
 }
@@ -74,7 +93,9 @@ impl Viewport {
     /// The adapter the viewport renders with, once it has drawn.
     pub fn adapter(&self) -> Option<&str> {
         match &self.backend {
-            Some(Backend::Native { renderer, .. } | Backend::Cpu { renderer, .. }) => Some(renderer.adapter_summary()),
+            Some(Backend::Native { renderer, .. } | Backend::Cpu { renderer, .. }) => {
+                Some(renderer.adapter_summary())
+            }
             _ => None,
         }
     }
@@ -102,18 +123,29 @@ impl Viewport {
         }
         if let Some((env, start)) = self.push_drag {
             if let Some(now) = ui.input(|i| i.pointer.interact_pos()) {
-                ui.painter().line_segment([start, now], egui::Stroke::new(2.0, Color32::from_rgb(255, 120, 40)));
+                ui.painter().line_segment(
+                    [start, now],
+                    egui::Stroke::new(2.0, Color32::from_rgb(255, 120, 40)),
+                );
             }
             if response.drag_stopped() {
-                if let Some(end) = response.interact_pointer_pos().or_else(|| ui.input(|i| i.pointer.latest_pos())) {
+                if let Some(end) = response
+                    .interact_pointer_pos()
+                    .or_else(|| ui.input(|i| i.pointer.latest_pos()))
+                {
                     let impulse = self.drag_to_impulse(end - start);
                     if impulse.length() > 0.5 {
-                        commands.push(SessionCommand::Push { env, impulse_n_s: impulse });
+                        commands.push(SessionCommand::Push {
+                            env,
+                            impulse_n_s: impulse,
+                        });
                     }
                 }
                 self.push_drag = None;
             }
-        } else if response.dragged_by(egui::PointerButton::Secondary) || (response.dragged_by(egui::PointerButton::Primary) && shift) {
+        } else if response.dragged_by(egui::PointerButton::Secondary)
+            || (response.dragged_by(egui::PointerButton::Primary) && shift)
+        {
             let d = response.drag_delta();
             self.options.follow = false;
             self.camera.pan(d.x, d.y, rect.height());
@@ -132,12 +164,20 @@ impl Viewport {
         if self.options.follow {
             self.camera.target_m = scene.camera.target_m;
         }
-        let backend = self.backend.get_or_insert_with(|| init_backend(render_state));
+        let backend = self
+            .backend
+            .get_or_insert_with(|| init_backend(render_state));
         let started = Instant::now();
         let drawn = match draw(backend, ui.ctx(), &scene, w_px, h_px) {
             Ok(id) => Some(id),
             Err(e) => {
-                ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, e, egui::FontId::proportional(14.0), Color32::LIGHT_RED);
+                ui.painter().text(
+                    rect.center(),
+                    egui::Align2::CENTER_CENTER,
+                    e,
+                    egui::FontId::proportional(14.0),
+                    Color32::LIGHT_RED,
+                );
                 None
             }
         };
@@ -153,23 +193,47 @@ impl Viewport {
             w_px,
             h_px,
             self.last_render_secs * 1e3,
-            if self.options.follow { " | following" } else { "" }
+            if self.options.follow {
+                " | following"
+            } else {
+                ""
+            }
         );
-        ui.painter().text(rect.left_top() + Vec2::new(6.0, 4.0), egui::Align2::LEFT_TOP, info, egui::FontId::monospace(11.0), Color32::from_gray(200));
-        response.on_hover_text_at_pointer("drag: orbit, right/shift-drag: pan, scroll: zoom, ctrl-drag a robot: push");
+        ui.painter().text(
+            rect.left_top() + Vec2::new(6.0, 4.0),
+            egui::Align2::LEFT_TOP,
+            info,
+            egui::FontId::monospace(11.0),
+            Color32::from_gray(200),
+        );
+        response.on_hover_text_at_pointer(
+            "drag: orbit, right/shift-drag: pan, scroll: zoom, ctrl-drag a robot: push",
+        );
     }
 
     /// The env whose pelvis projects nearest to `pos` (within 80 points).
     fn pick_env(&self, frame: &Frame, rect: Rect, pos: Pos2) -> Option<u32> {
-        let pelvis = frame.bodies.iter().position(|b| b.name == "pelvis").unwrap_or(0);
-        let envs: Vec<u32> = if self.options.all_envs { (0..frame.num_envs).collect() } else { vec![frame.selected_env] };
+        let pelvis = frame
+            .bodies
+            .iter()
+            .position(|b| b.name == "pelvis")
+            .unwrap_or(0);
+        let envs: Vec<u32> = if self.options.all_envs {
+            (0..frame.num_envs).collect()
+        } else {
+            vec![frame.selected_env]
+        };
         let mut best: Option<(u32, f32)> = None;
         for env in envs {
-            let Some(p) = frame.env_poses(env).get(pelvis) else { continue };
+            let Some(p) = frame.env_poses(env).get(pelvis) else {
+                continue;
+            };
             let world = p.translation_m + draw_offset_m(frame, env, &self.options);
             let w = rect.width().max(1.0) as u32;
             let h = rect.height().max(1.0) as u32;
-            let Some(px) = self.camera.project_to_pixel(world, w, h) else { continue };
+            let Some(px) = self.camera.project_to_pixel(world, w, h) else {
+                continue;
+            };
             let d = (rect.min + Vec2::new(px.x, px.y)).distance(pos);
             if d < 80.0 && best.is_none_or(|(_, bd)| d < bd) {
                 best = Some((env, d));
@@ -188,32 +252,62 @@ impl Viewport {
     }
 }
 
-fn draw(backend: &mut Backend, ctx: &egui::Context, scene: &crate::render::RenderScene, w: u32, h: u32) -> Result<egui::TextureId, String> {
+fn draw(
+    backend: &mut Backend,
+    ctx: &egui::Context,
+    scene: &crate::render::RenderScene,
+    w: u32,
+    h: u32,
+) -> Result<egui::TextureId, String> {
     match backend {
-        Backend::Native { renderer, egui, texture } => {
-            renderer.render(scene, w, h).map_err(|e: RenderError| e.to_string())?;
+        Backend::Native {
+            renderer,
+            egui,
+            texture,
+        } => {
+            renderer
+                .render(scene, w, h)
+                .map_err(|e: RenderError| e.to_string())?;
             let generation = renderer.target_generation();
             let view = renderer.target_view().ok_or("render: no target")?;
             let mut egui_renderer = egui.write();
             let id = match *texture {
                 Some((id, g)) if g == generation => id,
                 Some((id, _)) => {
-                    egui_renderer.update_egui_texture_from_wgpu_texture(renderer.device(), view, wgpu::FilterMode::Linear, id);
+                    egui_renderer.update_egui_texture_from_wgpu_texture(
+                        renderer.device(),
+                        view,
+                        wgpu::FilterMode::Linear,
+                        id,
+                    );
                     id
                 }
-                None => egui_renderer.register_native_texture(renderer.device(), view, wgpu::FilterMode::Linear),
+                None => egui_renderer.register_native_texture(
+                    renderer.device(),
+                    view,
+                    wgpu::FilterMode::Linear,
+                ),
             };
             *texture = Some((id, generation));
             Ok(id)
         }
         Backend::Cpu { renderer, texture } => {
-            let image = renderer.render_to_image(scene, w, h).map_err(|e| e.to_string())?;
-            let color = egui::ColorImage::from_rgba_unmultiplied([w as usize, h as usize], image.as_raw());
+            let image = renderer
+                .render_to_image(scene, w, h)
+                .map_err(|e| e.to_string())?;
+            let color =
+                egui::ColorImage::from_rgba_unmultiplied([w as usize, h as usize], image.as_raw());
             match texture {
                 Some(t) => t.set(color, egui::TextureOptions::LINEAR),
-                None => *texture = Some(ctx.load_texture("viewport", color, egui::TextureOptions::LINEAR)),
+                None => {
+                    *texture =
+                        Some(ctx.load_texture("viewport", color, egui::TextureOptions::LINEAR))
+                }
             }
-            texture.as_ref().map(egui::TextureHandle::id).ok_or_else(|| "no texture".to_owned())
+            texture
+                .as_ref()
+                .map(egui::TextureHandle::id)
+                .ok_or_else(|| "no texture".to_owned())
         }
         Backend::Unavailable(reason) => Err(format!("3D viewport unavailable: {reason}")),
     }

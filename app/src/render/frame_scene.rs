@@ -23,7 +23,13 @@ pub struct ViewOptions {
 
 impl Default for ViewOptions {
     fn default() -> Self {
-        Self { all_envs: true, env_spacing_m: 2.0, follow: false, overlays: true, force_scale_m_per_n: 1.0 / 600.0 }
+        Self {
+            all_envs: true,
+            env_spacing_m: 2.0,
+            follow: false,
+            overlays: true,
+            force_scale_m_per_n: 1.0 / 600.0,
+        }
     }
 }
 
@@ -59,26 +65,45 @@ pub fn env_offset_m(env: u32, num_envs: u32, spacing_m: f32) -> Vec3 {
 }
 
 fn pelvis_pose(frame: &Frame, env: u32) -> Option<Pose> {
-    let index = frame.bodies.iter().position(|b| b.name == "pelvis").unwrap_or(0);
+    let index = frame
+        .bodies
+        .iter()
+        .position(|b| b.name == "pelvis")
+        .unwrap_or(0);
     frame.env_poses(env).get(index).copied()
 }
 
 /// The world-frame offset at which `env` is drawn under `options`.
 pub fn draw_offset_m(frame: &Frame, env: u32, options: &ViewOptions) -> Vec3 {
-    if options.all_envs { env_offset_m(env, frame.num_envs, options.env_spacing_m) } else { Vec3::ZERO }
+    if options.all_envs {
+        env_offset_m(env, frame.num_envs, options.env_spacing_m)
+    } else {
+        Vec3::ZERO
+    }
 }
 
 /// Build the scene for `frame`; `camera` is the user's orbit camera (its target is replaced by
 /// the selected env's pelvis when following).
 pub fn scene_from_frame(frame: &Frame, camera: &OrbitCamera, options: &ViewOptions) -> RenderScene {
-    let mut scene = RenderScene { camera: *camera, ..RenderScene::default() };
+    let mut scene = RenderScene {
+        camera: *camera,
+        ..RenderScene::default()
+    };
     let n_bodies = frame.bodies.len();
-    let envs: Vec<u32> = if options.all_envs { (0..frame.num_envs).collect() } else { vec![frame.selected_env] };
+    let envs: Vec<u32> = if options.all_envs {
+        (0..frame.num_envs).collect()
+    } else {
+        vec![frame.selected_env]
+    };
     scene.shapes.reserve(envs.len() * n_bodies);
     for &env in &envs {
         let offset = draw_offset_m(frame, env, options);
         for (body, pose) in frame.bodies.iter().zip(frame.env_poses(env)) {
-            let world = Pose { translation_m: pose.translation_m + offset, rotation: pose.rotation }.compose(body.body_from_shape);
+            let world = Pose {
+                translation_m: pose.translation_m + offset,
+                rotation: pose.rotation,
+            }
+            .compose(body.body_from_shape);
             scene.push_shape(body.shape, world, body.color);
         }
     }
@@ -92,7 +117,8 @@ pub fn scene_from_frame(frame: &Frame, camera: &OrbitCamera, options: &ViewOptio
     }
     if let Some(p) = pelvis {
         if options.all_envs && frame.num_envs > 1 {
-            let centre = Vec3::new(p.translation_m.x, p.translation_m.y, 0.01) + Vec3::new(offset.x, offset.y, 0.0);
+            let centre = Vec3::new(p.translation_m.x, p.translation_m.y, 0.01)
+                + Vec3::new(offset.x, offset.y, 0.0);
             let ring: Vec<Vec3> = (0..=32)
                 .map(|i| {
                     let a = std::f32::consts::TAU * i as f32 / 32.0;
@@ -108,22 +134,47 @@ pub fn scene_from_frame(frame: &Frame, camera: &OrbitCamera, options: &ViewOptio
     let plan = &frame.plan;
     let path: Vec<Vec3> = plan.com_path_m.iter().map(|p| *p + offset).collect();
     scene.push_polyline(&path, colors::COM_PATH);
-    let max_weight = plan.landmarks.iter().map(|l| l.weight).fold(0.0f32, f32::max);
-    let min_weight = plan.landmarks.iter().map(|l| l.weight).fold(f32::INFINITY, f32::min);
+    let max_weight = plan
+        .landmarks
+        .iter()
+        .map(|l| l.weight)
+        .fold(0.0f32, f32::max);
+    let min_weight = plan
+        .landmarks
+        .iter()
+        .map(|l| l.weight)
+        .fold(f32::INFINITY, f32::min);
     for l in &plan.landmarks {
-        let t = if max_weight > min_weight { (l.weight - min_weight) / (max_weight - min_weight) } else { 1.0 };
+        let t = if max_weight > min_weight {
+            (l.weight - min_weight) / (max_weight - min_weight)
+        } else {
+            1.0
+        };
         let color = colors::LANDMARK_LOW.lerp(colors::LANDMARK_HIGH, t);
         let at = l.position_m + offset;
-        scene.push_shape(Shape::Sphere { radius_m: 0.035 }, Pose::from_translation(at), color);
+        scene.push_shape(
+            Shape::Sphere { radius_m: 0.035 },
+            Pose::from_translation(at),
+            color,
+        );
         // A diamond on top, so landmarks inside the body stay visible; bigger = heavier.
         let r = 0.04 + 0.06 * t;
-        let ring = [at + Vec3::X * r, at + Vec3::Z * r, at - Vec3::X * r, at - Vec3::Z * r, at + Vec3::X * r];
+        let ring = [
+            at + Vec3::X * r,
+            at + Vec3::Z * r,
+            at - Vec3::X * r,
+            at - Vec3::Z * r,
+            at + Vec3::X * r,
+        ];
         scene.push_polyline(&ring, color);
         scene.push_line(at - Vec3::Y * r, at + Vec3::Y * r, color);
     }
     for f in &plan.footholds_m {
         scene.push_shape(
-            Shape::Cylinder { radius_m: 0.07, half_height_m: 0.004 },
+            Shape::Cylinder {
+                radius_m: 0.07,
+                half_height_m: 0.004,
+            },
             Pose::from_translation(*f + offset + Vec3::new(0.0, 0.0, 0.004)),
             colors::FOOTHOLD,
         );
@@ -166,7 +217,12 @@ pub fn scene_from_frame(frame: &Frame, camera: &OrbitCamera, options: &ViewOptio
 pub fn overview_camera(num_envs: u32, spacing_m: f32) -> OrbitCamera {
     let cols = (num_envs.max(1) as f32).sqrt().ceil();
     let extent_m = cols * spacing_m;
-    OrbitCamera { target_m: Vec3::new(0.0, 0.0, 0.6), distance_m: (extent_m * 1.5).max(4.0), pitch_rad: 0.6, ..OrbitCamera::default() }
+    OrbitCamera {
+        target_m: Vec3::new(0.0, 0.0, 0.6),
+        distance_m: (extent_m * 1.5).max(4.0),
+        pitch_rad: 0.6,
+        ..OrbitCamera::default()
+    }
 }
 
 #[cfg(test)]

@@ -7,9 +7,9 @@ use bytemuck::{Pod, Zeroable};
 use glam::{Mat3, Mat4, Vec3};
 use wgpu::util::DeviceExt;
 
+use super::RenderError;
 use super::mesh::{self, Mesh, MeshVertex};
 use super::scene::{RenderScene, Shape};
-use super::RenderError;
 
 /// Colour format of the render target: what egui-wgpu accepts as a native texture. Its bytes
 /// are sRGB-encoded: the pipelines draw through an [`RENDER_FORMAT`] view of the same texture,
@@ -123,7 +123,9 @@ pub struct Renderer {
 
 impl std::fmt::Debug for Renderer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Renderer").field("adapter", &self.adapter_summary).finish_non_exhaustive()
+        f.debug_struct("Renderer")
+            .field("adapter", &self.adapter_summary)
+            .finish_non_exhaustive()
     }
 }
 
@@ -132,7 +134,8 @@ impl Renderer {
     /// (`WGPU_BACKEND=vulkan|gl` and `WGPU_ADAPTER_NAME` narrow it); on a machine without a GPU
     /// that is lavapipe (software Vulkan).
     pub fn headless() -> Result<Self, RenderError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::from_env().unwrap_or_default(),
             force_fallback_adapter: false,
@@ -157,7 +160,10 @@ impl Renderer {
         let info = adapter.get_info();
         let summary = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         // GL (llvmpipe) cannot reinterpret Rgba8Unorm as sRGB; the shaders encode there instead.
-        let srgb_view = adapter.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::VIEW_FORMATS);
+        let srgb_view = adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::VIEW_FORMATS);
         Self::build(device, queue, summary, srgb_view)
     }
 
@@ -176,8 +182,17 @@ impl Renderer {
         self.last_stats
     }
 
-    fn build(device: wgpu::Device, queue: wgpu::Queue, adapter_summary: String, srgb_view: bool) -> Self {
-        let target_format = if srgb_view { RENDER_FORMAT } else { COLOR_FORMAT };
+    fn build(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter_summary: String,
+        srgb_view: bool,
+    ) -> Self {
+        let target_format = if srgb_view {
+            RENDER_FORMAT
+        } else {
+            COLOR_FORMAT
+        };
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("mpcrl scene shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
@@ -204,7 +219,10 @@ impl Renderer {
         let globals_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("globals"),
             layout: &bgl,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: globals.as_entire_binding() }],
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene layout"),
@@ -362,11 +380,19 @@ impl Renderer {
             index_count: m.indices.len() as u32,
         };
         let mut meshes = Vec::with_capacity(MESH_SLOTS);
-        for (sphere_segments, sphere_rings, cylinder_segments, capsule_segments, capsule_rings) in TESSELLATION {
+        for (sphere_segments, sphere_rings, cylinder_segments, capsule_segments, capsule_rings) in
+            TESSELLATION
+        {
             meshes.push(upload(mesh::unit_cube(), "cube"));
-            meshes.push(upload(mesh::unit_sphere(sphere_segments, sphere_rings), "sphere"));
+            meshes.push(upload(
+                mesh::unit_sphere(sphere_segments, sphere_rings),
+                "sphere",
+            ));
             meshes.push(upload(mesh::unit_cylinder(cylinder_segments), "cylinder"));
-            meshes.push(upload(mesh::unit_capsule(capsule_segments, capsule_rings), "capsule"));
+            meshes.push(upload(
+                mesh::unit_capsule(capsule_segments, capsule_rings),
+                "capsule",
+            ));
         }
         let instance_capacity = 1024;
         let line_capacity = 1024;
@@ -417,14 +443,22 @@ impl Renderer {
     fn ensure_target(&mut self, width_px: u32, height_px: u32) -> Result<(), RenderError> {
         let max = self.device.limits().max_texture_dimension_2d;
         if width_px == 0 || height_px == 0 || width_px > max || height_px > max {
-            return Err(RenderError::BadSize { width_px, height_px, max_px: max });
+            return Err(RenderError::BadSize {
+                width_px,
+                height_px,
+                max_px: max,
+            });
         }
         if let Some(t) = &self.target {
             if t.width_px == width_px && t.height_px == height_px {
                 return Ok(());
             }
         }
-        let size = wgpu::Extent3d { width: width_px, height: height_px, depth_or_array_layers: 1 };
+        let size = wgpu::Extent3d {
+            width: width_px,
+            height: height_px,
+            depth_or_array_layers: 1,
+        };
         let color = self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("scene colour"),
             size,
@@ -435,7 +469,11 @@ impl Renderer {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::COPY_SRC
                 | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: if self.srgb_view { &[RENDER_FORMAT] } else { &[] },
+            view_formats: if self.srgb_view {
+                &[RENDER_FORMAT]
+            } else {
+                &[]
+            },
         });
         let depth = self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("scene depth"),
@@ -449,12 +487,22 @@ impl Renderer {
         });
         let color_view = color.create_view(&wgpu::TextureViewDescriptor::default());
         let render_view = if self.srgb_view {
-            color.create_view(&wgpu::TextureViewDescriptor { format: Some(RENDER_FORMAT), ..wgpu::TextureViewDescriptor::default() })
+            color.create_view(&wgpu::TextureViewDescriptor {
+                format: Some(RENDER_FORMAT),
+                ..wgpu::TextureViewDescriptor::default()
+            })
         } else {
             color.create_view(&wgpu::TextureViewDescriptor::default())
         };
         let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
-        self.target = Some(Target { width_px, height_px, color, color_view, render_view, depth_view });
+        self.target = Some(Target {
+            width_px,
+            height_px,
+            color,
+            color_view,
+            render_view,
+            depth_view,
+        });
         self.target_generation += 1;
         Ok(())
     }
@@ -478,12 +526,16 @@ impl Renderer {
         for inst in &scene.shapes {
             let base = inst.world_from_shape.to_mat4();
             let color = inst.color.0;
-            let lod = usize::from(inst.world_from_shape.translation_m.distance(eye) > LOD_DISTANCE_M);
+            let lod =
+                usize::from(inst.world_from_shape.translation_m.distance(eye) > LOD_DISTANCE_M);
             let mut push = |kind: MeshKind, local: Mat4, params: [f32; 4]| {
                 let m = base * local;
                 let normal = Mat3::from_mat4(m).inverse().transpose();
                 let n = normal.to_cols_array_2d();
-                if let Some(list) = self.instances_by_kind.get_mut(kind as usize + MESH_KINDS * lod) {
+                if let Some(list) = self
+                    .instances_by_kind
+                    .get_mut(kind as usize + MESH_KINDS * lod)
+                {
                     list.push(Instance {
                         world_from_mesh: m.to_cols_array_2d(),
                         normal_from_mesh: n.map(|c| [c[0], c[1], c[2], 0.0]),
@@ -492,7 +544,13 @@ impl Renderer {
                     });
                 }
             };
-            let positive = |v: f32| if v.is_finite() { v.abs().max(1e-5) } else { 1e-5 };
+            let positive = |v: f32| {
+                if v.is_finite() {
+                    v.abs().max(1e-5)
+                } else {
+                    1e-5
+                }
+            };
             match inst.shape {
                 Shape::Box { half_extents_m } => push(
                     MeshKind::Cube,
@@ -503,28 +561,55 @@ impl Renderer {
                     )),
                     [0.0; 4],
                 ),
-                Shape::Sphere { radius_m } => {
-                    push(MeshKind::Sphere, Mat4::from_scale(Vec3::splat(positive(radius_m))), [0.0; 4])
-                }
-                Shape::Cylinder { radius_m, half_height_m } => {
+                Shape::Sphere { radius_m } => push(
+                    MeshKind::Sphere,
+                    Mat4::from_scale(Vec3::splat(positive(radius_m))),
+                    [0.0; 4],
+                ),
+                Shape::Cylinder {
+                    radius_m,
+                    half_height_m,
+                } => {
                     let r = positive(radius_m);
-                    push(MeshKind::Cylinder, Mat4::from_scale(Vec3::new(r, r, positive(half_height_m))), [0.0; 4]);
+                    push(
+                        MeshKind::Cylinder,
+                        Mat4::from_scale(Vec3::new(r, r, positive(half_height_m))),
+                        [0.0; 4],
+                    );
                 }
-                Shape::Capsule { radius_m, half_height_m } => {
+                Shape::Capsule {
+                    radius_m,
+                    half_height_m,
+                } => {
                     // One stretched mesh (see `mesh::unit_capsule`); the pose stays rigid.
-                    push(MeshKind::Capsule, Mat4::IDENTITY, [positive(radius_m), positive(half_height_m), 0.0, 0.0]);
+                    push(
+                        MeshKind::Capsule,
+                        Mat4::IDENTITY,
+                        [positive(radius_m), positive(half_height_m), 0.0, 0.0],
+                    );
                 }
             }
         }
         self.line_vertices.clear();
         for l in &scene.lines {
-            self.line_vertices.push(LineVertex { position: l.start_m.to_array(), color: l.color.0 });
-            self.line_vertices.push(LineVertex { position: l.end_m.to_array(), color: l.color.0 });
+            self.line_vertices.push(LineVertex {
+                position: l.start_m.to_array(),
+                color: l.color.0,
+            });
+            self.line_vertices.push(LineVertex {
+                position: l.end_m.to_array(),
+                color: l.color.0,
+            });
         }
     }
 
     /// Draw `scene` into the off-screen target of the given size and submit the work.
-    pub fn render(&mut self, scene: &RenderScene, width_px: u32, height_px: u32) -> Result<(), RenderError> {
+    pub fn render(
+        &mut self,
+        scene: &RenderScene,
+        width_px: u32,
+        height_px: u32,
+    ) -> Result<(), RenderError> {
         self.ensure_target(width_px, height_px)?;
         self.fill_instances(scene);
 
@@ -552,14 +637,22 @@ impl Renderer {
             offset += list.len();
         }
         if !self.line_vertices.is_empty() {
-            self.queue.write_buffer(&self.line_buffer, 0, bytemuck::cast_slice(&self.line_vertices));
+            self.queue.write_buffer(
+                &self.line_buffer,
+                0,
+                bytemuck::cast_slice(&self.line_vertices),
+            );
         }
 
         let aspect = width_px as f32 / height_px as f32;
         let ground = scene.ground.unwrap_or_default();
         let globals = Globals {
             clip_from_world: scene.camera.clip_from_world(aspect).to_cols_array_2d(),
-            light_dir_world: scene.light_dir_world.normalize_or(Vec3::Z).extend(0.0).to_array(),
+            light_dir_world: scene
+                .light_dir_world
+                .normalize_or(Vec3::Z)
+                .extend(0.0)
+                .to_array(),
             eye_world: scene.camera.eye_m().extend(1.0).to_array(),
             grid: [
                 ground.cell_m.max(1e-3),
@@ -570,20 +663,34 @@ impl Renderer {
             grid_color: ground.color.0,
             grid_line_color: ground.line_color.0,
         };
-        self.queue.write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
 
         let Some(target) = &self.target else {
             return Err(RenderError::NoTarget);
         };
-        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene") });
-        let mut stats = DrawStats { instances: total_instances as u32, lines: segments as u32, draw_calls: 0 };
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("scene"),
+            });
+        let mut stats = DrawStats {
+            instances: total_instances as u32,
+            lines: segments as u32,
+            draw_calls: 0,
+        };
         {
             // Linear clear colour for the sRGB view; pre-encoded without one.
             let [r, g, b, a] = if self.srgb_view {
                 scene.background.0
             } else {
                 let [sr, sg, sb] = scene.background.to_srgb8();
-                [f32::from(sr) / 255.0, f32::from(sg) / 255.0, f32::from(sb) / 255.0, scene.background.0[3]]
+                [
+                    f32::from(sr) / 255.0,
+                    f32::from(sg) / 255.0,
+                    f32::from(sb) / 255.0,
+                    scene.background.0[3],
+                ]
             };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene pass"),
@@ -603,7 +710,10 @@ impl Renderer {
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &target.depth_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
                     stencil_ops: None,
                 }),
                 timestamp_writes: None,
@@ -649,14 +759,19 @@ impl Renderer {
         };
         let (w, h) = (target.width_px, target.height_px);
         let unpadded = w * 4;
-        let padded = unpadded.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded = unpadded.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("read-back"),
             size: u64::from(padded) * u64::from(h),
             usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
             mapped_at_creation: false,
         });
-        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read-back") });
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("read-back"),
+            });
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &target.color,
@@ -666,9 +781,17 @@ impl Renderer {
             },
             wgpu::TexelCopyBufferInfo {
                 buffer: &buffer,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(h) },
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded),
+                    rows_per_image: Some(h),
+                },
             },
-            wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
         );
         self.queue.submit([encoder.finish()]);
         let slice = buffer.slice(..);
@@ -684,13 +807,16 @@ impl Renderer {
             .map_err(|e| RenderError::ReadBack(e.to_string()))?;
         let mut pixels = Vec::with_capacity((unpadded * h) as usize);
         {
-            let view = slice.get_mapped_range().map_err(|e| RenderError::ReadBack(e.to_string()))?;
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::ReadBack(e.to_string()))?;
             for row in view.chunks(padded as usize).take(h as usize) {
                 pixels.extend_from_slice(row.get(..unpadded as usize).unwrap_or(row));
             }
         }
         buffer.unmap();
-        image::RgbaImage::from_raw(w, h, pixels).ok_or(RenderError::ReadBack("short pixel buffer".into()))
+        image::RgbaImage::from_raw(w, h, pixels)
+            .ok_or(RenderError::ReadBack("short pixel buffer".into()))
     }
 
     /// Render `scene` at `width_px × height_px` and read it back.
@@ -715,8 +841,10 @@ impl Renderer {
 
 /// Write an image as PNG, naming the file in the error.
 pub fn write_png(image: &image::RgbaImage, path: &Path) -> Result<(), RenderError> {
-    image.save_with_format(path, image::ImageFormat::Png).map_err(|e| RenderError::WritePng {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    })
+    image
+        .save_with_format(path, image::ImageFormat::Png)
+        .map_err(|e| RenderError::WritePng {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })
 }

@@ -44,7 +44,11 @@ pub fn unit_cube() -> Mesh {
     ];
     for (n, u, v) in faces {
         let corner = |su: f32, sv: f32| {
-            [n[0] + su * u[0] + sv * v[0], n[1] + su * u[1] + sv * v[1], n[2] + su * u[2] + sv * v[2]]
+            [
+                n[0] + su * u[0] + sv * v[0],
+                n[1] + su * u[1] + sv * v[1],
+                n[2] + su * u[2] + sv * v[2],
+            ]
         };
         let a = mesh.push(corner(-1.0, -1.0), n);
         let b = mesh.push(corner(1.0, -1.0), n);
@@ -75,7 +79,8 @@ pub fn unit_sphere(segments: u32, rings: u32) -> Mesh {
         for s in 0..segments {
             let a = r * stride + s;
             let b = a + stride;
-            mesh.indices.extend_from_slice(&[a, b, a + 1, a + 1, b, b + 1]);
+            mesh.indices
+                .extend_from_slice(&[a, b, a + 1, a + 1, b, b + 1]);
         }
     }
     mesh
@@ -91,8 +96,15 @@ pub fn unit_capsule(segments: u32, rings: u32) -> Mesh {
     let mut mesh = Mesh::default();
     // Rows from the north pole to the equator on the top cap, then from the equator to the
     // south pole on the bottom cap; the two equator rows bound the cylindrical side.
-    let mut rows: Vec<(f32, f32)> = (0..=rings).map(|r| (std::f32::consts::FRAC_PI_2 * r as f32 / rings as f32, 1.0)).collect();
-    rows.extend((0..=rings).map(|r| (std::f32::consts::FRAC_PI_2 * (1.0 + r as f32 / rings as f32), -1.0)));
+    let mut rows: Vec<(f32, f32)> = (0..=rings)
+        .map(|r| (std::f32::consts::FRAC_PI_2 * r as f32 / rings as f32, 1.0))
+        .collect();
+    rows.extend((0..=rings).map(|r| {
+        (
+            std::f32::consts::FRAC_PI_2 * (1.0 + r as f32 / rings as f32),
+            -1.0,
+        )
+    }));
     for (theta, z_offset) in &rows {
         let (st, ct) = theta.sin_cos();
         for s in 0..=segments {
@@ -107,7 +119,8 @@ pub fn unit_capsule(segments: u32, rings: u32) -> Mesh {
         for s in 0..segments {
             let a = r * stride + s;
             let b = a + stride;
-            mesh.indices.extend_from_slice(&[a, b, a + 1, a + 1, b, b + 1]);
+            mesh.indices
+                .extend_from_slice(&[a, b, a + 1, a + 1, b, b + 1]);
         }
     }
     mesh
@@ -126,7 +139,8 @@ pub fn unit_cylinder(segments: u32) -> Mesh {
     }
     for s in 0..segments {
         let a = 2 * s;
-        mesh.indices.extend_from_slice(&[a, a + 2, a + 1, a + 1, a + 2, a + 3]);
+        mesh.indices
+            .extend_from_slice(&[a, a + 2, a + 1, a + 1, a + 2, a + 3]);
     }
     // Caps.
     for (z, normal_z) in [(1.0f32, 1.0f32), (-1.0, -1.0)] {
@@ -158,7 +172,8 @@ mod tests {
     /// checked against the geometric normal from the cross product.
     fn assert_outward(mesh: &Mesh) {
         for tri in mesh.indices.chunks(3) {
-            let [a, b, c] = [tri[0], tri[1], tri[2]].map(|i| glam::Vec3::from(mesh.vertices[i as usize].position));
+            let [a, b, c] = [tri[0], tri[1], tri[2]]
+                .map(|i| glam::Vec3::from(mesh.vertices[i as usize].position));
             let n_geo = (b - a).cross(c - a);
             if n_geo.length() < 1e-6 {
                 continue; // Degenerate pole triangles of the UV sphere.
@@ -186,7 +201,10 @@ mod tests {
         for v in &capsule.vertices {
             let p = glam::Vec3::from(v.position);
             let n = glam::Vec3::from(v.normal);
-            assert!(p.z.abs() >= 1.0 - 1e-6, "capsule vertex {p} has no cap side");
+            assert!(
+                p.z.abs() >= 1.0 - 1e-6,
+                "capsule vertex {p} has no cap side"
+            );
             assert!((p - n - glam::Vec3::new(0.0, 0.0, p.z.signum())).length() < 1e-6);
         }
         let cyl = unit_cylinder(16);

@@ -10,23 +10,30 @@ pub mod mesh;
 pub mod offline;
 mod scene;
 
-pub use frame_scene::{draw_offset_m, env_offset_m, overview_camera, scene_from_frame, ViewOptions};
-pub use gpu::{write_png, DrawStats, Renderer, COLOR_FORMAT};
+pub use frame_scene::{
+    ViewOptions, draw_offset_m, env_offset_m, overview_camera, scene_from_frame,
+};
+pub use gpu::{COLOR_FORMAT, DrawStats, Renderer, write_png};
 pub use scene::{
-    GroundGrid, LineSegment, OrbitCamera, Pose, RenderScene, Rgba, Shape, ShapeInstance, MAX_PITCH_RAD,
+    GroundGrid, LineSegment, MAX_PITCH_RAD, OrbitCamera, Pose, RenderScene, Rgba, Shape,
+    ShapeInstance,
 };
 
 /// Why rendering failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     /// No wgpu adapter: on a machine without a GPU install lavapipe (`mesa-vulkan-drivers`).
-    #[error("render: no wgpu adapter found ({0}); install mesa-vulkan-drivers (lavapipe) or set WGPU_BACKEND=gl")]
+    #[error(
+        "render: no wgpu adapter found ({0}); install mesa-vulkan-drivers (lavapipe) or set WGPU_BACKEND=gl"
+    )]
     NoAdapter(String),
     /// The adapter refused to create a device.
     #[error("render: could not create a wgpu device: {0}")]
     NoDevice(String),
     /// The requested target size is zero or above the device limit.
-    #[error("render: target size {width_px}x{height_px} px is invalid (expected 1..={max_px} per side)")]
+    #[error(
+        "render: target size {width_px}x{height_px} px is invalid (expected 1..={max_px} per side)"
+    )]
     BadSize {
         /// Requested width.
         width_px: u32,

@@ -3,10 +3,10 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use super::frame_scene::{overview_camera, scene_from_frame, ViewOptions};
-use super::gpu::{write_png, Renderer};
 use super::RenderError;
-use crate::session::{build_env, Session, SessionCommand, SessionError};
+use super::frame_scene::{ViewOptions, overview_camera, scene_from_frame};
+use super::gpu::{Renderer, write_png};
+use crate::session::{Session, SessionCommand, SessionError, build_env};
 
 /// What `mpcrl render` does.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,10 +81,16 @@ pub fn render_offline(job: &OfflineRender) -> Result<OfflineReport, OfflineError
     session.submit(SessionCommand::SetPaused(false));
     let mut renderer = Renderer::headless()?;
     if let Some(dir) = &job.out_dir {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| OfflineError::OutDir { path: dir.display().to_string(), reason: e.to_string() })?;
+        std::fs::create_dir_all(dir).map_err(|e| OfflineError::OutDir {
+            path: dir.display().to_string(),
+            reason: e.to_string(),
+        })?;
     }
-    let options = ViewOptions { all_envs: job.all_envs, follow: !job.all_envs, ..ViewOptions::default() };
+    let options = ViewOptions {
+        all_envs: job.all_envs,
+        follow: !job.all_envs,
+        ..ViewOptions::default()
+    };
     let camera = if job.all_envs {
         overview_camera(job.num_envs, options.env_spacing_m)
     } else {

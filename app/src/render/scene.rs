@@ -17,7 +17,12 @@ impl Rgba {
 
     /// An opaque colour from 8-bit sRGB components (what colour pickers and PNG viewers show).
     pub fn from_srgb8(r: u8, g: u8, b: u8) -> Self {
-        Self([srgb8_to_linear(r), srgb8_to_linear(g), srgb8_to_linear(b), 1.0])
+        Self([
+            srgb8_to_linear(r),
+            srgb8_to_linear(g),
+            srgb8_to_linear(b),
+            1.0,
+        ])
     }
 
     /// The 8-bit sRGB value the renderer writes for this colour when it is drawn unlit.
@@ -39,12 +44,20 @@ impl Rgba {
 
 fn srgb8_to_linear(c: u8) -> f32 {
     let c = f32::from(c) / 255.0;
-    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 fn linear_to_srgb8(c: f32) -> u8 {
     let c = c.clamp(0.0, 1.0);
-    let s = if c <= 0.003_130_8 { c * 12.92 } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+    let s = if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
     // In [0, 255] after the clamp, so the cast cannot truncate out of range.
     (s * 255.0).round() as u8
 }
@@ -89,11 +102,17 @@ pub struct Pose {
 
 impl Pose {
     /// The identity pose.
-    pub const IDENTITY: Self = Self { translation_m: Vec3::ZERO, rotation: Quat::IDENTITY };
+    pub const IDENTITY: Self = Self {
+        translation_m: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    };
 
     /// A pure translation.
     pub fn from_translation(translation_m: Vec3) -> Self {
-        Self { translation_m, rotation: Quat::IDENTITY }
+        Self {
+            translation_m,
+            rotation: Quat::IDENTITY,
+        }
     }
 
     /// The pose as a 4×4 matrix.
@@ -201,7 +220,10 @@ impl OrbitCamera {
     /// Eye position in the world frame.
     pub fn eye_m(&self) -> Vec3 {
         let (sy, cy) = self.yaw_rad.sin_cos();
-        let (sp, cp) = self.pitch_rad.clamp(-MAX_PITCH_RAD, MAX_PITCH_RAD).sin_cos();
+        let (sp, cp) = self
+            .pitch_rad
+            .clamp(-MAX_PITCH_RAD, MAX_PITCH_RAD)
+            .sin_cos();
         self.target_m + self.distance_m * Vec3::new(cp * cy, cp * sy, sp)
     }
 
@@ -214,7 +236,12 @@ impl OrbitCamera {
     pub fn clip_from_view(&self, aspect: f32) -> Mat4 {
         let near_m = self.near_m.max(1e-4);
         let far_m = self.far_m.max(near_m * 2.0);
-        glam::camera::rh::proj::directx::perspective(self.fov_y_rad.clamp(0.01, 3.1), aspect.max(1e-3), near_m, far_m)
+        glam::camera::rh::proj::directx::perspective(
+            self.fov_y_rad.clamp(0.01, 3.1),
+            aspect.max(1e-3),
+            near_m,
+            far_m,
+        )
     }
 
     /// `clip_from_view * view_from_world`.
@@ -247,7 +274,8 @@ impl OrbitCamera {
     /// Move the target in the view plane by a drag of `(dx_px, dy_px)` in a viewport
     /// `height_px` tall, so the point under the cursor stays under it at the target's depth.
     pub fn pan(&mut self, dx_px: f32, dy_px: f32, height_px: f32) {
-        let metres_per_px = 2.0 * self.distance_m * (self.fov_y_rad * 0.5).tan() / height_px.max(1.0);
+        let metres_per_px =
+            2.0 * self.distance_m * (self.fov_y_rad * 0.5).tan() / height_px.max(1.0);
         let forward = (self.target_m - self.eye_m()).normalize_or_zero();
         let right = forward.cross(Vec3::Z).normalize_or_zero();
         let up = right.cross(forward);
@@ -295,12 +323,20 @@ impl Default for RenderScene {
 impl RenderScene {
     /// Add a shape.
     pub fn push_shape(&mut self, shape: Shape, world_from_shape: Pose, color: Rgba) {
-        self.shapes.push(ShapeInstance { shape, world_from_shape, color });
+        self.shapes.push(ShapeInstance {
+            shape,
+            world_from_shape,
+            color,
+        });
     }
 
     /// Add a line segment.
     pub fn push_line(&mut self, start_m: Vec3, end_m: Vec3, color: Rgba) {
-        self.lines.push(LineSegment { start_m, end_m, color });
+        self.lines.push(LineSegment {
+            start_m,
+            end_m,
+            color,
+        });
     }
 
     /// Add a polyline through `points_m`.
@@ -350,23 +386,37 @@ mod tests {
             far_m: 100.0,
         };
         assert!((cam.eye_m() - Vec3::new(2.0, 0.0, 0.0)).length() < 1e-6);
-        let px = cam.project_to_pixel(Vec3::new(0.0, 1.0, 0.5), 200, 200).expect("in view");
+        let px = cam
+            .project_to_pixel(Vec3::new(0.0, 1.0, 0.5), 200, 200)
+            .expect("in view");
         assert!((px - Vec2::new(150.0, 75.0)).length() < 1e-3, "{px}");
         let centre = cam.project_to_pixel(Vec3::ZERO, 320, 200).expect("in view");
         assert!((centre - Vec2::new(160.0, 100.0)).length() < 1e-3);
         // Behind the eye: not visible.
-        assert!(cam.project_to_pixel(Vec3::new(3.0, 0.0, 0.0), 200, 200).is_none());
+        assert!(
+            cam.project_to_pixel(Vec3::new(3.0, 0.0, 0.0), 200, 200)
+                .is_none()
+        );
     }
 
     #[test]
     fn pan_keeps_distance_and_moves_target_sideways() {
-        let mut cam = OrbitCamera { yaw_rad: 0.0, pitch_rad: 0.0, target_m: Vec3::ZERO, ..OrbitCamera::default() };
+        let mut cam = OrbitCamera {
+            yaw_rad: 0.0,
+            pitch_rad: 0.0,
+            target_m: Vec3::ZERO,
+            ..OrbitCamera::default()
+        };
         let d = cam.distance_m;
         cam.pan(-100.0, 0.0, 400.0);
         // Dragging left by 100 px moves the target +right (+y from this view) by
         // 100 * 2 d tan(fov/2) / 400.
         let expected = 100.0 * 2.0 * d * (cam.fov_y_rad * 0.5).tan() / 400.0;
-        assert!((cam.target_m - Vec3::new(0.0, expected, 0.0)).length() < 1e-5, "{}", cam.target_m);
+        assert!(
+            (cam.target_m - Vec3::new(0.0, expected, 0.0)).length() < 1e-5,
+            "{}",
+            cam.target_m
+        );
         assert_eq!(cam.distance_m, d);
         cam.orbit(0.0, 10.0);
         assert_eq!(cam.pitch_rad, MAX_PITCH_RAD);

@@ -5,9 +5,9 @@ use std::sync::Arc;
 
 use glam::{Quat, Vec2, Vec3};
 
+use super::SessionError;
 use super::frame::{BodyVisual, Frame, Landmark, PlanView, SolverView};
 use super::params::{ParamClass, ParamSpec};
-use super::SessionError;
 use crate::render::{Pose, Rgba, Shape};
 
 /// Inputs of one control step, gathered by the session at the step boundary.
@@ -187,7 +187,11 @@ impl StandEnv {
     fn reset_env(&self, env: u32, seed: u64) -> EnvState {
         let mut rng = seed ^ (u64::from(env) + 1).wrapping_mul(0xA076_1D64_78BD_642F);
         let lean = Vec2::new(uniform01(&mut rng) - 0.5, uniform01(&mut rng) - 0.5) * 0.04;
-        EnvState { lean_m: lean, rng, ..EnvState::default() }
+        EnvState {
+            lean_m: lean,
+            rng,
+            ..EnvState::default()
+        }
     }
 
     /// Closed-loop acceleration of the lean.
@@ -213,20 +217,26 @@ impl StandEnv {
     }
 
     fn landmark_stage(&self, fraction: f32) -> usize {
-        ((self.config.horizon_steps as f32 * fraction).round() as usize).clamp(1, self.config.horizon_steps as usize)
+        ((self.config.horizon_steps as f32 * fraction).round() as usize)
+            .clamp(1, self.config.horizon_steps as usize)
     }
 
     fn world_com(&self, s: &EnvState, stage: usize, lean: Vec2, twist: [f32; 3]) -> Vec3 {
         // The base keeps the current command over the horizon.
         let t = stage as f32 * self.config.control_dt_secs;
         let (sin_h, cos_h) = s.heading_rad.sin_cos();
-        let v = Vec2::new(cos_h * twist[0] - sin_h * twist[1], sin_h * twist[0] + cos_h * twist[1]);
+        let v = Vec2::new(
+            cos_h * twist[0] - sin_h * twist[1],
+            sin_h * twist[0] + cos_h * twist[1],
+        );
         let base = s.base_m + v * t;
         Vec3::new(base.x + lean.x, base.y + lean.y, self.config.com_height_m)
     }
 
     fn update_terms(&mut self, env: usize) {
-        let Some(s) = self.envs.get(env).copied() else { return };
+        let Some(s) = self.envs.get(env).copied() else {
+            return;
+        };
         let mut pred = Vec::with_capacity(self.config.horizon_steps as usize + 1);
         self.predict(&s, &mut pred);
         let sigma = self.config.landmark_sigma_m.max(1e-6);
@@ -245,7 +255,10 @@ impl StandEnv {
         let upright = (-(s.lean_m.length() / sigma).powi(2)).exp();
         let effort = s.last_control_mps2.length_squared();
         let row = [upright, effort, landmark_total / weight_total];
-        if let Some(out) = self.raw.get_mut(env * TERM_NAMES.len()..(env + 1) * TERM_NAMES.len()) {
+        if let Some(out) = self
+            .raw
+            .get_mut(env * TERM_NAMES.len()..(env + 1) * TERM_NAMES.len())
+        {
             out.copy_from_slice(&row);
         }
     }
@@ -256,19 +269,120 @@ impl StandEnv {
         self.landmark_rewards = vec![0.0; n * LANDMARKS.len()];
     }
 
-    fn param_table(&self) -> Vec<(&'static str, ParamClass, f64, f64, &'static str, bool, f64, &'static str)> {
+    fn param_table(
+        &self,
+    ) -> Vec<(
+        &'static str,
+        ParamClass,
+        f64,
+        f64,
+        &'static str,
+        bool,
+        f64,
+        &'static str,
+    )> {
         let c = &self.config;
         vec![
-            ("rewards.upright.weight", ParamClass::Live, 0.0, 5.0, "", false, f64::from(c.term_weights[0]), "weight of exp(-(lean/sigma)^2)"),
-            ("rewards.effort.weight", ParamClass::Live, -1.0, 0.0, "", false, f64::from(c.term_weights[1]), "weight of |u|^2 (balance acceleration)"),
-            ("rewards.mpc_landmark.weight", ParamClass::Live, 0.0, 5.0, "", false, f64::from(c.term_weights[2]), "weight of the landmark reward"),
-            ("pd.kp_per_s2", ParamClass::Live, 0.0, 200.0, "1/s^2", false, f64::from(c.kp_per_s2), "balance stiffness (stable above g/h)"),
-            ("pd.kd_per_s", ParamClass::Live, 0.0, 50.0, "1/s", false, f64::from(c.kd_per_s), "balance damping"),
-            ("perturbation.accel_std_mps2", ParamClass::Live, 0.0, 10.0, "m/s^2", false, f64::from(c.perturbation_std_mps2), "std of the random CoM acceleration"),
-            ("mpc.landmark_sigma_m", ParamClass::Live, 0.005, 1.0, "m", false, f64::from(c.landmark_sigma_m), "width of the landmark and upright rewards"),
-            ("mpc.horizon_steps", ParamClass::Rebuild, 2.0, 200.0, "steps", true, f64::from(c.horizon_steps), "plan length"),
-            ("sim.control_dt_secs", ParamClass::Rebuild, 0.005, 0.1, "s", false, f64::from(c.control_dt_secs), "control period"),
-            ("env.num_envs", ParamClass::Restart, 1.0, 1024.0, "", true, f64::from(c.num_envs), "number of envs"),
+            (
+                "rewards.upright.weight",
+                ParamClass::Live,
+                0.0,
+                5.0,
+                "",
+                false,
+                f64::from(c.term_weights[0]),
+                "weight of exp(-(lean/sigma)^2)",
+            ),
+            (
+                "rewards.effort.weight",
+                ParamClass::Live,
+                -1.0,
+                0.0,
+                "",
+                false,
+                f64::from(c.term_weights[1]),
+                "weight of |u|^2 (balance acceleration)",
+            ),
+            (
+                "rewards.mpc_landmark.weight",
+                ParamClass::Live,
+                0.0,
+                5.0,
+                "",
+                false,
+                f64::from(c.term_weights[2]),
+                "weight of the landmark reward",
+            ),
+            (
+                "pd.kp_per_s2",
+                ParamClass::Live,
+                0.0,
+                200.0,
+                "1/s^2",
+                false,
+                f64::from(c.kp_per_s2),
+                "balance stiffness (stable above g/h)",
+            ),
+            (
+                "pd.kd_per_s",
+                ParamClass::Live,
+                0.0,
+                50.0,
+                "1/s",
+                false,
+                f64::from(c.kd_per_s),
+                "balance damping",
+            ),
+            (
+                "perturbation.accel_std_mps2",
+                ParamClass::Live,
+                0.0,
+                10.0,
+                "m/s^2",
+                false,
+                f64::from(c.perturbation_std_mps2),
+                "std of the random CoM acceleration",
+            ),
+            (
+                "mpc.landmark_sigma_m",
+                ParamClass::Live,
+                0.005,
+                1.0,
+                "m",
+                false,
+                f64::from(c.landmark_sigma_m),
+                "width of the landmark and upright rewards",
+            ),
+            (
+                "mpc.horizon_steps",
+                ParamClass::Rebuild,
+                2.0,
+                200.0,
+                "steps",
+                true,
+                f64::from(c.horizon_steps),
+                "plan length",
+            ),
+            (
+                "sim.control_dt_secs",
+                ParamClass::Rebuild,
+                0.005,
+                0.1,
+                "s",
+                false,
+                f64::from(c.control_dt_secs),
+                "control period",
+            ),
+            (
+                "env.num_envs",
+                ParamClass::Restart,
+                1.0,
+                1024.0,
+                "",
+                true,
+                f64::from(c.num_envs),
+                "number of envs",
+            ),
         ]
     }
 }
@@ -297,16 +411,18 @@ impl SessionEnv for StandEnv {
     fn params(&self) -> Vec<ParamSpec> {
         self.param_table()
             .into_iter()
-            .map(|(path, class, min, max, unit, integer, value, doc)| ParamSpec {
-                path: path.to_owned(),
-                class,
-                min,
-                max,
-                unit: unit.to_owned(),
-                integer,
-                value,
-                doc: doc.to_owned(),
-            })
+            .map(
+                |(path, class, min, max, unit, integer, value, doc)| ParamSpec {
+                    path: path.to_owned(),
+                    class,
+                    min,
+                    max,
+                    unit: unit.to_owned(),
+                    integer,
+                    value,
+                    doc: doc.to_owned(),
+                },
+            )
             .collect()
     }
 
@@ -330,7 +446,11 @@ impl SessionEnv for StandEnv {
                 let seed = self.seed;
                 self.reset(seed);
             }
-            _ => return Err(SessionError::UnknownParam { path: path.to_owned() }),
+            _ => {
+                return Err(SessionError::UnknownParam {
+                    path: path.to_owned(),
+                });
+            }
         }
         for env in 0..self.envs.len() {
             self.update_terms(env);
@@ -341,7 +461,9 @@ impl SessionEnv for StandEnv {
     fn reset(&mut self, seed: u64) {
         self.seed = seed;
         self.resize_buffers();
-        self.envs = (0..self.config.num_envs).map(|e| self.reset_env(e, seed)).collect();
+        self.envs = (0..self.config.num_envs)
+            .map(|e| self.reset_env(e, seed))
+            .collect();
         for env in 0..self.envs.len() {
             self.update_terms(env);
         }
@@ -359,10 +481,13 @@ impl SessionEnv for StandEnv {
         }
         let [vx, vy, yaw_rate] = inputs.command_twist;
         for i in 0..self.envs.len() {
-            let Some(mut s) = self.envs.get(i).copied() else { continue };
+            let Some(mut s) = self.envs.get(i).copied() else {
+                continue;
+            };
             for _ in 0..substeps {
                 let u = self.control(s.lean_m, s.lean_vel_mps);
-                let noise = Vec2::new(gaussian(&mut s.rng), gaussian(&mut s.rng)) * self.config.perturbation_std_mps2;
+                let noise = Vec2::new(gaussian(&mut s.rng), gaussian(&mut s.rng))
+                    * self.config.perturbation_std_mps2;
                 let a = w2 * s.lean_m - u + noise;
                 s.lean_vel_mps += a * dt;
                 s.lean_m += s.lean_vel_mps * dt;
@@ -375,7 +500,11 @@ impl SessionEnv for StandEnv {
                 // Fell (or went non-finite): stand this env up again where it is.
                 self.falls += 1;
                 let fresh = self.reset_env(i as u32, s.rng);
-                s = EnvState { base_m: s.base_m, heading_rad: s.heading_rad, ..fresh };
+                s = EnvState {
+                    base_m: s.base_m,
+                    heading_rad: s.heading_rad,
+                    ..fresh
+                };
             }
             if let Some(slot) = self.envs.get_mut(i) {
                 *slot = s;
@@ -403,7 +532,11 @@ impl SessionEnv for StandEnv {
             };
             for (offset, tilts) in &self.body_offsets {
                 let local = world_from_base.rotation * *offset;
-                let (rot, pos) = if *tilts { (tilt, tilt * local) } else { (Quat::IDENTITY, local) };
+                let (rot, pos) = if *tilts {
+                    (tilt, tilt * local)
+                } else {
+                    (Quat::IDENTITY, local)
+                };
                 frame.body_poses.push(Pose {
                     translation_m: world_from_base.translation_m + pos,
                     rotation: rot * world_from_base.rotation,
@@ -416,12 +549,18 @@ impl SessionEnv for StandEnv {
         frame.landmarks_per_env = LANDMARKS.len() as u32;
         frame.plan = PlanView::default();
         frame.solver = None;
-        let Some(s) = self.envs.get(selected_env as usize) else { return };
+        let Some(s) = self.envs.get(selected_env as usize) else {
+            return;
+        };
         let started = std::time::Instant::now();
         let mut pred = Vec::new();
         self.predict(s, &mut pred);
         let twist = frame.command_twist;
-        frame.plan.com_path_m = pred.iter().enumerate().map(|(k, x)| self.world_com(s, k, *x, twist)).collect();
+        frame.plan.com_path_m = pred
+            .iter()
+            .enumerate()
+            .map(|(k, x)| self.world_com(s, k, *x, twist))
+            .collect();
         let sigma = self.config.landmark_sigma_m.max(1e-6);
         for (fraction, weight) in LANDMARKS {
             let stage = self.landmark_stage(fraction);
@@ -438,13 +577,23 @@ impl SessionEnv for StandEnv {
         let (sin_h, cos_h) = s.heading_rad.sin_cos();
         let side = Vec2::new(-sin_h, cos_h) * 0.1;
         let mass = self.config.mass_kg;
-        let next_u = pred.get(1).map_or(Vec2::ZERO, |x| self.control(*x, s.lean_vel_mps));
+        let next_u = pred
+            .get(1)
+            .map_or(Vec2::ZERO, |x| self.control(*x, s.lean_vel_mps));
         for foot in [s.base_m + side, s.base_m - side] {
             let at = Vec3::new(foot.x, foot.y, 0.0);
             frame.plan.footholds_m.push(at);
             // Each foot carries half the weight plus half the horizontal balance force.
-            let measured = Vec3::new(0.5 * mass * s.last_control_mps2.x, 0.5 * mass * s.last_control_mps2.y, 0.5 * mass * GRAVITY_MPS2);
-            let planned = Vec3::new(0.5 * mass * next_u.x, 0.5 * mass * next_u.y, 0.5 * mass * GRAVITY_MPS2);
+            let measured = Vec3::new(
+                0.5 * mass * s.last_control_mps2.x,
+                0.5 * mass * s.last_control_mps2.y,
+                0.5 * mass * GRAVITY_MPS2,
+            );
+            let planned = Vec3::new(
+                0.5 * mass * next_u.x,
+                0.5 * mass * next_u.y,
+                0.5 * mass * GRAVITY_MPS2,
+            );
             frame.plan.measured_forces_n.push((at, measured));
             frame.plan.planned_forces_n.push((at, planned));
         }
@@ -463,25 +612,91 @@ fn humanoid_bodies() -> (Vec<BodyVisual>, Vec<(Vec3, bool)>) {
     let skin = Rgba::from_srgb8(214, 200, 186);
     let suit = Rgba::from_srgb8(70, 110, 170);
     let dark = Rgba::from_srgb8(60, 60, 70);
-    let capsule = |r: f32, h: f32| Shape::Capsule { radius_m: r, half_height_m: h };
+    let capsule = |r: f32, h: f32| Shape::Capsule {
+        radius_m: r,
+        half_height_m: h,
+    };
     let mut bodies = Vec::new();
     let mut offsets = Vec::new();
     let mut add = |name: &str, shape: Shape, offset: Vec3, color: Rgba, tilts: bool| {
-        bodies.push(BodyVisual { name: name.to_owned(), shape, body_from_shape: Pose::IDENTITY, color });
+        bodies.push(BodyVisual {
+            name: name.to_owned(),
+            shape,
+            body_from_shape: Pose::IDENTITY,
+            color,
+        });
         offsets.push((offset, tilts));
     };
     for (side, y) in [("l", 0.1f32), ("r", -0.1)] {
-        add(&format!("foot_{side}"), Shape::Box { half_extents_m: Vec3::new(0.1, 0.05, 0.03) }, Vec3::new(0.03, y, 0.03), dark, false);
-        add(&format!("shin_{side}"), capsule(0.05, 0.17), Vec3::new(0.0, y, 0.28), suit, true);
-        add(&format!("thigh_{side}"), capsule(0.065, 0.17), Vec3::new(0.0, y, 0.68), suit, true);
+        add(
+            &format!("foot_{side}"),
+            Shape::Box {
+                half_extents_m: Vec3::new(0.1, 0.05, 0.03),
+            },
+            Vec3::new(0.03, y, 0.03),
+            dark,
+            false,
+        );
+        add(
+            &format!("shin_{side}"),
+            capsule(0.05, 0.17),
+            Vec3::new(0.0, y, 0.28),
+            suit,
+            true,
+        );
+        add(
+            &format!("thigh_{side}"),
+            capsule(0.065, 0.17),
+            Vec3::new(0.0, y, 0.68),
+            suit,
+            true,
+        );
     }
-    add("pelvis", Shape::Box { half_extents_m: Vec3::new(0.1, 0.15, 0.07) }, Vec3::new(0.0, 0.0, 0.93), dark, true);
-    add("torso", capsule(0.13, 0.15), Vec3::new(0.0, 0.0, 1.2), suit, true);
-    add("head", Shape::Sphere { radius_m: 0.11 }, Vec3::new(0.0, 0.0, 1.56), skin, true);
+    add(
+        "pelvis",
+        Shape::Box {
+            half_extents_m: Vec3::new(0.1, 0.15, 0.07),
+        },
+        Vec3::new(0.0, 0.0, 0.93),
+        dark,
+        true,
+    );
+    add(
+        "torso",
+        capsule(0.13, 0.15),
+        Vec3::new(0.0, 0.0, 1.2),
+        suit,
+        true,
+    );
+    add(
+        "head",
+        Shape::Sphere { radius_m: 0.11 },
+        Vec3::new(0.0, 0.0, 1.56),
+        skin,
+        true,
+    );
     for (side, y) in [("l", 0.23f32), ("r", -0.23)] {
-        add(&format!("upper_arm_{side}"), capsule(0.045, 0.12), Vec3::new(0.0, y, 1.22), suit, true);
-        add(&format!("forearm_{side}"), capsule(0.04, 0.11), Vec3::new(0.0, y, 0.96), skin, true);
-        add(&format!("hand_{side}"), Shape::Sphere { radius_m: 0.045 }, Vec3::new(0.0, y, 0.8), skin, true);
+        add(
+            &format!("upper_arm_{side}"),
+            capsule(0.045, 0.12),
+            Vec3::new(0.0, y, 1.22),
+            suit,
+            true,
+        );
+        add(
+            &format!("forearm_{side}"),
+            capsule(0.04, 0.11),
+            Vec3::new(0.0, y, 0.96),
+            skin,
+            true,
+        );
+        add(
+            &format!("hand_{side}"),
+            Shape::Sphere { radius_m: 0.045 },
+            Vec3::new(0.0, y, 0.8),
+            skin,
+            true,
+        );
     }
     (bodies, offsets)
 }

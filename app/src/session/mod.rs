@@ -17,12 +17,12 @@ use std::sync::Arc;
 
 use glam::Vec3;
 
-pub use env::{SessionEnv, StandConfig, StandEnv, StepInputs, GRAVITY_MPS2};
+pub use env::{GRAVITY_MPS2, SessionEnv, StandConfig, StandEnv, StepInputs};
 pub use frame::{
-    BodyVisual, EventKind, Frame, Landmark, PlanView, SessionEvent, SolverView, RECENT_EVENTS,
+    BodyVisual, EventKind, Frame, Landmark, PlanView, RECENT_EVENTS, SessionEvent, SolverView,
 };
 pub use params::{ParamClass, ParamSpec};
-pub use sim_env::{SimStandEnv, KICK_INTERVAL_SECS};
+pub use sim_env::{KICK_INTERVAL_SECS, SimStandEnv};
 pub use thread::SessionHandle;
 
 /// Errors of session commands (reported in the next frame's `last_error`, never a panic).
@@ -123,7 +123,11 @@ pub const TASKS: [&str; 3] = ["stand", "biped-stand", "themis-stand"];
 /// Build a registered task's env. `stand`: [`StandEnv`] (pendulum humanoids with a plan and
 /// landmarks); `biped-stand`, `themis-stand`: [`SimStandEnv`] (the rapier robots of `mpcrl-sim`
 /// holding their default pose under PD).
-pub fn build_env(task: &str, num_envs: u32, seed: u64) -> Result<Box<dyn SessionEnv>, SessionError> {
+pub fn build_env(
+    task: &str,
+    num_envs: u32,
+    seed: u64,
+) -> Result<Box<dyn SessionEnv>, SessionError> {
     if !(1..=1024).contains(&num_envs) {
         return Err(SessionError::ParamOutOfRange {
             path: "env.num_envs".into(),
@@ -134,10 +138,19 @@ pub fn build_env(task: &str, num_envs: u32, seed: u64) -> Result<Box<dyn Session
         });
     }
     match task {
-        "stand" => Ok(Box::new(StandEnv::new(StandConfig { num_envs, ..StandConfig::default() }, seed))),
+        "stand" => Ok(Box::new(StandEnv::new(
+            StandConfig {
+                num_envs,
+                ..StandConfig::default()
+            },
+            seed,
+        ))),
         "biped-stand" => Ok(Box::new(SimStandEnv::new("biped", num_envs, seed)?)),
         "themis-stand" => Ok(Box::new(SimStandEnv::new("themis", num_envs, seed)?)),
-        _ => Err(SessionError::UnknownTask { task: task.to_owned(), known: TASKS.join(", ") }),
+        _ => Err(SessionError::UnknownTask {
+            task: task.to_owned(),
+            known: TASKS.join(", "),
+        }),
     }
 }
 
@@ -228,7 +241,11 @@ impl Session {
 
     /// Current value of a parameter.
     pub fn param(&self, path: &str) -> Option<f64> {
-        self.env.params().into_iter().find(|p| p.path == path).map(|p| p.value)
+        self.env
+            .params()
+            .into_iter()
+            .find(|p| p.path == path)
+            .map(|p| p.value)
     }
 
     /// Record the real-time factor the thread measured (shown in frames).
@@ -237,7 +254,11 @@ impl Session {
     }
 
     fn log(&mut self, kind: EventKind) {
-        self.events.push(SessionEvent { step: self.step, sim_time_secs: self.sim_time_secs, kind });
+        self.events.push(SessionEvent {
+            step: self.step,
+            sim_time_secs: self.sim_time_secs,
+            kind,
+        });
     }
 
     fn apply(&mut self, command: SessionCommand) -> Result<(), SessionError> {
@@ -251,7 +272,9 @@ impl Session {
             }
             SessionCommand::TogglePause => {
                 self.paused = !self.paused;
-                self.log(EventKind::Pause { paused: self.paused });
+                self.log(EventKind::Pause {
+                    paused: self.paused,
+                });
             }
             SessionCommand::StepOnce => {
                 if !self.paused {
@@ -276,17 +299,28 @@ impl Session {
                 self.select(env);
             }
             SessionCommand::NextEnv => self.select((self.selected_env + 1) % num_envs.max(1)),
-            SessionCommand::PrevEnv => self.select((self.selected_env + num_envs.max(1) - 1) % num_envs.max(1)),
+            SessionCommand::PrevEnv => {
+                self.select((self.selected_env + num_envs.max(1) - 1) % num_envs.max(1))
+            }
             SessionCommand::Push { env, impulse_n_s } => {
                 if env >= num_envs {
                     return Err(SessionError::NoSuchEnv { env, num_envs });
                 }
                 let impulse = Vec3::new(impulse_n_s.x, impulse_n_s.y, 0.0);
                 self.impulses.push((env, impulse));
-                self.log(EventKind::Push { env, impulse_n_s: impulse.to_array() });
+                self.log(EventKind::Push {
+                    env,
+                    impulse_n_s: impulse.to_array(),
+                });
             }
             SessionCommand::SetCommandTwist(twist) => {
-                let twist = twist.map(|v| if v.is_finite() { v.clamp(-5.0, 5.0) } else { 0.0 });
+                let twist = twist.map(|v| {
+                    if v.is_finite() {
+                        v.clamp(-5.0, 5.0)
+                    } else {
+                        0.0
+                    }
+                });
                 if twist != self.command_twist {
                     self.command_twist = twist;
                     self.log(EventKind::CommandVelocity { twist });
@@ -302,9 +336,15 @@ impl Session {
                 if old != value {
                     self.env.set_param(&path, value)?;
                     if class == ParamClass::Restart {
-                        self.selected_env = self.selected_env.min(self.env.num_envs().saturating_sub(1));
+                        self.selected_env =
+                            self.selected_env.min(self.env.num_envs().saturating_sub(1));
                     }
-                    self.log(EventKind::ParamEdit { path, old, new: value, class });
+                    self.log(EventKind::ParamEdit {
+                        path,
+                        old,
+                        new: value,
+                        class,
+                    });
                 }
             }
         }
@@ -319,7 +359,11 @@ impl Session {
     }
 
     fn set_speed(&mut self, speed: f32) {
-        let s = if speed.is_finite() { speed.clamp(SPEED_RANGE.0, SPEED_RANGE.1) } else { 1.0 };
+        let s = if speed.is_finite() {
+            speed.clamp(SPEED_RANGE.0, SPEED_RANGE.1)
+        } else {
+            1.0
+        };
         if s != self.speed {
             self.speed = s;
             self.log(EventKind::Speed { speed: s });
@@ -349,7 +393,10 @@ impl Session {
             return false;
         }
         self.steps_requested = self.steps_requested.saturating_sub(1);
-        let inputs = StepInputs { command_twist: self.command_twist, impulses_n_s: std::mem::take(&mut self.impulses) };
+        let inputs = StepInputs {
+            command_twist: self.command_twist,
+            impulses_n_s: std::mem::take(&mut self.impulses),
+        };
         self.env.step(&inputs);
         self.step += 1;
         self.sim_time_secs += self.env.control_dt_secs();
@@ -366,13 +413,24 @@ impl Session {
             num_envs: self.env.num_envs(),
             paused: self.paused,
             speed: self.speed,
-            measured_speed: if self.paused { 0.0 } else { self.measured_speed },
+            measured_speed: if self.paused {
+                0.0
+            } else {
+                self.measured_speed
+            },
             selected_env: self.selected_env,
             command_twist: self.command_twist,
             bodies: self.env.bodies(),
             term_names: self.env.term_names(),
             params: self.env.params(),
-            recent_events: self.events.iter().rev().take(RECENT_EVENTS).rev().cloned().collect(),
+            recent_events: self
+                .events
+                .iter()
+                .rev()
+                .take(RECENT_EVENTS)
+                .rev()
+                .cloned()
+                .collect(),
             event_count: self.events.len(),
             last_error: self.last_error.clone(),
             ..Frame::default()

@@ -29,7 +29,9 @@ impl ParamClass {
     pub fn explanation(self) -> &'static str {
         match self {
             Self::Live => "applies at the next control step",
-            Self::Rebuild => "re-allocates the component at the next step boundary; env state is kept",
+            Self::Rebuild => {
+                "re-allocates the component at the next step boundary; env state is kept"
+            }
             Self::Restart => "rebuilds the env at the next step boundary; env state is reset",
         }
     }

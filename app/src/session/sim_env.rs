@@ -7,10 +7,10 @@ use std::sync::Arc;
 use glam::{Quat, Vec3};
 use mpcrl_sim::{BatchSim, Push, RobotModel, ShapeKind, SimConfig};
 
+use super::SessionError;
 use super::env::{SessionEnv, StepInputs};
 use super::frame::{BodyVisual, Frame};
 use super::params::{ParamClass, ParamSpec};
-use super::SessionError;
 use crate::render::{Pose, Rgba, Shape};
 
 /// Seconds between two random kicks when `perturbation.kick_speed_mps` > 0.
@@ -38,17 +38,25 @@ pub struct SimStandEnv {
 
 impl std::fmt::Debug for SimStandEnv {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SimStandEnv").field("name", &self.name).field("num_envs", &self.num_envs).finish_non_exhaustive()
+        f.debug_struct("SimStandEnv")
+            .field("name", &self.name)
+            .field("num_envs", &self.num_envs)
+            .finish_non_exhaustive()
     }
 }
 
 fn sim_err(e: impl std::fmt::Display) -> SessionError {
-    SessionError::Env { reason: e.to_string() }
+    SessionError::Env {
+        reason: e.to_string(),
+    }
 }
 
 fn to_pose(p: &mpcrl_sim::Pose3) -> Pose {
     let [x, y, z, w] = p.rotation_xyzw;
-    Pose { translation_m: Vec3::from(p.translation_m), rotation: Quat::from_xyzw(x, y, z, w).normalize() }
+    Pose {
+        translation_m: Vec3::from(p.translation_m),
+        rotation: Quat::from_xyzw(x, y, z, w).normalize(),
+    }
 }
 
 impl SimStandEnv {
@@ -57,24 +65,58 @@ impl SimStandEnv {
         let model = match robot {
             "biped" => mpcrl_sim::robots::biped(),
             "themis" => mpcrl_sim::robots::themis(),
-            _ => return Err(SessionError::UnknownTask { task: robot.to_owned(), known: "biped, themis".into() }),
+            _ => {
+                return Err(SessionError::UnknownTask {
+                    task: robot.to_owned(),
+                    known: "biped, themis".into(),
+                });
+            }
         }
         .map_err(sim_err)?;
         let model = Arc::new(model);
-        let sim = BatchSim::new(Arc::clone(&model), SimConfig::default(), num_envs as usize, seed).map_err(sim_err)?;
+        let sim = BatchSim::new(
+            Arc::clone(&model),
+            SimConfig::default(),
+            num_envs as usize,
+            seed,
+        )
+        .map_err(sim_err)?;
         let mut visuals = Vec::new();
         let mut visual_body = Vec::new();
         for (i, body) in model.bodies.iter().enumerate() {
             for shape in body.shapes.iter().filter(|s| s.visual) {
                 let kind = match shape.kind {
-                    ShapeKind::Box { half_extents_m } => Shape::Box { half_extents_m: Vec3::from(half_extents_m) },
+                    ShapeKind::Box { half_extents_m } => Shape::Box {
+                        half_extents_m: Vec3::from(half_extents_m),
+                    },
                     ShapeKind::Sphere { radius_m } => Shape::Sphere { radius_m },
-                    ShapeKind::Capsule { radius_m, half_length_m } => Shape::Capsule { radius_m, half_height_m: half_length_m },
-                    ShapeKind::Cylinder { radius_m, half_length_m } => Shape::Cylinder { radius_m, half_height_m: half_length_m },
+                    ShapeKind::Capsule {
+                        radius_m,
+                        half_length_m,
+                    } => Shape::Capsule {
+                        radius_m,
+                        half_height_m: half_length_m,
+                    },
+                    ShapeKind::Cylinder {
+                        radius_m,
+                        half_length_m,
+                    } => Shape::Cylinder {
+                        radius_m,
+                        half_height_m: half_length_m,
+                    },
                 };
                 // The root body's first shape is named `pelvis` so overlays and picking find it.
-                let name = if visual_body.is_empty() { "pelvis".to_owned() } else { format!("{}/{}", body.name, shape.name) };
-                visuals.push(BodyVisual { name, shape: kind, body_from_shape: to_pose(&shape.body_from_shape), color: Rgba(shape.rgba) });
+                let name = if visual_body.is_empty() {
+                    "pelvis".to_owned()
+                } else {
+                    format!("{}/{}", body.name, shape.name)
+                };
+                visuals.push(BodyVisual {
+                    name,
+                    shape: kind,
+                    body_from_shape: to_pose(&shape.body_from_shape),
+                    color: Rgba(shape.rgba),
+                });
                 visual_body.push(i);
             }
         }
@@ -106,9 +148,14 @@ impl SimStandEnv {
 
     fn update_terms(&mut self) {
         for env in 0..self.num_envs as usize {
-            let Some(s) = self.sim.sensors(env) else { continue };
+            let Some(s) = self.sim.sensors(env) else {
+                continue;
+            };
             let row = [(-(s.tilt_rad() / 0.1).powi(2)).exp(), s.base_pos_world_m[2]];
-            if let Some(out) = self.raw.get_mut(env * TERM_NAMES.len()..(env + 1) * TERM_NAMES.len()) {
+            if let Some(out) = self
+                .raw
+                .get_mut(env * TERM_NAMES.len()..(env + 1) * TERM_NAMES.len())
+            {
                 out.copy_from_slice(&row);
             }
         }
@@ -174,20 +221,35 @@ impl SessionEnv for SimStandEnv {
             "perturbation.kick_speed_mps" => self.kick_speed_mps = value as f32,
             "env.num_envs" => {
                 let n = value as u32;
-                self.sim = BatchSim::new(Arc::clone(&self.model), SimConfig::default(), n as usize, self.seed).map_err(sim_err)?;
+                self.sim = BatchSim::new(
+                    Arc::clone(&self.model),
+                    SimConfig::default(),
+                    n as usize,
+                    self.seed,
+                )
+                .map_err(sim_err)?;
                 self.num_envs = n;
                 self.actions = vec![0.0; self.model.joints.len() * n as usize];
                 self.raw = vec![0.0; TERM_NAMES.len() * n as usize];
                 self.update_terms();
             }
-            _ => return Err(SessionError::UnknownParam { path: path.to_owned() }),
+            _ => {
+                return Err(SessionError::UnknownParam {
+                    path: path.to_owned(),
+                });
+            }
         }
         Ok(())
     }
 
     fn reset(&mut self, seed: u64) {
         self.seed = seed;
-        match BatchSim::new(Arc::clone(&self.model), SimConfig::default(), self.num_envs as usize, seed) {
+        match BatchSim::new(
+            Arc::clone(&self.model),
+            SimConfig::default(),
+            self.num_envs as usize,
+            seed,
+        ) {
             Ok(sim) => self.sim = sim,
             Err(e) => self.last_error = Some(e.to_string()),
         }
@@ -200,7 +262,10 @@ impl SessionEnv for SimStandEnv {
         let mass = self.model.total_mass_kg().max(1e-3);
         for (env, impulse) in &inputs.impulses_n_s {
             let dv = *impulse / mass;
-            let push = Push::Velocity { delta_linvel_world_mps: [dv.x, dv.y, 0.0], delta_angvel_world_radps: [0.0; 3] };
+            let push = Push::Velocity {
+                delta_linvel_world_mps: [dv.x, dv.y, 0.0],
+                delta_angvel_world_radps: [0.0; 3],
+            };
             if let Err(e) = self.sim.push(*env as usize, push) {
                 self.last_error = Some(e.to_string());
             }
@@ -210,8 +275,18 @@ impl SessionEnv for SimStandEnv {
             self.since_kick_secs = 0.0;
             for env in 0..self.num_envs as usize {
                 let a = std::f32::consts::TAU * self.next_unit();
-                let dv = [a.cos() * self.kick_speed_mps, a.sin() * self.kick_speed_mps, 0.0];
-                if let Err(e) = self.sim.push(env, Push::Velocity { delta_linvel_world_mps: dv, delta_angvel_world_radps: [0.0; 3] }) {
+                let dv = [
+                    a.cos() * self.kick_speed_mps,
+                    a.sin() * self.kick_speed_mps,
+                    0.0,
+                ];
+                if let Err(e) = self.sim.push(
+                    env,
+                    Push::Velocity {
+                        delta_linvel_world_mps: dv,
+                        delta_angvel_world_radps: [0.0; 3],
+                    },
+                ) {
                     self.last_error = Some(e.to_string());
                 }
             }
@@ -221,7 +296,11 @@ impl SessionEnv for SimStandEnv {
         }
         // Envs that fell or went non-finite stand up again.
         let fallen: Vec<usize> = (0..self.num_envs as usize)
-            .filter(|&e| self.sim.sensors(e).is_some_and(|s| s.non_finite || s.tilt_rad() > 1.0))
+            .filter(|&e| {
+                self.sim
+                    .sensors(e)
+                    .is_some_and(|s| s.non_finite || s.tilt_rad() > 1.0)
+            })
             .collect();
         if !fallen.is_empty() {
             if let Err(e) = self.sim.reset_envs(&fallen) {
@@ -236,7 +315,9 @@ impl SessionEnv for SimStandEnv {
         for env in 0..self.num_envs as usize {
             let poses = self.sim.body_poses(env).unwrap_or(&[]);
             for &b in &self.visual_body {
-                frame.body_poses.push(poses.get(b).map_or(Pose::IDENTITY, to_pose));
+                frame
+                    .body_poses
+                    .push(poses.get(b).map_or(Pose::IDENTITY, to_pose));
             }
         }
         frame.term_weights = vec![1.0; TERM_NAMES.len()];

@@ -36,18 +36,32 @@ impl SessionHandle {
         let stop = Arc::new(AtomicBool::new(false));
         let free_run = Arc::new(AtomicBool::new(false));
         let thread = {
-            let (latest, steps, stop, free_run) = (latest.clone(), steps.clone(), stop.clone(), free_run.clone());
+            let (latest, steps, stop, free_run) = (
+                latest.clone(),
+                steps.clone(),
+                stop.clone(),
+                free_run.clone(),
+            );
             std::thread::Builder::new()
                 .name("mpcrl-session".into())
                 .spawn(move || run(session, rx, latest, steps, stop, free_run))
                 .ok()
         };
-        Self { commands: tx, latest, steps, stop, free_run, thread }
+        Self {
+            commands: tx,
+            latest,
+            steps,
+            stop,
+            free_run,
+            thread,
+        }
     }
 
     /// Queue a command for the next step boundary.
     pub fn send(&self, command: SessionCommand) -> Result<(), SessionError> {
-        self.commands.send(command).map_err(|_| SessionError::Stopped)
+        self.commands
+            .send(command)
+            .map_err(|_| SessionError::Stopped)
     }
 
     /// The newest frame (cheap: clones an `Arc`).
@@ -146,15 +160,22 @@ fn run(
             if session.tick() {
                 steps.store(session.step_count(), Ordering::Relaxed);
                 let period = session.env().control_dt_secs() / f64::from(session.speed().max(1e-3));
-                next_step_at = if was_paused { Instant::now() } else { next_step_at.max(Instant::now() - Duration::from_secs_f64(period)) + Duration::from_secs_f64(period) };
+                next_step_at = if was_paused {
+                    Instant::now()
+                } else {
+                    next_step_at.max(Instant::now() - Duration::from_secs_f64(period))
+                        + Duration::from_secs_f64(period)
+                };
                 let elapsed = window_start.0.elapsed();
                 if elapsed >= Duration::from_secs(1) {
-                    let sim = (session.step_count() - window_start.1) as f64 * session.env().control_dt_secs();
+                    let sim = (session.step_count() - window_start.1) as f64
+                        * session.env().control_dt_secs();
                     session.set_measured_speed((sim / elapsed.as_secs_f64()) as f32);
                     window_start = (Instant::now(), session.step_count());
                 }
                 // Always publish single steps and paced runs at low rates; throttle fast runs.
-                if was_paused || !session.wants_step() || last_publish.elapsed() >= PUBLISH_INTERVAL {
+                if was_paused || !session.wants_step() || last_publish.elapsed() >= PUBLISH_INTERVAL
+                {
                     publish(&session, &latest);
                     last_publish = Instant::now();
                 }
