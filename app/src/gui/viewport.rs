@@ -312,3 +312,33 @@ fn draw(
         Backend::Unavailable(reason) => Err(format!("3D viewport unavailable: {reason}")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Camera on +x looking at the origin: screen-right is world +y and screen-up (a drag with
+    /// negative y) pushes away from the camera, along −x.
+    #[test]
+    fn drags_map_to_horizontal_impulses_in_the_view() {
+        let mut v = Viewport::default();
+        v.camera = OrbitCamera {
+            target_m: Vec3::ZERO,
+            yaw_rad: 0.0,
+            pitch_rad: 0.4,
+            ..OrbitCamera::default()
+        };
+        let right = v.drag_to_impulse(Vec2::new(10.0, 0.0));
+        assert!(
+            (right - Vec3::new(0.0, 10.0 * PUSH_N_S_PER_POINT, 0.0)).length() < 1e-5,
+            "{right}"
+        );
+        let away = v.drag_to_impulse(Vec2::new(0.0, -10.0));
+        assert!(
+            (away - Vec3::new(-10.0 * PUSH_N_S_PER_POINT, 0.0, 0.0)).length() < 1e-5,
+            "{away}"
+        );
+        let huge = v.drag_to_impulse(Vec2::new(1e6, 0.0));
+        assert!((huge.length() - MAX_PUSH_N_S).abs() < 1e-3);
+    }
+}
