@@ -30,7 +30,7 @@ fn measure(task: &str, iterations: &str) {
         100.0 * solve_ms * 1e-3 * solves / env_secs
     );
     let mut rows = Vec::new();
-    let s = train::train(&cfg, &tmp, &mut |r| {
+    let s = train::train(&cfg, &tmp, &mut |r, _| {
         rows.push((r.metrics.collection_secs, r.metrics.learn_secs, r.metrics.steps_per_sec));
     })
     .unwrap();

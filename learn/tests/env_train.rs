@@ -69,7 +69,14 @@ fn tiny_run_writes_a_complete_run_directory_and_resumes() {
     let _ = std::fs::remove_dir_all(&tmp);
     let cfg = tiny("MPC-Guided-Locomotion-Biped", &[]);
     let mut seen = Vec::new();
-    let s = train::train(&cfg, &tmp, &mut |r| seen.push(r.iteration)).unwrap();
+    let s = train::train(&cfg, &tmp, &mut |r, env| {
+        seen.push(r.iteration);
+        // A live weight edit between iterations reaches the env's term table.
+        env.apply_edit("env.rewards.pose.weight", "0.25").unwrap();
+        let i = env.reward_terms().names.iter().position(|n| n == "pose").unwrap();
+        assert_eq!(env.reward_terms().weights[i], 0.25);
+    })
+    .unwrap();
     assert_eq!(seen, vec![1, 2]);
     assert_eq!(s.iterations, 2);
     assert_eq!(s.total_env_steps, 2 * 4 * 8);
@@ -91,7 +98,7 @@ fn tiny_run_writes_a_complete_run_directory_and_resumes() {
 
     // Resume from the latest checkpoint of the latest run and train one more iteration.
     let resumed = tiny("MPC-Guided-Locomotion-Biped", &["--agent.resume", "True", "--agent.max-iterations", "3"]);
-    let r = train::train(&resumed, &tmp, &mut |_| {}).unwrap();
+    let r = train::train(&resumed, &tmp, &mut |_, _| {}).unwrap();
     assert_eq!(r.resumed_from.as_deref(), Some(s.run_dir.join("model_2.pt").as_path()));
     assert_eq!(r.iterations, 3);
     assert_eq!(r.total_env_steps, 3 * 4 * 8);
@@ -101,10 +108,10 @@ fn tiny_run_writes_a_complete_run_directory_and_resumes() {
         "MPC-Guided-Locomotion-Biped",
         &["--agent.resume", "True", "--agent.load-run", &name, "--agent.load-checkpoint", "model_1.pt"],
     );
-    let e = train::train(&explicit, &tmp, &mut |_| {}).unwrap();
+    let e = train::train(&explicit, &tmp, &mut |_, _| {}).unwrap();
     assert_eq!(e.iterations, 2);
     let missing = tiny("MPC-Guided-Locomotion-Biped", &["--agent.resume", "True", "--agent.load-checkpoint", "model_9.pt"]);
-    let err = train::train(&missing, &tmp, &mut |_| {}).unwrap_err();
+    let err = train::train(&missing, &tmp, &mut |_, _| {}).unwrap_err();
     assert!(err.to_string().contains("model_9.pt"), "{err}");
 
     // Play and export from the checkpoint.

@@ -100,7 +100,7 @@ impl TrainArgs {
             "training {} on {} envs × {} steps, {} iterations max",
             cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
         );
-        let mut progress = |r: &train::IterationReport<'_>| {
+        let mut progress = |r: &train::IterationReport<'_>, _env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
             let m = r.metrics;
             let reward = m.mean_episode_reward.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
             bar.set_position(r.iteration as u64);

@@ -267,12 +267,24 @@ pub fn write_curves(run_dir: &Path) -> Result<usize, EnvError> {
     Ok(written)
 }
 
+/// Called after every iteration with the report and the env (for live edits through
+/// [`ManagerEnv::apply_edit`] or reading the term table).
+pub type Progress<'p> = dyn FnMut(&IterationReport<'_>, &mut ManagerEnv) + Send + 'p;
+
 /// Runs PPO on the task of `cfg` (resolved and validated), writing a run directory under
 /// `runs_dir`. `progress` is called after every iteration.
-pub fn train(
+pub fn train(cfg: &TaskConfig, runs_dir: &Path, progress: &mut Progress<'_>) -> Result<TrainSummary, EnvError> {
+    let env = ManagerEnv::new(cfg)?;
+    train_with_env(cfg, env, runs_dir, progress)
+}
+
+/// As [`train`], on an env the caller built (e.g. with [`ManagerEnv::add_hook`] recording
+/// hooks attached). `cfg` must be the env's config.
+pub fn train_with_env(
     cfg: &TaskConfig,
+    env: ManagerEnv,
     runs_dir: &Path,
-    progress: &mut (dyn FnMut(&IterationReport<'_>) + Send),
+    progress: &mut Progress<'_>,
 ) -> Result<TrainSummary, EnvError> {
     let threads = cfg.agent.num_threads;
     if threads > 0 {
@@ -280,19 +292,19 @@ pub fn train(
             .num_threads(threads)
             .build()
             .map_err(|e| EnvError::Learner(format!("thread pool of {threads}: {e}")))?;
-        pool.install(|| train_inner(cfg, runs_dir, progress))
+        pool.install(|| train_inner(cfg, env, runs_dir, progress))
     } else {
-        train_inner(cfg, runs_dir, progress)
+        train_inner(cfg, env, runs_dir, progress)
     }
 }
 
 fn train_inner(
     cfg: &TaskConfig,
+    mut env: ManagerEnv,
     runs_dir: &Path,
-    progress: &mut (dyn FnMut(&IterationReport<'_>) + Send),
+    progress: &mut Progress<'_>,
 ) -> Result<TrainSummary, EnvError> {
     let start = Instant::now();
-    let mut env = ManagerEnv::new(cfg)?;
     let (mut runner, resumed_from) = if cfg.agent.resume {
         let ck = resume_checkpoint(cfg, runs_dir)?;
         let spec = env.spec().clone();
@@ -335,7 +347,10 @@ fn train_inner(
         let wall = start.elapsed().as_secs_f64();
         writeln!(csv, "{}", csv_row(&m, wall, &extra)).map_err(|e| io_err(&csv_path, e))?;
         let it = runner.iteration();
-        progress(&IterationReport { iteration: it, max_iterations: max_it, metrics: &m, elapsed_secs: wall, run_dir: &run_dir });
+        progress(
+            &IterationReport { iteration: it, max_iterations: max_it, metrics: &m, elapsed_secs: wall, run_dir: &run_dir },
+            &mut env,
+        );
         if it % save_every == 0 {
             let p = run_dir.join(checkpoint_file_name(it));
             runner.save_checkpoint(&p, Some(&env)).map_err(learner)?;
