@@ -142,3 +142,24 @@ fn themis_task_has_the_spec_dimensions() {
     }
     assert_eq!(env.mpc().unwrap().history(0).unwrap().len(), 2);
 }
+
+#[test]
+fn time_aligned_mode_runs_end_to_end_and_differs_from_plan_mode() {
+    let raw = |mode: &str| {
+        let mut env = small("MPC-Guided-Locomotion-Biped", &["--env.mpc.landmark-mode", mode, "--seed", "5"]);
+        let a = vec![0.0; 4 * env.spec().action_dim];
+        for _ in 0..12 {
+            let r = env.step(&a);
+            assert!(r.rewards.iter().all(|x| x.is_finite()));
+        }
+        let t = env.reward_terms();
+        (0..t.num_terms()).filter(|&i| t.kinds[i].starts_with("mpc_")).map(|i| t.raw_value(0, i).unwrap()).collect::<Vec<f32>>()
+    };
+    let plan = raw("plan");
+    let aligned = raw("time_aligned");
+    assert_eq!(plan.len(), 6);
+    assert!(plan.iter().chain(&aligned).all(|v| v.is_finite()));
+    // At step 12 the aligned landmarks read the plans of steps 5 and 10 at other times than
+    // the latest plan's fixed fractions, so at least the CoM term differs.
+    assert_ne!(plan[0], aligned[0], "plan {plan:?} vs aligned {aligned:?}");
+}
