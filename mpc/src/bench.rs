@@ -19,7 +19,7 @@ pub struct BenchConfig {
     pub horizons: Vec<usize>,
     /// Fixed iteration count of the cold solve (default 200, the MPC-RL setting).
     pub cold_iters: u32,
-    /// Residual tolerance of the warm-started closed-loop solve (default 1e-3).
+    /// Residual tolerance of the warm-started closed-loop solve (default 2e-3).
     pub warm_eps: f64,
     /// Iteration cap of the warm-started solve (default 200).
     pub warm_max_iter: u32,
@@ -40,7 +40,7 @@ impl Default for BenchConfig {
             envs: vec![1, 64, 512, 4096],
             horizons: vec![10, 30, 50],
             cold_iters: 200,
-            warm_eps: 1e-3,
+            warm_eps: 2e-3,
             warm_max_iter: 200,
             rho: 3.0,
             input_scale: 0.05,
@@ -70,6 +70,8 @@ pub struct BenchRow {
     pub u0_rel_err_median: f64,
     /// Max over the sample of the CoM trajectory error (m).
     pub com_err_max_m: f64,
+    /// Median over the sample of each env's max CoM trajectory error (m).
+    pub com_err_median_m: f64,
     /// Clarabel sequential time for the whole batch (s), scaled from the sample.
     pub clarabel_secs: f64,
     /// Envs Clarabel actually solved.
@@ -170,8 +172,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Accuracy of `sols` against Clarabel on the first `k` problems; returns (median rel u0
-/// error, max CoM error, Clarabel seconds for those k).
-fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(f64, f64, f64), MpcError> {
+/// error, max CoM error, median per-env CoM error, Clarabel seconds for those k).
+fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(f64, f64, f64, f64), MpcError> {
     let settings = ClarabelSettings::default();
     let t = Instant::now();
     let refs: Vec<EnvSolution> = problems
@@ -183,6 +185,7 @@ fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(
     let secs = t.elapsed().as_secs_f64();
     let mut rel = Vec::new();
     let mut com: f64 = 0.0;
+    let mut com_env = Vec::new();
     for (a, r) in sols.iter().zip(&refs) {
         let (Some(ua), Some(ur)) = (a.u.first(), r.u.first()) else {
             continue;
@@ -190,13 +193,16 @@ fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(
         let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
         let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
         rel.push(d / nr.max(1.0));
+        let mut e: f64 = 0.0;
         for (xa, xr) in a.x.iter().zip(&r.x) {
             for (p, q) in xa.iter().zip(xr).take(3) {
-                com = com.max((p - q).abs());
+                e = e.max((p - q).abs());
             }
         }
+        com = com.max(e);
+        com_env.push(e);
     }
-    Ok((median(rel), com, secs))
+    Ok((median(rel), com, median(com_env), secs))
 }
 
 fn timed_solve(
@@ -245,13 +251,14 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
             // cold, fixed iterations
             let cold = PiMpcSettings {
                 rho: cfg.rho,
+                input_scale: cfg.input_scale,
                 eps: 0.0,
                 max_iter: cfg.cold_iters,
                 ..PiMpcSettings::default()
             };
             let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
             let (t_cold, sols) = timed_solve(&mut solver, &problems, WarmStart::Cold, repeats, &mut |_| {})?;
-            let (rel, com, csecs) = accuracy(&problems, &sols, sample)?;
+            let (rel, com, com_med, csecs) = accuracy(&problems, &sols, sample)?;
             let clarabel_secs = csecs * envs as f64 / sample.max(1) as f64;
             let it = median(sols.iter().map(|s| s.iterations as f64).collect());
             let row = BenchRow {
@@ -263,6 +270,7 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
                 residual_median: median(sols.iter().map(|s| s.residual).collect()),
                 u0_rel_err_median: rel,
                 com_err_max_m: com,
+                com_err_median_m: com_med,
                 clarabel_secs,
                 clarabel_envs: sample,
                 gflops: flops * it / t_cold / 1e9,
@@ -273,6 +281,7 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
             // warm closed loop: converge, step along the plan, re-plan warm-started
             let warm = PiMpcSettings {
                 rho: cfg.rho,
+                input_scale: cfg.input_scale,
                 eps: cfg.warm_eps,
                 max_iter: cfg.warm_max_iter,
                 ..PiMpcSettings::default()
@@ -290,7 +299,7 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
                 let _ = s.solve(&problems, WarmStart::Cold);
             };
             let (t_warm, sols) = timed_solve(&mut solver, &next, WarmStart::Shifted, repeats, &mut restore)?;
-            let (rel, com, csecs) = accuracy(&next, &sols, sample)?;
+            let (rel, com, com_med, csecs) = accuracy(&next, &sols, sample)?;
             let it = median(sols.iter().map(|s| s.iterations as f64).collect());
             let row = BenchRow {
                 envs,
@@ -301,6 +310,7 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
                 residual_median: median(sols.iter().map(|s| s.residual).collect()),
                 u0_rel_err_median: rel,
                 com_err_max_m: com,
+                com_err_median_m: com_med,
                 clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
                 clarabel_envs: sample,
                 gflops: flops * it / t_warm / 1e9,
@@ -320,15 +330,15 @@ pub fn threads() -> usize {
 /// Header of the table printed by `mpcrl bench mpc`.
 pub fn table_header() -> String {
     format!(
-        "{:>6} {:>4} {:>5} {:>11} {:>6} {:>9} {:>10} {:>9} {:>13} {:>9} {:>8}",
-        "envs", "N", "mode", "batch [ms]", "iters", "residual", "u0 relerr", "CoM [mm]", "Clarabel [s]", "speed-up", "GFLOP/s"
+        "{:>6} {:>4} {:>5} {:>11} {:>6} {:>9} {:>10} {:>12} {:>12} {:>13} {:>9} {:>8}",
+        "envs", "N", "mode", "batch [ms]", "iters", "residual", "u0 relerr", "CoM med[mm]", "CoM max[mm]", "Clarabel [s]", "speed-up", "GFLOP/s"
     )
 }
 
 /// One table line.
 pub fn table_row(r: &BenchRow) -> String {
     format!(
-        "{:>6} {:>4} {:>5} {:>11.2} {:>6.0} {:>9.1e} {:>10.1e} {:>9.2} {:>13.3} {:>8.1}x {:>8.1}",
+        "{:>6} {:>4} {:>5} {:>11.2} {:>6.0} {:>9.1e} {:>10.1e} {:>12.3} {:>12.2} {:>13.3} {:>8.1}x {:>8.1}",
         r.envs,
         r.horizon,
         r.mode,
@@ -336,6 +346,7 @@ pub fn table_row(r: &BenchRow) -> String {
         r.iters_median,
         r.residual_median,
         r.u0_rel_err_median,
+        r.com_err_median_m * 1e3,
         r.com_err_max_m * 1e3,
         r.clarabel_secs,
         r.clarabel_secs / r.time_secs,
