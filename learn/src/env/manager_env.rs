@@ -182,7 +182,7 @@ fn frame_from_sensors(s: &Sensors, foot_idx: [usize; 2], illegal: &[usize], prev
         slot.vel_m_s = if first {
             [0.0; 3]
         } else {
-            let p = prev.feet[foot].pos_m;
+            let p = prev.feet.get(foot).map(|f| f.pos_m).unwrap_or(slot.pos_m);
             [(slot.pos_m[0] - p[0]) / dt, (slot.pos_m[1] - p[1]) / dt, (slot.pos_m[2] - p[2]) / dt]
         };
     }
@@ -414,8 +414,8 @@ impl ManagerEnv {
     fn mpc_input(&self, env: usize) -> CentroidalInput {
         let f = self.frames.get(env).cloned().unwrap_or_default();
         let mass = self.sim.sensors(env).map(|s| s.linear_momentum_world_kgmps).unwrap_or([0.0; 3]);
-        let q = |foot: usize| {
-            let q = f.feet[foot].quat_xyzw;
+        let q = |foot: &FootState| {
+            let q = foot.quat_xyzw;
             [q[3], q[0], q[1], q[2]]
         };
         CentroidalInput {
@@ -424,7 +424,7 @@ impl ManagerEnv {
             ang_mom_world_kgm2ps: f.ang_mom_kgm2_s,
             base_yaw_rad: yaw_of(f.base_quat_xyzw),
             foot_pos_world_m: [f.feet[LEFT].pos_m, f.feet[RIGHT].pos_m],
-            foot_quat_world_wxyz: [q(LEFT), q(RIGHT)],
+            foot_quat_world_wxyz: [q(&f.feet[LEFT]), q(&f.feet[RIGHT])],
             command_body: self.commands.command(env),
             gait_phase_rad: self.gait.phase_rad(env),
             hands: [HandInput::default(); 2],
