@@ -175,6 +175,8 @@ fn workbench_renders_with_the_viewport() {
     };
     let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("ui_workbench.png");
     image.save(&out).expect("save artefact");
+    // Paused and the camera still: later UI frames reuse the viewport texture.
+    assert!(h.state().viewport.reused_frames >= 1);
     assert!(
         h.state().viewport.adapter().is_some(),
         "viewport drew through the renderer"

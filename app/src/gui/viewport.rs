@@ -47,7 +47,16 @@ pub struct Viewport {
     pub last_render_secs: f64,
     /// Size in pixels of the last render.
     pub last_size_px: [u32; 2],
+    /// What the shown texture was drawn from: session state, camera, options, size. While
+    /// nothing changes (paused, camera still) the texture is reused instead of re-rendered.
+    drawn_from: Option<(DrawKey, egui::TextureId)>,
+    /// Renders skipped because nothing had changed.
+    pub reused_frames: u64,
 }
+
+/// Everything that changes what the viewport shows between steps is an event, so
+/// `(step, event_count)` identifies the session state.
+type DrawKey = ((u64, usize), OrbitCamera, ViewOptions, u32, u32);
 
 impl std::fmt::Debug for Viewport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -67,6 +76,8 @@ impl Default for Viewport {
             push_drag: None,
             last_render_secs: 0.0,
             last_size_px: [0, 0],
+            drawn_from: None,
+            reused_frames: 0,
         }
     }
 }
@@ -164,24 +175,39 @@ impl Viewport {
         if self.options.follow {
             self.camera.target_m = scene.camera.target_m;
         }
-        let backend = self
-            .backend
-            .get_or_insert_with(|| init_backend(render_state));
-        let started = Instant::now();
-        let drawn = match draw(backend, ui.ctx(), &scene, w_px, h_px) {
-            Ok(id) => Some(id),
-            Err(e) => {
-                ui.painter().text(
-                    rect.center(),
-                    egui::Align2::CENTER_CENTER,
-                    e,
-                    egui::FontId::proportional(14.0),
-                    Color32::LIGHT_RED,
-                );
-                None
-            }
+        let key: DrawKey = (
+            (frame.step, frame.event_count),
+            self.camera,
+            self.options,
+            w_px,
+            h_px,
+        );
+        let reusable = self.drawn_from.filter(|(k, _)| *k == key).map(|(_, id)| id);
+        let drawn = if let Some(id) = reusable {
+            self.reused_frames += 1;
+            Some(id)
+        } else {
+            let backend = self
+                .backend
+                .get_or_insert_with(|| init_backend(render_state));
+            let started = Instant::now();
+            let drawn = match draw(backend, ui.ctx(), &scene, w_px, h_px) {
+                Ok(id) => Some(id),
+                Err(e) => {
+                    ui.painter().text(
+                        rect.center(),
+                        egui::Align2::CENTER_CENTER,
+                        e,
+                        egui::FontId::proportional(14.0),
+                        Color32::LIGHT_RED,
+                    );
+                    None
+                }
+            };
+            self.last_render_secs = started.elapsed().as_secs_f64();
+            self.drawn_from = drawn.map(|id| (key, id));
+            drawn
         };
-        self.last_render_secs = started.elapsed().as_secs_f64();
         self.last_size_px = [w_px, h_px];
         if let Some(id) = drawn {
             let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
