@@ -310,3 +310,33 @@ fn sim_stand_env_publishes_sim_poses_and_applies_pushes() {
     );
     assert!(f.env_terms(0).iter().all(|v| v.is_finite()));
 }
+
+/// The event log is what the recorder writes: it round-trips through JSON with a `kind` tag.
+#[test]
+fn event_log_round_trips_through_json() {
+    let mut s = Session::new(quiet_env(2), 1);
+    s.submit(SessionCommand::EditParam {
+        path: "pd.kd_per_s".into(),
+        value: 5.0,
+    });
+    s.submit(SessionCommand::Push {
+        env: 1,
+        impulse_n_s: Vec3::new(1.0, 2.0, 0.0),
+    });
+    s.submit(SessionCommand::StepOnce);
+    s.tick();
+    s.submit(SessionCommand::Reset);
+    s.tick();
+    let json = serde_json::to_string(s.events()).expect("serialize");
+    assert!(
+        json.contains(r#""kind":"param_edit""#) && json.contains(r#""class":"live""#),
+        "{json}"
+    );
+    let back: Vec<SessionEvent> = serde_json::from_str(&json).expect("deserialize");
+    assert_eq!(back, s.events());
+    assert_eq!(back.len(), 3);
+    assert_eq!(
+        back[2].step, 1,
+        "the reset applied at the boundary after step 1"
+    );
+}
