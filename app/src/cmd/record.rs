@@ -90,7 +90,7 @@ pub fn record_rollout(
         }
         None => None,
     };
-    let handle = McapHandle::create(output, &env, cfg, RecorderOptions::deterministic())?;
+    let handle = McapHandle::create(output, &env, cfg, RecorderOptions::deterministic(), None)?;
     env.add_hook(Box::new(handle.hook()));
     env.reset_all(cfg.agent.seed);
     let n = env.spec().num_envs;
@@ -117,6 +117,8 @@ struct Shared {
     error: Option<RecordingError>,
     step_dt_ns: u64,
     bodies_per_env: usize,
+    /// Envs `0..recorded_envs` are written.
+    recorded_envs: usize,
     positions: Vec<f32>,
     orientations: Vec<f32>,
 }
@@ -136,8 +138,17 @@ impl std::fmt::Debug for McapHandle {
 
 impl McapHandle {
     /// Creates `path` with a header describing `env` and `cfg` (resolved config, seed, bodies,
-    /// reward terms).
-    pub fn create(path: &Path, env: &ManagerEnv, cfg: &TaskConfig, options: RecorderOptions) -> anyhow::Result<Self> {
+    /// reward terms). Only the first `max_envs` envs are recorded (all when `None`): a training
+    /// run of hundreds of envs records a few of them at every step.
+    pub fn create(
+        path: &Path,
+        env: &ManagerEnv,
+        cfg: &TaskConfig,
+        options: RecorderOptions,
+        max_envs: Option<usize>,
+    ) -> anyhow::Result<Self> {
+        let num_envs = env.spec().num_envs;
+        let recorded_envs = max_envs.map_or(num_envs, |m| m.clamp(1, num_envs.max(1)));
         let model = env.model();
         let terms = env.reward_terms();
         let config_toml = tasks::to_toml_string(cfg).context("serialising the resolved config")?;
@@ -147,13 +158,13 @@ impl McapHandle {
             task: cfg.task.clone(),
             config_toml,
             seeds: vec![cfg.agent.seed],
-            num_envs: u32::try_from(env.spec().num_envs).context("env count")?,
+            num_envs: u32::try_from(recorded_envs).context("env count")?,
             dt_secs: step_dt_secs,
             git_rev: option_env!("MPCRL_GIT_REV").unwrap_or_default().to_string(),
             body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
             term_names: terms.names.clone(),
             term_weights: terms.weights.clone(),
-            extra: Default::default(),
+            extra: [("total_envs".to_string(), num_envs.to_string())].into_iter().collect(),
         };
         let recorder = Recorder::create_with_options(path, header, options)
             .with_context(|| format!("creating recording {}", path.display()))?;
@@ -162,6 +173,7 @@ impl McapHandle {
             error: None,
             step_dt_ns: (step_dt_secs * 1e9).round() as u64,
             bodies_per_env: model.bodies.len(),
+            recorded_envs,
             positions: Vec::new(),
             orientations: Vec::new(),
         };
@@ -241,7 +253,7 @@ impl Shared {
     fn log_step(&mut self, view: &StepView<'_>) -> Result<(), RecordingError> {
         // Steps are numbered from 1 after `step`; the state after step s is at time s·dt.
         let t = view.global_step.saturating_mul(self.step_dt_ns);
-        let num_envs = view.sim.num_envs();
+        let num_envs = self.recorded_envs.min(view.sim.num_envs());
         self.positions.clear();
         self.orientations.clear();
         for env in 0..num_envs {
@@ -254,14 +266,17 @@ impl Shared {
         }
         let Some(rec) = self.recorder.as_mut() else { return Ok(()) };
         rec.log_bodies(t, &self.positions, &self.orientations)?;
-        rec.log_reward_terms(t, &view.terms.raw, &view.terms.weights)?;
+        let terms = view.terms.num_terms();
+        let raw = view.terms.raw.get(..num_envs * terms).unwrap_or(&view.terms.raw);
+        rec.log_reward_terms(t, raw, &view.terms.weights)?;
         if view.mpc_solved {
             if let Some(histories) = view.plans {
-                log_plans(rec, t, view, histories)?;
+                log_plans(rec, t, view, histories.get(..num_envs).unwrap_or(histories))?;
             }
         }
-        if !view.reset_envs.is_empty() {
-            let ids: Vec<u32> = view.reset_envs.iter().filter_map(|e| u32::try_from(*e).ok()).collect();
+        let ids: Vec<u32> =
+            view.reset_envs.iter().filter(|e| **e < num_envs).filter_map(|e| u32::try_from(*e).ok()).collect();
+        if !ids.is_empty() {
             rec.log_event(t, &Event::reset(&ids))?;
         }
         Ok(())
