@@ -846,10 +846,10 @@ impl CentroidalPlanner {
                 })
                 .collect();
             plan.contact = contact;
-            if sol.status != SolveStatus::NumericalError {
-                if let Some(u0) = sol.u.first() {
-                    up.clone_from(u0);
-                }
+            if sol.status != SolveStatus::NumericalError
+                && let Some(u0) = sol.u.first()
+            {
+                up.clone_from(u0);
             }
         }
         Ok(&self.plans)

@@ -12,6 +12,10 @@
 //! assert_eq!(plans.len(), 2);
 //! ```
 
+// Lane loops index several `[T; LANES]` arrays in lockstep; the indexed form is what LLVM
+// vectorises, so the iterator rewrite clippy suggests is not wanted here.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bench;
 pub mod centroidal;
 mod error;
