@@ -8,8 +8,10 @@ use clap::Args;
 /// `mpcrl gui [<task>]`.
 #[derive(Debug, Args)]
 pub struct GuiArgs {
-    /// Task to open (built-in: `stand`).
-    #[arg(default_value = "stand")]
+    /// Task to open: a learn task (`MPC-Guided-Locomotion-Biped`, `Locomotion-Biped`, `…-Themis`,
+    /// with its MPC plans), a PD-held robot (`biped-stand`, `themis-stand`) or the pendulum
+    /// demo `stand`.
+    #[arg(default_value = "MPC-Guided-Locomotion-Biped")]
     pub task: String,
     /// Number of envs.
     #[arg(long, default_value_t = 16)]
@@ -17,10 +19,11 @@ pub struct GuiArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Policy checkpoint to play (not available yet: the learn crate's checkpoints land later).
+    /// Policy checkpoint (`model_<i>.pt`) driving a learn task; without it the robot gets zero
+    /// actions (default pose under PD) while the MPC keeps planning.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Train while watching (not available yet: needs the learn crate's trainer).
+    /// Train while watching (not wired in yet; refused with a message).
     #[arg(long)]
     pub train: bool,
     /// Start running instead of paused.
@@ -43,9 +46,10 @@ pub struct GuiArgs {
 
 impl GuiArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        if self.checkpoint.is_some() || self.train {
+        if self.train {
             anyhow::bail!(
-                "`mpcrl gui --checkpoint/--train` needs the learn crate's trainer and checkpoints, which are not wired in yet; run `mpcrl gui {}` to watch the PD-held env",
+                "`mpcrl gui --train` (training while watching) is not wired in yet: train with `mpcrl train {}`, then watch with `mpcrl gui {} --checkpoint <run>/model_<i>.pt`",
+                self.task,
                 self.task
             );
         }
@@ -58,6 +62,7 @@ impl GuiArgs {
             free_run: self.free_run,
             no_window: self.no_window,
             max_fps: self.max_fps,
+            checkpoint: self.checkpoint,
         };
         let report = mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
         let rate = if report.wall_secs > 0.0 {

@@ -22,7 +22,9 @@ pub use panels::{
 };
 pub use viewport::{MAX_PUSH_N_S, PUSH_N_S_PER_POINT, Viewport};
 
-use crate::session::{Frame, Session, SessionCommand, SessionError, SessionHandle, build_env};
+use crate::session::{
+    Frame, Session, SessionCommand, SessionError, SessionHandle, build_env, build_env_with_policy,
+};
 
 /// How `mpcrl gui` starts.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +45,8 @@ pub struct GuiOptions {
     pub no_window: bool,
     /// Redraw rate while running (default [`DEFAULT_MAX_FPS`]).
     pub max_fps: f64,
+    /// Policy checkpoint driving a learn task (zero actions without it).
+    pub checkpoint: Option<std::path::PathBuf>,
 }
 
 /// What a GUI run did.
@@ -424,7 +428,12 @@ impl eframe::App for WorkbenchApp {
 /// Open the workbench window (blocks until it closes), or with `no_window` just run the session
 /// thread for `quit_after_secs`.
 pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
-    let env = build_env(&options.task, options.num_envs, options.seed)?;
+    let env = build_env_with_policy(
+        &options.task,
+        options.num_envs,
+        options.seed,
+        options.checkpoint.as_deref(),
+    )?;
     let mut session = Session::new(env, options.seed);
     if options.start_running || options.free_run {
         session.submit(SessionCommand::SetPaused(false));

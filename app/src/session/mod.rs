@@ -8,6 +8,7 @@
 
 mod env;
 mod frame;
+mod learn_env;
 mod params;
 mod sim_env;
 mod thread;
@@ -21,6 +22,7 @@ pub use env::{GRAVITY_MPS2, SessionEnv, StandConfig, StandEnv, StepInputs};
 pub use frame::{
     BodyVisual, EventKind, Frame, Landmark, PlanView, RECENT_EVENTS, SessionEvent, SolverView,
 };
+pub use learn_env::LearnTaskEnv;
 pub use params::{ParamClass, ParamSpec};
 pub use sim_env::{KICK_INTERVAL_SECS, SimStandEnv};
 pub use thread::SessionHandle;
@@ -128,6 +130,17 @@ pub fn build_env(
     num_envs: u32,
     seed: u64,
 ) -> Result<Box<dyn SessionEnv>, SessionError> {
+    build_env_with_policy(task, num_envs, seed, None)
+}
+
+/// As [`build_env`]; `task` may also be a registered `mpcrl-learn` task (or alias, e.g.
+/// `MPC-Guided-Locomotion-Biped`), driven by the policy of `checkpoint` or by zero actions.
+pub fn build_env_with_policy(
+    task: &str,
+    num_envs: u32,
+    seed: u64,
+    checkpoint: Option<&std::path::Path>,
+) -> Result<Box<dyn SessionEnv>, SessionError> {
     if !(1..=1024).contains(&num_envs) {
         return Err(SessionError::ParamOutOfRange {
             path: "env.num_envs".into(),
@@ -147,9 +160,16 @@ pub fn build_env(
         ))),
         "biped-stand" => Ok(Box::new(SimStandEnv::new("biped", num_envs, seed)?)),
         "themis-stand" => Ok(Box::new(SimStandEnv::new("themis", num_envs, seed)?)),
+        _ if mpcrl_learn::env::tasks::canonical_task_name(task).is_some() => Ok(Box::new(
+            LearnTaskEnv::new(task, num_envs, seed, checkpoint)?,
+        )),
         _ => Err(SessionError::UnknownTask {
             task: task.to_owned(),
-            known: TASKS.join(", "),
+            known: format!(
+                "{}, {}",
+                TASKS.join(", "),
+                mpcrl_learn::env::tasks::TASKS.join(", ")
+            ),
         }),
     }
 }

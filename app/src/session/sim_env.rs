@@ -51,12 +51,57 @@ fn sim_err(e: impl std::fmt::Display) -> SessionError {
     }
 }
 
-fn to_pose(p: &mpcrl_sim::Pose3) -> Pose {
+pub(crate) fn to_pose(p: &mpcrl_sim::Pose3) -> Pose {
     let [x, y, z, w] = p.rotation_xyzw;
     Pose {
         translation_m: Vec3::from(p.translation_m),
         rotation: Quat::from_xyzw(x, y, z, w).normalize(),
     }
+}
+
+/// The visual shapes of a robot model (`visual` shapes of every body, root shape named
+/// `pelvis` so overlays and picking find it) and the body index of each.
+pub(crate) fn visuals_of(model: &RobotModel) -> (Vec<BodyVisual>, Vec<usize>) {
+    let mut visuals = Vec::new();
+    let mut visual_body = Vec::new();
+    for (i, body) in model.bodies.iter().enumerate() {
+        for shape in body.shapes.iter().filter(|s| s.visual) {
+            let kind = match shape.kind {
+                ShapeKind::Box { half_extents_m } => Shape::Box {
+                    half_extents_m: Vec3::from(half_extents_m),
+                },
+                ShapeKind::Sphere { radius_m } => Shape::Sphere { radius_m },
+                ShapeKind::Capsule {
+                    radius_m,
+                    half_length_m,
+                } => Shape::Capsule {
+                    radius_m,
+                    half_height_m: half_length_m,
+                },
+                ShapeKind::Cylinder {
+                    radius_m,
+                    half_length_m,
+                } => Shape::Cylinder {
+                    radius_m,
+                    half_height_m: half_length_m,
+                },
+            };
+            // The root body's first shape is named `pelvis` so overlays and picking find it.
+            let name = if visual_body.is_empty() {
+                "pelvis".to_owned()
+            } else {
+                format!("{}/{}", body.name, shape.name)
+            };
+            visuals.push(BodyVisual {
+                name,
+                shape: kind,
+                body_from_shape: to_pose(&shape.body_from_shape),
+                color: Rgba(shape.rgba),
+            });
+            visual_body.push(i);
+        }
+    }
+    (visuals, visual_body)
 }
 
 impl SimStandEnv {
@@ -81,45 +126,7 @@ impl SimStandEnv {
             seed,
         )
         .map_err(sim_err)?;
-        let mut visuals = Vec::new();
-        let mut visual_body = Vec::new();
-        for (i, body) in model.bodies.iter().enumerate() {
-            for shape in body.shapes.iter().filter(|s| s.visual) {
-                let kind = match shape.kind {
-                    ShapeKind::Box { half_extents_m } => Shape::Box {
-                        half_extents_m: Vec3::from(half_extents_m),
-                    },
-                    ShapeKind::Sphere { radius_m } => Shape::Sphere { radius_m },
-                    ShapeKind::Capsule {
-                        radius_m,
-                        half_length_m,
-                    } => Shape::Capsule {
-                        radius_m,
-                        half_height_m: half_length_m,
-                    },
-                    ShapeKind::Cylinder {
-                        radius_m,
-                        half_length_m,
-                    } => Shape::Cylinder {
-                        radius_m,
-                        half_height_m: half_length_m,
-                    },
-                };
-                // The root body's first shape is named `pelvis` so overlays and picking find it.
-                let name = if visual_body.is_empty() {
-                    "pelvis".to_owned()
-                } else {
-                    format!("{}/{}", body.name, shape.name)
-                };
-                visuals.push(BodyVisual {
-                    name,
-                    shape: kind,
-                    body_from_shape: to_pose(&shape.body_from_shape),
-                    color: Rgba(shape.rgba),
-                });
-                visual_body.push(i);
-            }
-        }
+        let (visuals, visual_body) = visuals_of(&model);
         let nj = model.joints.len();
         let mut env = Self {
             name: format!("{robot}-stand"),

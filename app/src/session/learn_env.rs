@@ -1,0 +1,327 @@
+//! [`LearnTaskEnv`]: a registered `mpcrl-learn` task (the real manager-based env with its MPC
+//! command term and reward terms) driven by the session, with actions from a trained policy
+//! (`--checkpoint`) or zero (the default pose under PD).
+//!
+//! What the viewer gets: body poses of every env, the reward term table (weights editable live),
+//! and for the selected env its newest MPC plan (CoM path, landmarks with their weights and
+//! rewards, landing targets, planned vs measured foot forces) and the solver status.
+use std::path::Path;
+use std::sync::Arc;
+
+use glam::Vec3;
+use mpcrl_learn::env::config::TaskConfig;
+use mpcrl_learn::env::manager_env::ManagerEnv;
+use mpcrl_learn::env::plan::PlanQuantity;
+use mpcrl_learn::env::{tasks, train};
+use mpcrl_learn::rl::runner::OnPolicyRunner;
+use mpcrl_learn::rl::vec_env::VecEnv;
+use mpcrl_sim::Push;
+
+use super::SessionError;
+use super::env::{SessionEnv, StepInputs};
+use super::frame::{BodyVisual, Frame, Landmark, SolverView};
+use super::params::{ParamClass, ParamSpec};
+use super::sim_env::{to_pose, visuals_of};
+use crate::render::Pose;
+
+/// Width of the CoM landmark reward shown in the inspector: the `mpc_com` term's σ = 1 m
+/// (w_p = 1, spec §4.1).
+const COM_LANDMARK_SIGMA_M: f32 = 1.0;
+
+fn env_err(e: impl std::fmt::Display) -> SessionError {
+    SessionError::Env {
+        reason: e.to_string(),
+    }
+}
+
+/// A learn task in the session.
+pub struct LearnTaskEnv {
+    name: String,
+    cfg: TaskConfig,
+    env: ManagerEnv,
+    policy: Option<OnPolicyRunner>,
+    visuals: Arc<Vec<BodyVisual>>,
+    visual_body: Vec<usize>,
+    term_names: Arc<Vec<String>>,
+    /// Last command applied to every env (the session's command velocity).
+    applied_command: Option<[f32; 3]>,
+    last_error: Option<String>,
+}
+
+impl std::fmt::Debug for LearnTaskEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LearnTaskEnv")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LearnTaskEnv {
+    /// Builds `task` (a registered learn task or alias) with `num_envs` envs; with a checkpoint,
+    /// the config saved beside it is used and the task runs in play mode (no pushes, no noise).
+    pub fn new(
+        task: &str,
+        num_envs: u32,
+        seed: u64,
+        checkpoint: Option<&Path>,
+    ) -> Result<Self, SessionError> {
+        let overrides = vec!["--env.scene.num-envs".to_string(), num_envs.to_string()];
+        let (cfg, policy) = match checkpoint {
+            Some(ck) => {
+                let mut cfg =
+                    train::config_for_checkpoint(task, ck, &overrides).map_err(env_err)?;
+                tasks::to_play_mode(&mut cfg);
+                (cfg, Some(train::load_policy(ck).map_err(env_err)?))
+            }
+            None => (tasks::resolve(task, &overrides).map_err(env_err)?, None),
+        };
+        let mut env = ManagerEnv::new(&cfg).map_err(env_err)?;
+        env.reset_all(seed);
+        if let Some(p) = &policy {
+            let want = p.env_spec().group("actor").map(|g| g.dim);
+            let have = env.spec().group("actor").map(|g| g.dim);
+            if want != have || p.env_spec().action_dim != env.spec().action_dim {
+                return Err(SessionError::Env {
+                    reason: format!(
+                        "checkpoint expects {want:?} actor observations and {} actions; task {task} gives {have:?} and {}",
+                        p.env_spec().action_dim,
+                        env.spec().action_dim
+                    ),
+                });
+            }
+        }
+        let (visuals, visual_body) = visuals_of(env.model());
+        let term_names = Arc::new(env.reward_terms().names.clone());
+        Ok(Self {
+            name: cfg.task.clone(),
+            cfg,
+            env,
+            policy,
+            visuals: Arc::new(visuals),
+            visual_body,
+            term_names,
+            applied_command: None,
+            last_error: None,
+        })
+    }
+
+    fn env_time_secs(&self, env: usize) -> f64 {
+        f64::from(self.env.episode_step(env)) * f64::from(self.env.spec().step_dt_secs)
+    }
+
+    /// Per-landmark CoM targets `(α, x̂)` of one env at its current time.
+    fn com_landmarks(&self, env: usize) -> Vec<(f32, [f32; 3])> {
+        let mut out = Vec::new();
+        if let (Some(mpc), Some(h)) = (self.env.mpc(), self.env.mpc().and_then(|m| m.history(env)))
+        {
+            h.landmark_targets(
+                self.cfg.env.mpc.landmark_mode,
+                mpc.landmarks(),
+                PlanQuantity::Com,
+                self.env_time_secs(env),
+                &mut out,
+            );
+        }
+        out
+    }
+}
+
+fn v3(a: [f32; 3]) -> Vec3 {
+    Vec3::from(a)
+}
+
+impl SessionEnv for LearnTaskEnv {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn num_envs(&self) -> u32 {
+        u32::try_from(self.env.spec().num_envs).unwrap_or(u32::MAX)
+    }
+
+    fn control_dt_secs(&self) -> f64 {
+        f64::from(self.env.spec().step_dt_secs)
+    }
+
+    fn bodies(&self) -> Arc<Vec<BodyVisual>> {
+        Arc::clone(&self.visuals)
+    }
+
+    fn term_names(&self) -> Arc<Vec<String>> {
+        Arc::clone(&self.term_names)
+    }
+
+    fn params(&self) -> Vec<ParamSpec> {
+        let terms = self.env.reward_terms();
+        let mut out: Vec<ParamSpec> = terms
+            .names
+            .iter()
+            .zip(&terms.weights)
+            .map(|(name, w)| {
+                let span = (5.0 * f64::from(w.abs())).max(0.1);
+                ParamSpec {
+                    path: format!("env.rewards.{name}.weight"),
+                    class: ParamClass::Live,
+                    min: -span,
+                    max: span,
+                    unit: String::new(),
+                    integer: false,
+                    value: f64::from(*w),
+                    doc: format!("weight of the `{name}` reward term (value × weight × dt)"),
+                }
+            })
+            .collect();
+        if self.cfg.env.mpc.enabled {
+            out.push(ParamSpec {
+                path: "env.mpc.params.horizon_steps".into(),
+                class: ParamClass::Rebuild,
+                min: 2.0,
+                max: 50.0,
+                unit: "steps".into(),
+                integer: true,
+                value: f64::from(u32::try_from(self.cfg.env.mpc.params.horizon_steps).unwrap_or(0)),
+                doc: "MPC horizon N (re-allocates the planner, keeps env state)".into(),
+            });
+        }
+        out
+    }
+
+    fn set_param(&mut self, path: &str, value: f64) -> Result<(), SessionError> {
+        let literal = if path.ends_with("horizon_steps") {
+            format!("{}", value.round() as i64)
+        } else {
+            format!("{value}")
+        };
+        self.env.apply_edit(path, &literal).map_err(env_err)?;
+        if path == "env.mpc.params.horizon_steps" {
+            self.cfg.env.mpc.params.horizon_steps = value.round() as usize;
+        }
+        Ok(())
+    }
+
+    fn reset(&mut self, seed: u64) {
+        self.env.reset_all(seed);
+        self.applied_command = None;
+    }
+
+    fn step(&mut self, inputs: &StepInputs) {
+        let n = self.env.spec().num_envs;
+        let mass_kg = self.env.model().total_mass_kg().max(1e-3);
+        for (env, impulse) in &inputs.impulses_n_s {
+            let dv = *impulse / mass_kg;
+            let push = Push::Velocity {
+                delta_linvel_world_mps: [dv.x, dv.y, dv.z],
+                delta_angvel_world_radps: [0.0; 3],
+            };
+            if let Err(e) = self.env.push(*env as usize, push) {
+                self.last_error = Some(e.to_string());
+            }
+        }
+        if self.applied_command != Some(inputs.command_twist) {
+            for e in 0..n {
+                self.env
+                    .commands_mut()
+                    .set_fixed(e, Some(inputs.command_twist));
+            }
+            self.applied_command = Some(inputs.command_twist);
+        }
+        let actions = match &self.policy {
+            Some(p) => {
+                let obs = self.env.observations("actor").unwrap_or(&[]).to_vec();
+                match p.act_inference(&obs, n) {
+                    Ok(a) => a,
+                    Err(e) => {
+                        self.last_error = Some(e.to_string());
+                        vec![0.0; n * self.env.spec().action_dim]
+                    }
+                }
+            }
+            None => vec![0.0; n * self.env.spec().action_dim],
+        };
+        self.env.step(&actions);
+    }
+
+    fn write_frame(&self, selected_env: u32, frame: &mut Frame) {
+        let n = self.env.spec().num_envs;
+        frame.body_poses.clear();
+        for env in 0..n {
+            let poses = self.env.sim().body_poses(env).unwrap_or(&[]);
+            for &b in &self.visual_body {
+                frame
+                    .body_poses
+                    .push(poses.get(b).map_or(Pose::IDENTITY, to_pose));
+            }
+        }
+        let terms = self.env.reward_terms();
+        frame.term_weights.clone_from(&terms.weights);
+        frame.term_raw.clone_from(&terms.raw);
+
+        // Landmark rewards of every env: exp(−‖c − ĉ_ℓ‖²/σ²) of the CoM landmarks.
+        let per_env = self.env.mpc().map_or(0, |m| m.landmarks().alphas.len());
+        frame.landmarks_per_env = u32::try_from(per_env).unwrap_or(0);
+        frame.landmark_rewards.clear();
+        for env in 0..n {
+            let targets = self.com_landmarks(env);
+            let com = self.env.frame(env).map_or([0.0; 3], |f| f.com_m);
+            for l in 0..per_env {
+                let reward = targets.get(l).map_or(0.0, |(_, t)| {
+                    let e = v3(com) - v3(*t);
+                    (-(e.length_squared()) / (COM_LANDMARK_SIGMA_M * COM_LANDMARK_SIGMA_M)).exp()
+                });
+                frame.landmark_rewards.push(reward);
+            }
+        }
+
+        let sel = selected_env as usize;
+        frame.plan = Default::default();
+        frame.solver = None;
+        if let (Some(mpc), Some(robot)) = (self.env.mpc(), self.env.frame(sel)) {
+            let com = v3(robot.com_m);
+            if let Some(plan) = mpc.history(sel).and_then(|h| h.latest()) {
+                frame.plan.com_path_m = std::iter::once(com)
+                    .chain(plan.com_m.iter().map(|c| v3(*c)))
+                    .collect();
+                let stages = mpc.landmarks().stage_positions(plan.horizon());
+                for (i, (alpha, target)) in self.com_landmarks(sel).into_iter().enumerate() {
+                    let error_m = (com - v3(target)).length();
+                    frame.plan.landmarks.push(Landmark {
+                        stage: stages.get(i).map_or(0, |s| s.round() as u32 + 1),
+                        position_m: v3(target),
+                        weight: alpha,
+                        error_m,
+                        reward: (-(error_m * error_m)
+                            / (COM_LANDMARK_SIGMA_M * COM_LANDMARK_SIGMA_M))
+                            .exp(),
+                    });
+                }
+                frame.plan.footholds_m = plan
+                    .landing_targets_m
+                    .iter()
+                    .flatten()
+                    .map(|p| v3(*p))
+                    .collect();
+                let forces = plan.forces_at(self.env_time_secs(sel));
+                for (foot, f) in robot.feet.iter().zip(forces) {
+                    frame.plan.planned_forces_n.push((v3(foot.pos_m), v3(f)));
+                }
+            }
+            for foot in &robot.feet {
+                frame
+                    .plan
+                    .measured_forces_n
+                    .push((v3(foot.pos_m), v3(foot.force_n)));
+            }
+            if let Some(last) = mpc.last_plans().get(sel) {
+                frame.solver = Some(SolverView {
+                    solver: "pi^n MPC (batched ADMM)".into(),
+                    status: format!("{:?}", last.status),
+                    iterations: last.iterations,
+                    solve_time_secs: 0.0,
+                });
+            }
+        }
+        if frame.last_error.is_none() {
+            frame.last_error.clone_from(&self.last_error);
+        }
+    }
+}
