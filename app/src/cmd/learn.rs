@@ -100,14 +100,50 @@ impl TrainArgs {
             "training {} on {} envs × {} steps, {} iterations max",
             cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
         );
-        let mut progress = |r: &train::IterationReport<'_>, _env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
+        // The run directory is made first so the recording lives in it from the first step.
+        let mut env = mpcrl_learn::env::manager_env::ManagerEnv::new(&cfg)?;
+        let run_dir = train::new_run_dir(&cfg, &runs_dir)?;
+        let recording = run_dir.join("recording.mcap");
+        let rec = super::record::McapHandle::create(
+            &recording,
+            &env,
+            &cfg,
+            mpcrl_recordings::RecorderOptions::default(),
+            Some(RECORDED_TRAINING_ENVS),
+        )?;
+        env.add_hook(Box::new(rec.hook()));
+        let save_every = cfg.agent.save_interval.max(1);
+        let mut rec_error: Option<anyhow::Error> = None;
+        let mut progress = |r: &train::IterationReport<'_>, env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
             let m = r.metrics;
             let reward = m.mean_episode_reward.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
             bar.set_position(r.iteration as u64);
             bar.set_message(format!("{:.0} steps/s | mean reward {reward}", m.steps_per_sec));
+            if rec_error.is_none() {
+                let step = env.global_step();
+                let logged = rec.check().and_then(|()| rec.log_iteration(step, &iteration_metrics(m))).and_then(|()| {
+                    if r.iteration % save_every == 0 {
+                        let ck = r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration));
+                        rec.log_event(step, &mpcrl_recordings::Event::checkpoint(&ck.display().to_string()))
+                    } else {
+                        Ok(())
+                    }
+                });
+                if let Err(e) = logged {
+                    bar.println(format!("warning: recording stopped ({e:#}); training goes on"));
+                    rec_error = Some(e);
+                }
+            }
         };
-        let summary = train::train(&cfg, &runs_dir, &mut progress)?;
+        let summary = train::train_in_run_dir(&cfg, env, &runs_dir, run_dir, &mut progress)?;
         bar.finish_and_clear();
+        match rec_error {
+            Some(e) => println!("recording: incomplete ({e:#}): {}", recording.display()),
+            None => {
+                let rs = rec.finish()?;
+                println!("recording: {} ({} chunks, {} bytes)", recording.display(), rs.chunks, rs.file_bytes);
+            }
+        }
         println!("run directory: {}", summary.run_dir.display());
         println!("iterations: {}", summary.iterations);
         println!("env steps: {}", summary.total_env_steps);
@@ -120,6 +156,33 @@ impl TrainArgs {
             println!("stopped by agent.max_wall_secs = {}", cfg.agent.max_wall_secs);
         }
         Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// Envs of a training run written to its `recording.mcap` at every step (all envs would be
+/// ≈ 1 KB per env per step: gigabytes for a full run).
+const RECORDED_TRAINING_ENVS: usize = 4;
+
+/// The recording's view of one iteration's metrics.
+fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -> mpcrl_recordings::IterationMetrics {
+    let u = &m.update;
+    let mut extra: Vec<mpcrl_recordings::Scalar> = vec![
+        mpcrl_recordings::Scalar { name: "steps_per_sec".into(), value: m.steps_per_sec },
+        mpcrl_recordings::Scalar { name: "mean_step_reward".into(), value: m.mean_step_reward },
+        mpcrl_recordings::Scalar { name: "action_std".into(), value: f64::from(m.mean_action_std) },
+    ];
+    extra.extend(m.env_log.iter().map(|(name, value)| mpcrl_recordings::Scalar { name: name.clone(), value: *value }));
+    mpcrl_recordings::IterationMetrics {
+        iteration: u64::from(m.iteration),
+        env_steps: m.total_env_steps,
+        mean_episode_return: m.mean_episode_reward.unwrap_or(f64::NAN),
+        mean_episode_length: m.mean_episode_length.unwrap_or(f64::NAN),
+        policy_loss: f64::from(u.surrogate_loss),
+        value_loss: f64::from(u.value_loss),
+        entropy: f64::from(u.entropy),
+        approx_kl: f64::from(u.kl),
+        learning_rate: f64::from(u.learning_rate),
+        extra,
     }
 }
 

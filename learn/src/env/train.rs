@@ -286,33 +286,13 @@ pub fn train_with_env(
     runs_dir: &Path,
     progress: &mut Progress<'_>,
 ) -> Result<TrainSummary, EnvError> {
-    let threads = cfg.agent.num_threads;
-    if threads > 0 {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| EnvError::Learner(format!("thread pool of {threads}: {e}")))?;
-        pool.install(|| train_inner(cfg, env, runs_dir, progress))
-    } else {
-        train_inner(cfg, env, runs_dir, progress)
-    }
+    let run_dir = new_run_dir(cfg, runs_dir)?;
+    train_in_run_dir(cfg, env, runs_dir, run_dir, progress)
 }
 
-fn train_inner(
-    cfg: &TaskConfig,
-    mut env: ManagerEnv,
-    runs_dir: &Path,
-    progress: &mut Progress<'_>,
-) -> Result<TrainSummary, EnvError> {
-    let start = Instant::now();
-    let (mut runner, resumed_from) = if cfg.agent.resume {
-        let ck = resume_checkpoint(cfg, runs_dir)?;
-        let spec = env.spec().clone();
-        let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
-        (r, Some(ck))
-    } else {
-        (OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None)
-    };
+/// Creates a new run directory `runs_dir/<experiment>/<UTC time>[_<run_name>][-k]/` (`-k` when
+/// the name is taken) and returns it.
+pub fn new_run_dir(cfg: &TaskConfig, runs_dir: &Path) -> Result<PathBuf, EnvError> {
     let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let mut name = utc_stamp(now);
     if !cfg.agent.run_name.is_empty() {
@@ -326,6 +306,46 @@ fn train_inner(
         k += 1;
     }
     std::fs::create_dir_all(&run_dir).map_err(|e| io_err(&run_dir, e))?;
+    Ok(run_dir)
+}
+
+/// As [`train_with_env`], into a run directory the caller made with [`new_run_dir`] (so it can
+/// put files there, e.g. a recording, before training starts).
+pub fn train_in_run_dir(
+    cfg: &TaskConfig,
+    env: ManagerEnv,
+    runs_dir: &Path,
+    run_dir: PathBuf,
+    progress: &mut Progress<'_>,
+) -> Result<TrainSummary, EnvError> {
+    let threads = cfg.agent.num_threads;
+    if threads > 0 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| EnvError::Learner(format!("thread pool of {threads}: {e}")))?;
+        pool.install(|| train_inner(cfg, env, runs_dir, run_dir, progress))
+    } else {
+        train_inner(cfg, env, runs_dir, run_dir, progress)
+    }
+}
+
+fn train_inner(
+    cfg: &TaskConfig,
+    mut env: ManagerEnv,
+    runs_dir: &Path,
+    run_dir: PathBuf,
+    progress: &mut Progress<'_>,
+) -> Result<TrainSummary, EnvError> {
+    let start = Instant::now();
+    let (mut runner, resumed_from) = if cfg.agent.resume {
+        let ck = resume_checkpoint(cfg, runs_dir)?;
+        let spec = env.spec().clone();
+        let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
+        (r, Some(ck))
+    } else {
+        (OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None)
+    };
     let cfg_path = run_dir.join("config.toml");
     std::fs::write(&cfg_path, tasks::to_toml_string(cfg)?).map_err(|e| io_err(&cfg_path, e))?;
     let extra = metric_columns(cfg);
