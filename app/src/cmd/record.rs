@@ -36,9 +36,16 @@ pub struct RecordArgs {
     /// Output MCAP file.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
-    /// Add off-screen rendered frames (not available yet: the renderer is not wired to recordings).
+    /// Add off-screen rendered frames of all envs (PNG, `/render/frame`) every `--render-every`
+    /// policy steps (software Vulkan/GL is enough; no display needed).
     #[arg(long)]
     pub render: bool,
+    /// Policy steps between rendered frames (with `--render`).
+    #[arg(long, default_value_t = 5)]
+    pub render_every: u64,
+    /// Size of rendered frames, `WIDTHxHEIGHT` in pixels (with `--render`).
+    #[arg(long, default_value = "640x360", value_parser = parse_size)]
+    pub render_size: (u32, u32),
     /// Dotted config overrides, e.g. `--env.scene.num-envs 4`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub overrides: Vec<String>,
@@ -46,9 +53,6 @@ pub struct RecordArgs {
 
 impl RecordArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        if self.render {
-            anyhow::bail!("--render: off-screen frames are not wired into recordings yet; record without --render");
-        }
         let mut cfg = tasks::resolve(&self.task, &self.overrides).with_context(|| format!("task {}", self.task))?;
         if let Some(seed) = self.seed {
             cfg.agent.seed = seed;
@@ -56,7 +60,8 @@ impl RecordArgs {
         if self.checkpoint.is_some() {
             tasks::to_play_mode(&mut cfg);
         }
-        let summary = record_rollout(&cfg, self.checkpoint.as_deref(), self.steps, &self.output)?;
+        let render = self.render.then_some(RenderFrames { every_steps: self.render_every.max(1), size_px: self.render_size });
+        let summary = record_rollout(&cfg, self.checkpoint.as_deref(), self.steps, &self.output, render)?;
         let total: u64 = summary.messages_per_topic.iter().map(|(_, n)| *n).sum();
         println!(
             "recorded {} policy steps of {} envs to {}: {} messages in {} chunks, {} bytes",
@@ -71,13 +76,74 @@ impl RecordArgs {
     }
 }
 
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("expected WIDTHxHEIGHT in pixels, e.g. 640x360, got `{text}`");
+    let (w, h) = text.split_once('x').ok_or_else(bad)?;
+    let (w, h) = (w.trim().parse::<u32>().map_err(|_| bad())?, h.trim().parse::<u32>().map_err(|_| bad())?);
+    if !(16..=4096).contains(&w) || !(16..=4096).contains(&h) {
+        return Err(format!("frame size {w}x{h} outside 16..=4096 pixels per side"));
+    }
+    Ok((w, h))
+}
+
+/// Off-screen frames to add to a recording.
+#[derive(Debug, Clone, Copy)]
+pub struct RenderFrames {
+    /// Policy steps between frames.
+    pub every_steps: u64,
+    /// Width and height in pixels.
+    pub size_px: (u32, u32),
+}
+
+/// Renders all envs of `env` (grid view, MPC overlays of env 0) to PNG bytes.
+struct FrameRenderer {
+    renderer: mpcrl_app::render::Renderer,
+    camera: mpcrl_app::render::OrbitCamera,
+    options: mpcrl_app::render::ViewOptions,
+    visual_body: Vec<usize>,
+    frame: mpcrl_app::session::Frame,
+    mode: mpcrl_learn::env::config::LandmarkMode,
+    size_px: (u32, u32),
+}
+
+impl FrameRenderer {
+    fn new(env: &ManagerEnv, cfg: &TaskConfig, size_px: (u32, u32)) -> anyhow::Result<Self> {
+        let renderer = mpcrl_app::render::Renderer::headless().context("creating the off-screen renderer")?;
+        let (visuals, visual_body) = mpcrl_app::session::visuals_of(env.model());
+        let num_envs = u32::try_from(env.spec().num_envs).context("env count")?;
+        let options = mpcrl_app::render::ViewOptions { all_envs: true, follow: false, ..Default::default() };
+        let camera = mpcrl_app::render::overview_camera(num_envs, options.env_spacing_m);
+        let frame = mpcrl_app::session::Frame {
+            env_name: cfg.task.clone(),
+            num_envs,
+            control_dt_secs: f64::from(env.spec().step_dt_secs),
+            bodies: Arc::new(visuals),
+            term_names: Arc::new(env.reward_terms().names.clone()),
+            ..Default::default()
+        };
+        Ok(Self { renderer, camera, options, visual_body, frame, mode: cfg.env.mpc.landmark_mode, size_px })
+    }
+
+    fn png(&mut self, env: &ManagerEnv) -> anyhow::Result<Vec<u8>> {
+        mpcrl_app::session::write_learn_frame(env, self.mode, &self.visual_body, 0, &mut self.frame);
+        let scene = mpcrl_app::render::scene_from_frame(&self.frame, &self.camera, &self.options);
+        self.renderer.render(&scene, self.size_px.0, self.size_px.1)?;
+        let image = self.renderer.read_back()?;
+        let mut png = Vec::new();
+        image.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding a frame as PNG")?;
+        Ok(png)
+    }
+}
+
 /// Runs `steps` policy steps of `cfg` (zero actions, or the deterministic actions of
-/// `checkpoint`) and records them to `output` with deterministic recorder options.
+/// `checkpoint`) and records them to `output` with deterministic recorder options; with
+/// `render`, off-screen frames of all envs are added.
 pub fn record_rollout(
     cfg: &TaskConfig,
     checkpoint: Option<&Path>,
     steps: u64,
     output: &Path,
+    render: Option<RenderFrames>,
 ) -> anyhow::Result<RecordingSummary> {
     let mut env = ManagerEnv::new(cfg).context("building the environment")?;
     let runner = match checkpoint {
@@ -88,6 +154,10 @@ pub fn record_rollout(
                     .with_context(|| format!("loading checkpoint {}", ck.display()))?,
             )
         }
+        None => None,
+    };
+    let mut frames = match render {
+        Some(r) => Some((FrameRenderer::new(&env, cfg, r.size_px)?, r.every_steps)),
         None => None,
     };
     let handle = McapHandle::create(output, &env, cfg, RecorderOptions::deterministic(), None)?;
@@ -105,6 +175,13 @@ pub fn record_rollout(
         };
         env.step(&actions);
         handle.check()?;
+        if let Some((fr, every)) = frames.as_mut() {
+            let step = env.global_step();
+            if step % *every == 0 {
+                let png = fr.png(&env)?;
+                handle.log_frame_png(step, &png)?;
+            }
+        }
     }
     drop(env);
     handle.finish()
@@ -206,6 +283,16 @@ impl McapHandle {
         if let Some(rec) = s.recorder.as_mut() {
             rec.log_iteration(t, metrics)?;
             rec.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes a rendered PNG frame at sim time `global_step · dt` (`/render/frame`).
+    pub fn log_frame_png(&self, global_step: u64, png: &[u8]) -> anyhow::Result<()> {
+        let mut s = self.lock();
+        let t = global_step.saturating_mul(s.step_dt_ns);
+        if let Some(rec) = s.recorder.as_mut() {
+            rec.log_frame_png(t, "world", png)?;
         }
         Ok(())
     }

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use glam::Vec3;
-use mpcrl_learn::env::config::TaskConfig;
+use mpcrl_learn::env::config::{LandmarkMode, TaskConfig};
 use mpcrl_learn::env::manager_env::ManagerEnv;
 use mpcrl_learn::env::plan::PlanQuantity;
 use mpcrl_learn::env::{tasks, train};
@@ -103,26 +103,6 @@ impl LearnTaskEnv {
             applied_command: None,
             last_error: None,
         })
-    }
-
-    fn env_time_secs(&self, env: usize) -> f64 {
-        f64::from(self.env.episode_step(env)) * f64::from(self.env.spec().step_dt_secs)
-    }
-
-    /// Per-landmark CoM targets `(α, x̂)` of one env at its current time.
-    fn com_landmarks(&self, env: usize) -> Vec<(f32, [f32; 3])> {
-        let mut out = Vec::new();
-        if let (Some(mpc), Some(h)) = (self.env.mpc(), self.env.mpc().and_then(|m| m.history(env)))
-        {
-            h.landmark_targets(
-                self.cfg.env.mpc.landmark_mode,
-                mpc.landmarks(),
-                PlanQuantity::Com,
-                self.env_time_secs(env),
-                &mut out,
-            );
-        }
-        out
     }
 }
 
@@ -242,86 +222,129 @@ impl SessionEnv for LearnTaskEnv {
     }
 
     fn write_frame(&self, selected_env: u32, frame: &mut Frame) {
-        let n = self.env.spec().num_envs;
-        frame.body_poses.clear();
-        for env in 0..n {
-            let poses = self.env.sim().body_poses(env).unwrap_or(&[]);
-            for &b in &self.visual_body {
-                frame
-                    .body_poses
-                    .push(poses.get(b).map_or(Pose::IDENTITY, to_pose));
-            }
-        }
-        let terms = self.env.reward_terms();
-        frame.term_weights.clone_from(&terms.weights);
-        frame.term_raw.clone_from(&terms.raw);
-
-        // Landmark rewards of every env: exp(−‖c − ĉ_ℓ‖²/σ²) of the CoM landmarks.
-        let per_env = self.env.mpc().map_or(0, |m| m.landmarks().alphas.len());
-        frame.landmarks_per_env = u32::try_from(per_env).unwrap_or(0);
-        frame.landmark_rewards.clear();
-        for env in 0..n {
-            let targets = self.com_landmarks(env);
-            let com = self.env.frame(env).map_or([0.0; 3], |f| f.com_m);
-            for l in 0..per_env {
-                let reward = targets.get(l).map_or(0.0, |(_, t)| {
-                    let e = v3(com) - v3(*t);
-                    (-(e.length_squared()) / (COM_LANDMARK_SIGMA_M * COM_LANDMARK_SIGMA_M)).exp()
-                });
-                frame.landmark_rewards.push(reward);
-            }
-        }
-
-        let sel = selected_env as usize;
-        frame.plan = Default::default();
-        frame.solver = None;
-        if let (Some(mpc), Some(robot)) = (self.env.mpc(), self.env.frame(sel)) {
-            let com = v3(robot.com_m);
-            if let Some(plan) = mpc.history(sel).and_then(|h| h.latest()) {
-                frame.plan.com_path_m = std::iter::once(com)
-                    .chain(plan.com_m.iter().map(|c| v3(*c)))
-                    .collect();
-                let stages = mpc.landmarks().stage_positions(plan.horizon());
-                for (i, (alpha, target)) in self.com_landmarks(sel).into_iter().enumerate() {
-                    let error_m = (com - v3(target)).length();
-                    frame.plan.landmarks.push(Landmark {
-                        stage: stages.get(i).map_or(0, |s| s.round() as u32 + 1),
-                        position_m: v3(target),
-                        weight: alpha,
-                        error_m,
-                        reward: (-(error_m * error_m)
-                            / (COM_LANDMARK_SIGMA_M * COM_LANDMARK_SIGMA_M))
-                            .exp(),
-                    });
-                }
-                frame.plan.footholds_m = plan
-                    .landing_targets_m
-                    .iter()
-                    .flatten()
-                    .map(|p| v3(*p))
-                    .collect();
-                let forces = plan.forces_at(self.env_time_secs(sel));
-                for (foot, f) in robot.feet.iter().zip(forces) {
-                    frame.plan.planned_forces_n.push((v3(foot.pos_m), v3(f)));
-                }
-            }
-            for foot in &robot.feet {
-                frame
-                    .plan
-                    .measured_forces_n
-                    .push((v3(foot.pos_m), v3(foot.force_n)));
-            }
-            if let Some(last) = mpc.last_plans().get(sel) {
-                frame.solver = Some(SolverView {
-                    solver: "pi^n MPC (batched ADMM)".into(),
-                    status: format!("{:?}", last.status),
-                    iterations: last.iterations,
-                    solve_time_secs: 0.0,
-                });
-            }
-        }
+        write_learn_frame(
+            &self.env,
+            self.cfg.env.mpc.landmark_mode,
+            &self.visual_body,
+            selected_env,
+            frame,
+        );
         if frame.last_error.is_none() {
             frame.last_error.clone_from(&self.last_error);
         }
     }
+}
+
+/// Env time of one env (its episode time, the clock its plans are stamped with).
+fn env_time_secs(env: &ManagerEnv, e: usize) -> f64 {
+    f64::from(env.episode_step(e)) * f64::from(env.spec().step_dt_secs)
+}
+
+/// Per-landmark CoM targets `(α, x̂)` of env `e` at its current time.
+fn com_landmarks(env: &ManagerEnv, mode: LandmarkMode, e: usize) -> Vec<(f32, [f32; 3])> {
+    let mut out = Vec::new();
+    if let (Some(mpc), Some(h)) = (env.mpc(), env.mpc().and_then(|m| m.history(e))) {
+        h.landmark_targets(
+            mode,
+            mpc.landmarks(),
+            PlanQuantity::Com,
+            env_time_secs(env, e),
+            &mut out,
+        );
+    }
+    out
+}
+
+/// Writes what viewers show of a learn env into `frame`: body poses of every env (through
+/// `visual_body`, the body index of each visual from [`visuals_of`]), the reward term table,
+/// per-env CoM landmark rewards and, for `selected_env`, the newest MPC plan and solver status.
+/// Used by [`LearnTaskEnv`] and by `mpcrl record --render`.
+pub fn write_learn_frame(
+    env: &ManagerEnv,
+    mode: LandmarkMode,
+    visual_body: &[usize],
+    selected_env: u32,
+    frame: &mut Frame,
+) {
+    let n = env.spec().num_envs;
+    frame.body_poses.clear();
+    for e in 0..n {
+        let poses = env.sim().body_poses(e).unwrap_or(&[]);
+        for &b in visual_body {
+            frame
+                .body_poses
+                .push(poses.get(b).map_or(Pose::IDENTITY, to_pose));
+        }
+    }
+    let terms = env.reward_terms();
+    frame.term_weights.clone_from(&terms.weights);
+    frame.term_raw.clone_from(&terms.raw);
+
+    // Landmark rewards of every env: exp(−‖c − ĉ_ℓ‖²/σ²) of the CoM landmarks.
+    let per_env = env.mpc().map_or(0, |m| m.landmarks().alphas.len());
+    frame.landmarks_per_env = u32::try_from(per_env).unwrap_or(0);
+    frame.landmark_rewards.clear();
+    for e in 0..n {
+        let targets = com_landmarks(env, mode, e);
+        let com = env.frame(e).map_or([0.0; 3], |f| f.com_m);
+        for l in 0..per_env {
+            let reward = targets
+                .get(l)
+                .map_or(0.0, |(_, t)| landmark_reward((v3(com) - v3(*t)).length()));
+            frame.landmark_rewards.push(reward);
+        }
+    }
+
+    let sel = selected_env as usize;
+    frame.plan = Default::default();
+    frame.solver = None;
+    let (Some(mpc), Some(robot)) = (env.mpc(), env.frame(sel)) else {
+        return;
+    };
+    let com = v3(robot.com_m);
+    if let Some(plan) = mpc.history(sel).and_then(|h| h.latest()) {
+        frame.plan.com_path_m = std::iter::once(com)
+            .chain(plan.com_m.iter().map(|c| v3(*c)))
+            .collect();
+        let stages = mpc.landmarks().stage_positions(plan.horizon());
+        for (i, (alpha, target)) in com_landmarks(env, mode, sel).into_iter().enumerate() {
+            let error_m = (com - v3(target)).length();
+            frame.plan.landmarks.push(Landmark {
+                stage: stages.get(i).map_or(0, |s| s.round() as u32 + 1),
+                position_m: v3(target),
+                weight: alpha,
+                error_m,
+                reward: landmark_reward(error_m),
+            });
+        }
+        frame.plan.footholds_m = plan
+            .landing_targets_m
+            .iter()
+            .flatten()
+            .map(|p| v3(*p))
+            .collect();
+        let forces = plan.forces_at(env_time_secs(env, sel));
+        for (foot, f) in robot.feet.iter().zip(forces) {
+            frame.plan.planned_forces_n.push((v3(foot.pos_m), v3(f)));
+        }
+    }
+    for foot in &robot.feet {
+        frame
+            .plan
+            .measured_forces_n
+            .push((v3(foot.pos_m), v3(foot.force_n)));
+    }
+    if let Some(last) = mpc.last_plans().get(sel) {
+        frame.solver = Some(SolverView {
+            solver: "pi^n MPC (batched ADMM)".into(),
+            status: format!("{:?}", last.status),
+            iterations: last.iterations,
+            solve_time_secs: 0.0,
+        });
+    }
+}
+
+/// The inspector's landmark reward exp(−e²/σ²), σ = [`COM_LANDMARK_SIGMA_M`].
+fn landmark_reward(error_m: f32) -> f32 {
+    (-(error_m * error_m) / (COM_LANDMARK_SIGMA_M * COM_LANDMARK_SIGMA_M)).exp()
 }

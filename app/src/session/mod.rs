@@ -22,9 +22,9 @@ pub use env::{GRAVITY_MPS2, SessionEnv, StandConfig, StandEnv, StepInputs};
 pub use frame::{
     BodyVisual, EventKind, Frame, Landmark, PlanView, RECENT_EVENTS, SessionEvent, SolverView,
 };
-pub use learn_env::LearnTaskEnv;
+pub use learn_env::{LearnTaskEnv, write_learn_frame};
 pub use params::{ParamClass, ParamSpec};
-pub use sim_env::{KICK_INTERVAL_SECS, SimStandEnv};
+pub use sim_env::{KICK_INTERVAL_SECS, SimStandEnv, visuals_of};
 pub use thread::SessionHandle;
 
 /// Errors of session commands (reported in the next frame's `last_error`, never a panic).

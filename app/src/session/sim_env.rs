@@ -51,7 +51,8 @@ fn sim_err(e: impl std::fmt::Display) -> SessionError {
     }
 }
 
-pub(crate) fn to_pose(p: &mpcrl_sim::Pose3) -> Pose {
+/// A sim pose (`a_from_b`, quaternion `[x, y, z, w]`) as a render pose.
+pub fn to_pose(p: &mpcrl_sim::Pose3) -> Pose {
     let [x, y, z, w] = p.rotation_xyzw;
     Pose {
         translation_m: Vec3::from(p.translation_m),
@@ -61,7 +62,7 @@ pub(crate) fn to_pose(p: &mpcrl_sim::Pose3) -> Pose {
 
 /// The visual shapes of a robot model (`visual` shapes of every body, root shape named
 /// `pelvis` so overlays and picking find it) and the body index of each.
-pub(crate) fn visuals_of(model: &RobotModel) -> (Vec<BodyVisual>, Vec<usize>) {
+pub fn visuals_of(model: &RobotModel) -> (Vec<BodyVisual>, Vec<usize>) {
     let mut visuals = Vec::new();
     let mut visual_body = Vec::new();
     for (i, body) in model.bodies.iter().enumerate() {
