@@ -87,14 +87,16 @@ pub fn experiment_name(cfg: &TaskConfig) -> String {
     if cfg.agent.experiment_name.is_empty() { cfg.task.clone() } else { cfg.agent.experiment_name.clone() }
 }
 
-fn latest_in(dir: &Path, want_dir: bool) -> Option<PathBuf> {
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+/// The newest run directory (by name) that holds a checkpoint; a run directory made for the
+/// current run before the lookup, still empty, is skipped.
+fn latest_run_with_checkpoint(exp_dir: &Path) -> Option<PathBuf> {
+    let mut runs: Vec<PathBuf> = std::fs::read_dir(exp_dir)
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_dir() == want_dir)
+        .filter(|p| p.is_dir())
         .collect();
-    entries.sort();
-    entries.pop()
+    runs.sort();
+    runs.into_iter().rev().find(|r| latest_checkpoint(r).is_some())
 }
 
 /// Checkpoint number of `model_<i>.pt`.
@@ -117,9 +119,9 @@ pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
 pub fn resume_checkpoint(cfg: &TaskConfig, runs_dir: &Path) -> Result<PathBuf, EnvError> {
     let exp_dir = runs_dir.join(experiment_name(cfg));
     let run = if cfg.agent.load_run.is_empty() {
-        latest_in(&exp_dir, true).ok_or_else(|| EnvError::Io {
+        latest_run_with_checkpoint(&exp_dir).ok_or_else(|| EnvError::Io {
             path: exp_dir.display().to_string(),
-            message: "no run to resume (agent.load_run is empty and the folder has no runs)".into(),
+            message: "no run with a model_<i>.pt to resume (agent.load_run is empty)".into(),
         })?
     } else {
         let p = Path::new(&cfg.agent.load_run);
