@@ -73,6 +73,20 @@ fn training_run_directory_holds_a_readable_recording() {
             Payload::Event(e) if e.kind == EventKind::Checkpoint as i32 => checkpoints.push(e.name),
             Payload::Iteration(it) => iterations.push((it.iteration, it.env_steps, m.log_time_ns)),
             Payload::Bodies(b) => assert_eq!(b.position_m.len(), 4 * b.bodies_per_env as usize * 3),
+            Payload::MpcPlans(p) => {
+                // The planner's own outcome is recorded: it iterated, and the status is set.
+                assert_eq!(p.env_ids, vec![0, 1, 2, 3], "plans of the recorded envs");
+                assert!(p.iterations.iter().all(|i| *i > 0), "{:?}", p.iterations);
+                assert!(p.status.iter().all(|s| *s != 0), "{:?}", p.status);
+                assert!(
+                    p.primal_residual.iter().all(|r| r.is_finite() && *r >= 0.0),
+                    "{:?}",
+                    p.primal_residual
+                );
+                // [measured state, x̂₁…x̂_N] × 9 states and N × 2 foot forces × 3.
+                assert_eq!(p.predicted_states.len(), 4 * (p.horizon as usize + 1) * 9);
+                assert_eq!(p.predicted_inputs.len(), 4 * p.horizon as usize * 6);
+            }
             _ => {}
         }
     }

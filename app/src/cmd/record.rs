@@ -15,7 +15,8 @@ use mpcrl_learn::env::tasks;
 use mpcrl_learn::rl::runner::OnPolicyRunner;
 use mpcrl_learn::rl::vec_env::VecEnv;
 use mpcrl_recordings::{
-    Event, IterationMetrics, PlanBatch, Recorder, RecorderOptions, RecordingError, RecordingSummary, RunHeader, SolveStatus,
+    Event, IterationMetrics, PlanBatch, Recorder, RecorderOptions, RecordingError,
+    RecordingSummary, RunHeader, SolveStatus,
 };
 
 /// Record a headless, seeded rollout of a task (zero actions = the default pose under PD, or a
@@ -53,15 +54,25 @@ pub struct RecordArgs {
 
 impl RecordArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        let mut cfg = tasks::resolve(&self.task, &self.overrides).with_context(|| format!("task {}", self.task))?;
+        let mut cfg = tasks::resolve(&self.task, &self.overrides)
+            .with_context(|| format!("task {}", self.task))?;
         if let Some(seed) = self.seed {
             cfg.agent.seed = seed;
         }
         if self.checkpoint.is_some() {
             tasks::to_play_mode(&mut cfg);
         }
-        let render = self.render.then_some(RenderFrames { every_steps: self.render_every.max(1), size_px: self.render_size });
-        let summary = record_rollout(&cfg, self.checkpoint.as_deref(), self.steps, &self.output, render)?;
+        let render = self.render.then_some(RenderFrames {
+            every_steps: self.render_every.max(1),
+            size_px: self.render_size,
+        });
+        let summary = record_rollout(
+            &cfg,
+            self.checkpoint.as_deref(),
+            self.steps,
+            &self.output,
+            render,
+        )?;
         let total: u64 = summary.messages_per_topic.iter().map(|(_, n)| *n).sum();
         println!(
             "recorded {} policy steps of {} envs to {}: {} messages in {} chunks, {} bytes",
@@ -79,9 +90,14 @@ impl RecordArgs {
 fn parse_size(text: &str) -> Result<(u32, u32), String> {
     let bad = || format!("expected WIDTHxHEIGHT in pixels, e.g. 640x360, got `{text}`");
     let (w, h) = text.split_once('x').ok_or_else(bad)?;
-    let (w, h) = (w.trim().parse::<u32>().map_err(|_| bad())?, h.trim().parse::<u32>().map_err(|_| bad())?);
+    let (w, h) = (
+        w.trim().parse::<u32>().map_err(|_| bad())?,
+        h.trim().parse::<u32>().map_err(|_| bad())?,
+    );
     if !(16..=4096).contains(&w) || !(16..=4096).contains(&h) {
-        return Err(format!("frame size {w}x{h} outside 16..=4096 pixels per side"));
+        return Err(format!(
+            "frame size {w}x{h} outside 16..=4096 pixels per side"
+        ));
     }
     Ok((w, h))
 }
@@ -108,10 +124,15 @@ struct FrameRenderer {
 
 impl FrameRenderer {
     fn new(env: &ManagerEnv, cfg: &TaskConfig, size_px: (u32, u32)) -> anyhow::Result<Self> {
-        let renderer = mpcrl_app::render::Renderer::headless().context("creating the off-screen renderer")?;
+        let renderer =
+            mpcrl_app::render::Renderer::headless().context("creating the off-screen renderer")?;
         let (visuals, visual_body) = mpcrl_app::session::visuals_of(env.model());
         let num_envs = u32::try_from(env.spec().num_envs).context("env count")?;
-        let options = mpcrl_app::render::ViewOptions { all_envs: true, follow: false, ..Default::default() };
+        let options = mpcrl_app::render::ViewOptions {
+            all_envs: true,
+            follow: false,
+            ..Default::default()
+        };
         let camera = mpcrl_app::render::overview_camera(num_envs, options.env_spacing_m);
         let frame = mpcrl_app::session::Frame {
             env_name: cfg.task.clone(),
@@ -121,16 +142,33 @@ impl FrameRenderer {
             term_names: Arc::new(env.reward_terms().names.clone()),
             ..Default::default()
         };
-        Ok(Self { renderer, camera, options, visual_body, frame, mode: cfg.env.mpc.landmark_mode, size_px })
+        Ok(Self {
+            renderer,
+            camera,
+            options,
+            visual_body,
+            frame,
+            mode: cfg.env.mpc.landmark_mode,
+            size_px,
+        })
     }
 
     fn png(&mut self, env: &ManagerEnv) -> anyhow::Result<Vec<u8>> {
-        mpcrl_app::session::write_learn_frame(env, self.mode, &self.visual_body, 0, &mut self.frame);
+        mpcrl_app::session::write_learn_frame(
+            env,
+            self.mode,
+            &self.visual_body,
+            0,
+            &mut self.frame,
+        );
         let scene = mpcrl_app::render::scene_from_frame(&self.frame, &self.camera, &self.options);
-        self.renderer.render(&scene, self.size_px.0, self.size_px.1)?;
+        self.renderer
+            .render(&scene, self.size_px.0, self.size_px.1)?;
         let image = self.renderer.read_back()?;
         let mut png = Vec::new();
-        image.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding a frame as PNG")?;
+        image
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .context("encoding a frame as PNG")?;
         Ok(png)
     }
 }
@@ -241,7 +279,9 @@ impl McapHandle {
             body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
             term_names: terms.names.clone(),
             term_weights: terms.weights.clone(),
-            extra: [("total_envs".to_string(), num_envs.to_string())].into_iter().collect(),
+            extra: [("total_envs".to_string(), num_envs.to_string())]
+                .into_iter()
+                .collect(),
         };
         let recorder = Recorder::create_with_options(path, header, options)
             .with_context(|| format!("creating recording {}", path.display()))?;
@@ -254,16 +294,22 @@ impl McapHandle {
             positions: Vec::new(),
             orientations: Vec::new(),
         };
-        Ok(Self { shared: Arc::new(Mutex::new(shared)) })
+        Ok(Self {
+            shared: Arc::new(Mutex::new(shared)),
+        })
     }
 
     /// The hook to add to the env with [`ManagerEnv::add_hook`].
     pub fn hook(&self) -> McapHook {
-        McapHook { shared: Arc::clone(&self.shared) }
+        McapHook {
+            shared: Arc::clone(&self.shared),
+        }
     }
 
     fn lock(&self) -> MutexGuard<'_, Shared> {
-        self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.shared
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     /// Fails with the first write error of the hook, if any.
@@ -277,7 +323,11 @@ impl McapHandle {
 
     /// Writes one training iteration's metrics at sim time `global_step · dt` and closes the chunk
     /// (iteration boundaries are where a killed run should lose the least).
-    pub fn log_iteration(&self, global_step: u64, metrics: &IterationMetrics) -> anyhow::Result<()> {
+    pub fn log_iteration(
+        &self,
+        global_step: u64,
+        metrics: &IterationMetrics,
+    ) -> anyhow::Result<()> {
         let mut s = self.lock();
         let t = global_step.saturating_mul(s.step_dt_ns);
         if let Some(rec) = s.recorder.as_mut() {
@@ -313,7 +363,10 @@ impl McapHandle {
         if let Some(e) = s.error.take() {
             return Err(anyhow::Error::new(e).context("writing the recording"));
         }
-        let rec = s.recorder.take().context("the recording was already finished")?;
+        let rec = s
+            .recorder
+            .take()
+            .context("the recording was already finished")?;
         Ok(rec.finish()?)
     }
 }
@@ -326,7 +379,10 @@ pub struct McapHook {
 
 impl StepHook for McapHook {
     fn post_step(&mut self, view: &StepView<'_>) {
-        let mut s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut s = self
+            .shared
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         if s.error.is_some() {
             return;
         }
@@ -351,18 +407,28 @@ impl Shared {
                 self.orientations.extend_from_slice(&p.rotation_xyzw);
             }
         }
-        let Some(rec) = self.recorder.as_mut() else { return Ok(()) };
+        let Some(rec) = self.recorder.as_mut() else {
+            return Ok(());
+        };
         rec.log_bodies(t, &self.positions, &self.orientations)?;
         let terms = view.terms.num_terms();
-        let raw = view.terms.raw.get(..num_envs * terms).unwrap_or(&view.terms.raw);
+        let raw = view
+            .terms
+            .raw
+            .get(..num_envs * terms)
+            .unwrap_or(&view.terms.raw);
         rec.log_reward_terms(t, raw, &view.terms.weights)?;
         if view.mpc_solved {
             if let Some(histories) = view.plans {
                 log_plans(rec, t, view, histories.get(..num_envs).unwrap_or(histories))?;
             }
         }
-        let ids: Vec<u32> =
-            view.reset_envs.iter().filter(|e| **e < num_envs).filter_map(|e| u32::try_from(*e).ok()).collect();
+        let ids: Vec<u32> = view
+            .reset_envs
+            .iter()
+            .filter(|e| **e < num_envs)
+            .filter_map(|e| u32::try_from(*e).ok())
+            .collect();
         if !ids.is_empty() {
             rec.log_event(t, &Event::reset(&ids))?;
         }
@@ -371,7 +437,9 @@ impl Shared {
 }
 
 /// Writes the newest plan of every env that has one. States are `[c (m), l (kg·m/s),
-/// k (kg·m²/s)]`; stage 0 is the measured centroidal state at the solve, stages 1…N the plan.
+/// k (kg·m²/s)]`; stage 0 is the measured centroidal state at the solve, stages 1…N the plan;
+/// inputs are the planned foot forces `[left f, right f]` (N); status, iterations and residual
+/// come from the planner's last solve.
 fn log_plans(
     rec: &mut Recorder,
     t: u64,
@@ -380,18 +448,28 @@ fn log_plans(
 ) -> Result<(), RecordingError> {
     const NX: usize = 9;
     const NU: usize = 6;
+    let solves = view.mpc_plans.unwrap_or(&[]);
+    let mut status = Vec::new();
+    let mut iterations = Vec::new();
+    let mut residual = Vec::new();
     let mut env_ids = Vec::new();
     let mut states = Vec::new();
     let mut inputs = Vec::new();
     let mut horizon = None;
     for (env, h) in histories.iter().enumerate() {
-        let (Some(plan), Some(sensors)) = (h.latest(), view.sim.sensors(env)) else { continue };
+        let (Some(plan), Some(sensors)) = (h.latest(), view.sim.sensors(env)) else {
+            continue;
+        };
         let n = plan.horizon();
         if *horizon.get_or_insert(n) != n {
             continue;
         }
         let Ok(id) = u32::try_from(env) else { continue };
         env_ids.push(id);
+        let solve = solves.get(env);
+        status.push(solve.map_or(SolveStatus::Unspecified, |p| recorded_status(p.status)));
+        iterations.push(solve.map_or(0, |p| p.iterations));
+        residual.push(solve.map_or(f32::NAN, |p| p.residual));
         states.extend_from_slice(&sensors.com_world_m);
         states.extend_from_slice(&sensors.linear_momentum_world_kgmps);
         states.extend_from_slice(&sensors.angular_momentum_com_world_kgm2ps);
@@ -405,13 +483,16 @@ fn log_plans(
             states.extend_from_slice(&l);
         }
         for k in 0..n {
-            let f = plan.foot_forces_n.get(k).copied().unwrap_or([[f32::NAN; 3]; 2]);
+            let f = plan
+                .foot_forces_n
+                .get(k)
+                .copied()
+                .unwrap_or([[f32::NAN; 3]; 2]);
             inputs.extend_from_slice(&f[0]);
             inputs.extend_from_slice(&f[1]);
         }
     }
     let Some(n) = horizon else { return Ok(()) };
-    let plans = env_ids.len();
     let batch = PlanBatch {
         horizon: u32::try_from(n).unwrap_or(u32::MAX),
         state_dim: NX as u32,
@@ -421,10 +502,23 @@ fn log_plans(
         predicted_states: &states,
         predicted_inputs: &inputs,
         landmarks: &[],
-        status: &vec![SolveStatus::Unspecified; plans],
-        iterations: &vec![0; plans],
-        primal_residual: &vec![f32::NAN; plans],
-        dual_residual: &vec![f32::NAN; plans],
+        status: &status,
+        iterations: &iterations,
+        // π^n MPC reports one combined (primal + dual) residual; it is written as the primal one.
+        primal_residual: &residual,
+        dual_residual: &vec![f32::NAN; env_ids.len()],
     };
     rec.log_mpc_plans(t, &batch)
+}
+
+/// The recording's status code of a planner status.
+fn recorded_status(s: mpcrl_mpc::SolveStatus) -> SolveStatus {
+    match s {
+        mpcrl_mpc::SolveStatus::Solved | mpcrl_mpc::SolveStatus::AlmostSolved => {
+            SolveStatus::Solved
+        }
+        mpcrl_mpc::SolveStatus::MaxIterations => SolveStatus::MaxIterations,
+        mpcrl_mpc::SolveStatus::Infeasible => SolveStatus::Infeasible,
+        mpcrl_mpc::SolveStatus::NumericalError => SolveStatus::NumericalError,
+    }
 }

@@ -51,6 +51,9 @@ pub struct StepView<'a> {
     pub mpc_solved: bool,
     /// Per env plan histories (None without MPC).
     pub plans: Option<&'a [PlanHistory]>,
+    /// The planner's raw plans of its last solve, one per env, with solve status, iterations
+    /// and residual (None without MPC).
+    pub mpc_plans: Option<&'a [mpcrl_mpc::CentroidalPlan]>,
     /// `[num_envs]` body-frame commands.
     pub commands: &'a [[f32; 3]],
 }
@@ -637,6 +640,7 @@ impl ManagerEnv {
                 reset_envs: &self.reset_ids,
                 mpc_solved: self.mpc_solved_last,
                 plans: self.mpc.as_ref().map(|m| m.histories()),
+                mpc_plans: self.mpc.as_ref().map(|m| m.last_plans()),
                 commands: self.commands.commands(),
             };
             for h in hooks.iter_mut() {
