@@ -49,9 +49,9 @@ fn gui_starts_under_xvfb_and_draws_the_workbench() {
     let gui = Command::new(env!("CARGO_BIN_EXE_mpcrl"))
         .args([
             "gui",
-            "stand",
+            "MPC-Guided-Locomotion-Biped",
             "--envs",
-            "9",
+            "4",
             "--run",
             "--quit-after-secs",
             "8",

@@ -336,10 +336,10 @@ pub fn write_learn_frame(
     }
     if let Some(last) = mpc.last_plans().get(sel) {
         frame.solver = Some(SolverView {
-            solver: "pi^n MPC (batched ADMM)".into(),
+            solver: format!("pi^n MPC (batched ADMM, {} envs per solve)", env.spec().num_envs),
             status: format!("{:?}", last.status),
             iterations: last.iterations,
-            solve_time_secs: 0.0,
+            solve_time_secs: mpc.last_solve_secs(),
         });
     }
 }

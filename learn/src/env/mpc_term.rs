@@ -39,6 +39,8 @@ pub struct MpcCommandTerm {
     steps: u64,
     failures_per_env: Vec<u64>,
     stats: MpcStats,
+    /// Wall seconds of the last batched solve (all envs).
+    last_solve_secs: f64,
 }
 
 /// Inverse of a 3×3 matrix (identity when singular).
@@ -70,6 +72,7 @@ impl MpcCommandTerm {
             steps: 0,
             failures_per_env: vec![0; num_envs],
             stats: MpcStats::default(),
+            last_solve_secs: 0.0,
             cfg: cfg.clone(),
         })
     }
@@ -93,6 +96,10 @@ impl MpcCommandTerm {
     /// All histories.
     pub fn histories(&self) -> &[PlanHistory] {
         &self.histories
+    }
+    /// Wall seconds of the last batched solve of all envs (0 before the first).
+    pub fn last_solve_secs(&self) -> f64 {
+        self.last_solve_secs
     }
     /// The planner's raw plans of the last solve (for viewers and recordings).
     pub fn last_plans(&self) -> &[CentroidalPlan] {
@@ -167,7 +174,8 @@ impl MpcCommandTerm {
                 h.push(rec);
             }
         }
-        self.stats.solve_secs += t0.elapsed().as_secs_f64();
+        self.last_solve_secs = t0.elapsed().as_secs_f64();
+        self.stats.solve_secs += self.last_solve_secs;
     }
 
     /// The sliding critic targets (spec §3.5) of env `env` at env time `t_secs`:
