@@ -57,8 +57,9 @@ impl std::fmt::Debug for LearnTaskEnv {
 }
 
 impl LearnTaskEnv {
-    /// Builds `task` (a registered learn task or alias) with `num_envs` envs; with a checkpoint,
-    /// the config saved beside it is used and the task runs in play mode (no pushes, no noise).
+    /// Builds `task` (a registered learn task or alias) with `num_envs` envs in play mode (no
+    /// random pushes, no observation noise); with a checkpoint, the config saved beside it is
+    /// used and its policy acts, otherwise the actions are zero.
     pub fn new(
         task: &str,
         num_envs: u32,
@@ -66,15 +67,15 @@ impl LearnTaskEnv {
         checkpoint: Option<&Path>,
     ) -> Result<Self, SessionError> {
         let overrides = vec!["--env.scene.num-envs".to_string(), num_envs.to_string()];
-        let (cfg, policy) = match checkpoint {
+        let (mut cfg, policy) = match checkpoint {
             Some(ck) => {
-                let mut cfg =
-                    train::config_for_checkpoint(task, ck, &overrides).map_err(env_err)?;
-                tasks::to_play_mode(&mut cfg);
+                let cfg = train::config_for_checkpoint(task, ck, &overrides).map_err(env_err)?;
                 (cfg, Some(train::load_policy(ck).map_err(env_err)?))
             }
             None => (tasks::resolve(task, &overrides).map_err(env_err)?, None),
         };
+        // Watching: no random pushes or observation noise (the user pushes), as `mpcrl play`.
+        tasks::to_play_mode(&mut cfg);
         let mut env = ManagerEnv::new(&cfg).map_err(env_err)?;
         env.reset_all(seed);
         if let Some(p) = &policy {
@@ -336,7 +337,10 @@ pub fn write_learn_frame(
     }
     if let Some(last) = mpc.last_plans().get(sel) {
         frame.solver = Some(SolverView {
-            solver: format!("pi^n MPC (batched ADMM, {} envs per solve)", env.spec().num_envs),
+            solver: format!(
+                "pi^n MPC (batched ADMM, {} envs per solve)",
+                env.spec().num_envs
+            ),
             status: format!("{:?}", last.status),
             iterations: last.iterations,
             solve_time_secs: mpc.last_solve_secs(),
