@@ -122,7 +122,7 @@ impl TrainArgs {
             if rec_error.is_none() {
                 let step = env.global_step();
                 let logged = rec.check().and_then(|()| rec.log_iteration(step, &iteration_metrics(m))).and_then(|()| {
-                    if r.iteration % save_every == 0 {
+                    if r.iteration.is_multiple_of(save_every) {
                         let ck = r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration));
                         rec.log_event(step, &mpcrl_recordings::Event::checkpoint(&ck.display().to_string()))
                     } else {

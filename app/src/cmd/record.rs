@@ -73,7 +73,7 @@ impl RecordArgs {
             &self.output,
             render,
         )?;
-        let total: u64 = summary.messages_per_topic.iter().map(|(_, n)| *n).sum();
+        let total: u64 = summary.messages_per_topic.values().sum();
         println!(
             "recorded {} policy steps of {} envs to {}: {} messages in {} chunks, {} bytes",
             self.steps,
@@ -418,10 +418,8 @@ impl Shared {
             .get(..num_envs * terms)
             .unwrap_or(&view.terms.raw);
         rec.log_reward_terms(t, raw, &view.terms.weights)?;
-        if view.mpc_solved {
-            if let Some(histories) = view.plans {
-                log_plans(rec, t, view, histories.get(..num_envs).unwrap_or(histories))?;
-            }
+        if let (true, Some(histories)) = (view.mpc_solved, view.plans) {
+            log_plans(rec, t, view, histories.get(..num_envs).unwrap_or(histories))?;
         }
         let ids: Vec<u32> = view
             .reset_envs
