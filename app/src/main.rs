@@ -52,6 +52,7 @@ enum BenchCommand {
 }
 
 fn main() -> ExitCode {
+    quiet_broken_pipe();
     init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
@@ -75,6 +76,24 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// `mpcrl inspect run.mcap | head` closes stdout early; Rust's `println!` then panics. A closed
+/// pipe is the reader's choice, not an error: end quietly (exit 0) instead of printing a panic.
+fn quiet_broken_pipe() {
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info
+            .payload()
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| info.payload().downcast_ref::<&str>().copied())
+            .unwrap_or_default();
+        if message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default_hook(info);
+    }));
 }
 
 fn init_logging() {
