@@ -12,7 +12,6 @@ use clap::Args;
 use mpcrl_learn::env::config::TaskConfig;
 use mpcrl_learn::env::manager_env::{ManagerEnv, StepHook, StepView};
 use mpcrl_learn::env::tasks;
-use mpcrl_learn::rl::runner::OnPolicyRunner;
 use mpcrl_learn::rl::vec_env::VecEnv;
 use mpcrl_recordings::{
     Event, IterationMetrics, PlanBatch, Recorder, RecorderOptions, RecordingError,
@@ -186,11 +185,10 @@ pub fn record_rollout(
     let mut env = ManagerEnv::new(cfg).context("building the environment")?;
     let runner = match checkpoint {
         Some(ck) => {
-            let spec = env.spec().clone();
-            Some(
-                OnPolicyRunner::load_checkpoint(ck, &spec, None)
-                    .with_context(|| format!("loading checkpoint {}", ck.display()))?,
-            )
+            let runner = mpcrl_learn::env::train::load_policy(ck)
+                .with_context(|| format!("loading checkpoint {}", ck.display()))?;
+            mpcrl_learn::env::train::check_policy_fits(&env, &runner, ck)?;
+            Some(runner)
         }
         None => None,
     };

@@ -78,18 +78,8 @@ impl LearnTaskEnv {
         tasks::to_play_mode(&mut cfg);
         let mut env = ManagerEnv::new(&cfg).map_err(env_err)?;
         env.reset_all(seed);
-        if let Some(p) = &policy {
-            let want = p.env_spec().group("actor").map(|g| g.dim);
-            let have = env.spec().group("actor").map(|g| g.dim);
-            if want != have || p.env_spec().action_dim != env.spec().action_dim {
-                return Err(SessionError::Env {
-                    reason: format!(
-                        "checkpoint expects {want:?} actor observations and {} actions; task {task} gives {have:?} and {}",
-                        p.env_spec().action_dim,
-                        env.spec().action_dim
-                    ),
-                });
-            }
+        if let (Some(p), Some(ck)) = (&policy, checkpoint) {
+            train::check_policy_fits(&env, p, ck).map_err(env_err)?;
         }
         let (visuals, visual_body) = visuals_of(env.model());
         let term_names = Arc::new(env.reward_terms().names.clone());

@@ -451,7 +451,9 @@ pub fn load_policy(checkpoint: &Path) -> Result<OnPolicyRunner, EnvError> {
     ck.into_runner(&spec, None).map_err(learner)
 }
 
-fn check_policy_fits(env: &ManagerEnv, runner: &OnPolicyRunner, checkpoint: &Path) -> Result<(), EnvError> {
+/// Fails when a loaded policy's actor inputs or action count do not match the env's (names the
+/// checkpoint and both shapes).
+pub fn check_policy_fits(env: &ManagerEnv, runner: &OnPolicyRunner, checkpoint: &Path) -> Result<(), EnvError> {
     let want = runner.env_spec().group("actor").map(|g| g.dim);
     let have = env.spec().group("actor").map(|g| g.dim);
     if want != have || runner.env_spec().action_dim != env.spec().action_dim {
