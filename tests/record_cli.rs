@@ -16,6 +16,11 @@ fn mpcrl_binary() -> Option<PathBuf> {
 #[test]
 fn compare_exits_0_within_1_outside_2_unreadable_and_inspect_reports_truncation() {
     let Some(mpcrl) = mpcrl_binary() else {
+        // CI (scripts/test-all.sh) builds the whole workspace, so the binary must be there.
+        assert!(
+            std::env::var_os("MPCRL_REQUIRE_PYTHON_CHECKS").is_none(),
+            "record_cli: target/release/mpcrl not built, and checks are required"
+        );
         println!("record_cli: SKIPPED (target/release/mpcrl not built)");
         return;
     };
