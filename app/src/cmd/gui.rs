@@ -42,10 +42,19 @@ pub struct GuiArgs {
     /// Redraw rate while the session runs (frames/s).
     #[arg(long, default_value_t = 30.0)]
     pub max_fps: f64,
+    /// Replay a recording (`run.mcap` from `mpcrl record` or `runs/<exp>/<time>/recording.mcap`)
+    /// instead of running a task: timeline scrubber, the same viewport, overlays and inspector.
+    #[arg(long, value_name = "RUN.MCAP")]
+    pub replay: Option<PathBuf>,
 }
 
 impl GuiArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
+        if let Some(path) = &self.replay {
+            mpcrl_app::gui::replay_view::run_replay_native(path, self.quit_after_secs)
+                .context("mpcrl gui --replay")?;
+            return Ok(ExitCode::SUCCESS);
+        }
         if self.train {
             anyhow::bail!(
                 "`mpcrl gui --train` (training while watching) is not wired in yet: train with `mpcrl train {}`, then watch with `mpcrl gui {} --checkpoint <run>/model_<i>.pt`",
@@ -89,7 +98,8 @@ impl GuiArgs {
 /// `mpcrl render <task> --out frames/`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// Task to render (built-in: `stand`); recordings (`run.mcap`) are not replayed yet.
+    /// Task to render (built-in: `stand`), or a recording (`run.mcap`) to render its recorded
+    /// steps with the same overlays.
     #[arg(default_value = "stand")]
     pub task: String,
     /// Output folder for frame_00000.png, ... (required unless --bench).
@@ -120,15 +130,71 @@ pub struct RenderArgs {
     /// unless --out is given; prints frames/s.
     #[arg(long)]
     pub bench: bool,
+    /// Recordings: render every K-th recorded step (default 1 = all).
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    pub every: usize,
+    /// Recordings: the env whose MPC plan overlays are drawn.
+    #[arg(long, default_value_t = 0)]
+    pub env: u32,
+    /// Image size `WIDTHxHEIGHT` in pixels (overrides --width/--height).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+}
+
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("expected WIDTHxHEIGHT in pixels, e.g. 640x360, got `{text}`");
+    let (w, h) = text.split_once('x').ok_or_else(bad)?;
+    let (w, h) = (
+        w.trim().parse::<u32>().map_err(|_| bad())?,
+        h.trim().parse::<u32>().map_err(|_| bad())?,
+    );
+    if !(16..=4096).contains(&w) || !(16..=4096).contains(&h) {
+        return Err(format!(
+            "frame size {w}x{h} outside 16..=4096 pixels per side"
+        ));
+    }
+    Ok((w, h))
 }
 
 impl RenderArgs {
-    pub fn run(self) -> anyhow::Result<ExitCode> {
+    /// `mpcrl render run.mcap --out frames/ [--every K] [--env i] [--size WxH]`.
+    fn run_recording(self) -> anyhow::Result<ExitCode> {
+        let Some(out_dir) = self.out else {
+            anyhow::bail!("`mpcrl render {}` needs --out <folder>", self.task);
+        };
+        let job = mpcrl_app::replay::render::RenderReplay {
+            recording: PathBuf::from(&self.task),
+            out_dir,
+            every: self.every.max(1),
+            env: self.env,
+            width_px: self.width,
+            height_px: self.height,
+        };
+        let report = mpcrl_app::replay::render::render_replay(&job)
+            .with_context(|| format!("mpcrl render {}", self.task))?;
+        for w in &report.warnings {
+            eprintln!("warning: {w}");
+        }
+        println!("adapter: {}", report.adapter);
+        println!(
+            "wrote {} PNGs ({}x{} px, steps {}..={}) to {}",
+            report.written.len(),
+            job.width_px,
+            job.height_px,
+            report.steps.first().copied().unwrap_or(0),
+            report.steps.last().copied().unwrap_or(0),
+            job.out_dir.display()
+        );
+        Ok(ExitCode::SUCCESS)
+    }
+
+    pub fn run(mut self) -> anyhow::Result<ExitCode> {
+        if let Some((w, h)) = self.size {
+            self.width = w;
+            self.height = h;
+        }
         if self.task.ends_with(".mcap") {
-            anyhow::bail!(
-                "replaying recordings ({}) is not built yet; render a task such as `stand`",
-                self.task
-            );
+            return self.run_recording();
         }
         if self.out.is_none() && !self.bench {
             anyhow::bail!("`mpcrl render` needs --out <folder> (or --bench)");

@@ -7,6 +7,7 @@
 use eframe::egui;
 mod commands;
 mod panels;
+pub mod replay_view;
 mod viewport;
 
 use std::sync::Arc;
