@@ -49,6 +49,16 @@ pub struct PiMpcSettings {
     /// Factor on the cost-based input scaling D_u = diag(1/√R) (default 1.0 = spec §2.8).
     /// The centroidal planner uses 0.05 with ρ = 3 (see `mpc/README.md`, design decision 7).
     pub input_scale: f64,
+    /// Report the state trajectory as the dynamics' response to the returned inputs,
+    /// x_{k+1} = A_k x_k + B_k u_k + e_k from x_0 in f64 (default true), instead of the ADMM
+    /// copy z, which satisfies the dynamics only at convergence. The rollout is consistent with
+    /// the inputs (and more accurate: median CoM error 4.7 → see `mpc/README.md`); it can
+    /// violate state boxes by the remaining ADMM error, the copy z cannot.
+    pub rollout_states: bool,
+    /// Re-pack still-running envs into full blocks when half of a block has stopped (default
+    /// true), so a residual-stopped batch costs about its median env, not its slowest one.
+    /// Results do not change (each env's arithmetic is independent of its block).
+    pub compact: bool,
 }
 
 impl Default for PiMpcSettings {
@@ -62,6 +72,8 @@ impl Default for PiMpcSettings {
             precondition: true,
             portable_kernels: false,
             input_scale: 1.0,
+            rollout_states: true,
+            compact: true,
         }
     }
 }
@@ -291,16 +303,75 @@ impl<T: Real> PiMpcSolver<T> {
             .map(|c| c.groups.iter().map(|g| g.first_input).collect())
             .unwrap_or_default();
         let cone_kind = problems.first().and_then(|p| p.cones.as_ref()).map(|c| c.kind);
-        self.warm
+        let compact = settings.compact && settings.eps > 0.0;
+        let new_scratch = || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels);
+        // Round 1: the env blocks in order, warm-started in place. With compaction a block
+        // stops once half of its lanes have finished and hands its running lanes on.
+        let exit_first = if compact && self.warm.len() > 1 { LANES / 2 } else { 0 };
+        let mut pending: Vec<LaneState<T>> = self
+            .warm
             .par_iter_mut()
             .zip(self.solutions.par_chunks_mut(LANES))
             .zip(problems.par_chunks(LANES))
-            .for_each_init(
-                || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels),
-                |scratch, ((wb, out), probs)| {
-                    scratch.solve_block(&settings, &groups, cone_kind, probs, wb, warm, out);
-                },
-            );
+            .enumerate()
+            .map_init(new_scratch, |scratch, (bi, ((wb, out), probs))| {
+                let refs: Vec<&MpcProblem> = probs.iter().collect();
+                let mut ctl = scratch.start_block(&settings, &groups, &refs);
+                scratch.init_from_warm(wb, warm, &ctl);
+                scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_first);
+                let mut left = Vec::new();
+                for l in 0..refs.len() {
+                    match scratch.fin.get_mut(l).and_then(Option::take) {
+                        Some(f) => {
+                            store_lane(wb, l, f.y.as_deref());
+                            if let Some(o) = out.get_mut(l) {
+                                *o = f.sol;
+                            }
+                        }
+                        None => left.push(scratch.save_lane(l, bi * LANES + l, &ctl)),
+                    }
+                }
+                left
+            })
+            .flatten()
+            .collect();
+        // Later rounds: the still-running envs re-packed into full blocks, resumed from their
+        // exact iterate and acceleration state (their arithmetic is that of an uninterrupted
+        // solve), until every env has stopped.
+        while !pending.is_empty() {
+            let blocks = pending.len().div_ceil(LANES);
+            let exit_at = if compact && blocks > 1 { LANES / 2 } else { 0 };
+            let results: Vec<(Vec<(usize, Finished<T>)>, Vec<LaneState<T>>)> = pending
+                .par_chunks(LANES)
+                .map_init(new_scratch, |scratch, chunk| {
+                    let refs: Vec<&MpcProblem> = chunk.iter().filter_map(|st| problems.get(st.env)).collect();
+                    let mut ctl = scratch.start_block(&settings, &groups, &refs);
+                    scratch.init_from_states(chunk, &mut ctl);
+                    scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_at);
+                    let mut done = Vec::new();
+                    let mut left = Vec::new();
+                    for (l, st) in chunk.iter().enumerate() {
+                        match scratch.fin.get_mut(l).and_then(Option::take) {
+                            Some(f) => done.push((st.env, f)),
+                            None => left.push(scratch.save_lane(l, st.env, &ctl)),
+                        }
+                    }
+                    (done, left)
+                })
+                .collect();
+            pending = Vec::new();
+            for (done, left) in results {
+                for (env, f) in done {
+                    if let Some(wb) = self.warm.get_mut(env / LANES) {
+                        store_lane(wb, env % LANES, f.y.as_deref());
+                    }
+                    if let Some(o) = self.solutions.get_mut(env) {
+                        *o = f.sol;
+                    }
+                }
+                pending.extend(left);
+            }
+        }
         Ok(&self.solutions)
     }
 }
@@ -381,6 +452,21 @@ struct Scratch<T: Real> {
     t2: Vec<Lane<T>>,   // nb
     t3: Vec<Lane<T>>,   // nb
     mat: Vec<Lane<T>>,  // nb * nb (setup)
+    // nonzero patterns of the block (union over lanes and stages) and the packed nonzeros
+    pa: Pattern,
+    pat: Pattern,
+    pb: Pattern,
+    pbt: Pattern,
+    pminv: Pattern,
+    phinv: Pattern,
+    ap: Vec<Lane<T>>,
+    atp: Vec<Lane<T>>,
+    bp: Vec<Lane<T>>,
+    btp: Vec<Lane<T>>,
+    minvp: Vec<Lane<T>>,
+    hinvp: Vec<Lane<T>>,
+    /// Lanes stopped in the current `run`.
+    fin: Vec<Option<Finished<T>>>,
 }
 
 /// How the kernels compute a·b + c: separately rounded (portable baseline) or fused (only
@@ -591,7 +677,99 @@ fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi
     }
 }
 
+/// Nonzero pattern of a matrix shape shared by a block's stages and lanes (an entry is kept
+/// if it is nonzero in any lane of any stage), in row-major order. Skipping an entry that is
+/// zero in every lane changes no nonzero result (a product with an exact zero adds ±0), so
+/// each env's values do not depend on its block neighbours' patterns; only the sign of an
+/// exact zero can, and outputs are written as +0.
+#[derive(Clone, Debug, Default)]
+struct Pattern {
+    /// Use the dense kernel (the pattern is more than 3/4 full).
+    dense: bool,
+    ncols: usize,
+    /// Per row, the range of its entries in `cols` / in a stage's packed values.
+    rows: Vec<(usize, usize)>,
+    /// Column of each kept entry.
+    cols: Vec<usize>,
+}
+
+impl Pattern {
+    /// Detects the pattern of `stages` row-major `nrows × ncols` matrices stored back to back
+    /// in `m` and packs their kept entries stage after stage into `packed`.
+    fn detect<T: Real>(m: &[Lane<T>], stages: usize, nrows: usize, ncols: usize, packed: &mut Vec<Lane<T>>) -> Self {
+        let size = nrows * ncols;
+        let mut nz = vec![false; size];
+        for st in m.chunks_exact(size.max(1)).take(stages) {
+            for (f, v) in nz.iter_mut().zip(st) {
+                *f |= v.iter().any(|x| *x != T::ZERO);
+            }
+        }
+        let nnz = nz.iter().filter(|f| **f).count();
+        let mut p = Pattern {
+            dense: 4 * nnz > 3 * size,
+            ncols,
+            rows: Vec::with_capacity(nrows),
+            cols: Vec::with_capacity(nnz),
+        };
+        packed.clear();
+        if p.dense {
+            return p;
+        }
+        for r in 0..nrows {
+            let start = p.cols.len();
+            for c in 0..ncols {
+                if nz.get(r * ncols + c).copied().unwrap_or(false) {
+                    p.cols.push(c);
+                }
+            }
+            p.rows.push((start, p.cols.len()));
+        }
+        for st in m.chunks_exact(size.max(1)).take(stages) {
+            for (r, &(a, b)) in p.rows.iter().enumerate() {
+                for &c in p.cols.get(a..b).unwrap_or(&[]) {
+                    packed.push(st.get(r * ncols + c).copied().unwrap_or([T::ZERO; LANES]));
+                }
+            }
+        }
+        p
+    }
+}
+
+/// y += M_stage x with the dense kernel or the packed nonzeros of `pat` (same summation order
+/// per row: the dense row with its zero entries left out).
+#[inline(always)]
+fn mat_acc<T: Real, M: Madd>(y: &mut [Lane<T>], pat: &Pattern, packed: &[Lane<T>], dense: &[Lane<T>], stage: usize, x: &[Lane<T>]) {
+    if pat.dense {
+        let size = y.len() * pat.ncols;
+        gemv_acc::<T, M>(y, &dense[stage * size..(stage + 1) * size], x, pat.ncols);
+    } else {
+        let nnz = pat.cols.len();
+        let vals = &packed[stage * nnz..(stage + 1) * nnz];
+        for (yi, &(a, b)) in y.iter_mut().zip(&pat.rows) {
+            let mut acc = *yi;
+            for (v, &c) in vals[a..b].iter().zip(&pat.cols[a..b]) {
+                let xj = x[c];
+                for l in 0..LANES {
+                    acc[l] = M::madd(v[l], xj[l], acc[l]);
+                }
+            }
+            *yi = acc;
+        }
+    }
+}
+
 impl<T: Real> Scratch<T> {
+    /// Detects the block's nonzero patterns and packs A, Aᵀ, B, Bᵀ, M⁻¹, H⁻¹.
+    fn pack(&mut self) {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        self.pa = Pattern::detect(&self.a, n, nx, nx, &mut self.ap);
+        self.pat = Pattern::detect(&self.at, n, nx, nx, &mut self.atp);
+        self.pb = Pattern::detect(&self.b, n, nx, nu, &mut self.bp);
+        self.pbt = Pattern::detect(&self.bt, n, nu, nx, &mut self.btp);
+        self.pminv = Pattern::detect(&self.minv, n, nu, nu, &mut self.minvp);
+        self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, &mut self.hinvp);
+    }
+
     fn new(d: Dims, ngroups: usize, portable: bool) -> Self {
         let (nx, nu, n, nb) = (d.nx, d.nu, d.n, d.nb());
         let z = || [T::ZERO; LANES];
@@ -636,16 +814,29 @@ impl<T: Real> Scratch<T> {
             t2: v(nb),
             t3: v(nb),
             mat: v(nb * nb),
+            pa: Pattern::default(),
+            pat: Pattern::default(),
+            pb: Pattern::default(),
+            pbt: Pattern::default(),
+            pminv: Pattern::default(),
+            phinv: Pattern::default(),
+            ap: Vec::new(),
+            atp: Vec::new(),
+            bp: Vec::new(),
+            btp: Vec::new(),
+            minvp: Vec::new(),
+            hinvp: Vec::new(),
+            fin: (0..LANES).map(|_| None).collect(),
         }
     }
 
     /// Loads lane data (scaled), returns which lanes hold a finite problem.
-    fn load(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[MpcProblem]) -> [bool; LANES] {
+    fn load(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[&MpcProblem]) -> [bool; LANES] {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let mut ok = [false; LANES];
         let inf = T::from_f64(f64::INFINITY);
         for l in 0..LANES {
-            let p = probs.get(l).filter(|p| p.is_finite());
+            let p = probs.get(l).copied().filter(|p| p.is_finite());
             ok[l] = p.is_some();
             // scaling
             let mut s = vec![1.0f64; nb];
@@ -916,12 +1107,12 @@ impl<T: Real> Scratch<T> {
             }
             let t = &mut self.t2[..nu];
             t.copy_from_slice(&w[nx..nb]);
-            gemv_acc::<T, M>(t, &self.bt[s * nu * nx..(s + 1) * nu * nx], &w[..nx], nx);
+            mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, &w[..nx]);
             let du = &mut self.du[s * nu..(s + 1) * nu];
             for d in du.iter_mut() {
                 *d = zero;
             }
-            gemv_acc::<T, M>(du, &self.minv[s * nu * nu..(s + 1) * nu * nu], t, nu);
+            mat_acc::<T, M>(du, &self.pminv, &self.minvp, &self.minv, s, t);
             for d in du.iter_mut() {
                 for l in 0..LANES {
                     d[l] *= rho;
@@ -962,14 +1153,14 @@ impl<T: Real> Scratch<T> {
                         o[l] += yi[l];
                     }
                 }
-                gemv_acc::<T, M>(xbx, &self.at[k * nx * nx..(k + 1) * nx * nx], &y[..nx], nx);
-                gemv_acc::<T, M>(xbu, &self.bt[k * nu * nx..(k + 1) * nu * nx], &y[..nx], nx);
+                mat_acc::<T, M>(xbx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
+                mat_acc::<T, M>(xbu, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
                 let rhs = &mut self.t2[..nb];
                 rhs.copy_from_slice(xb);
                 for x in xb.iter_mut() {
                     *x = zero;
                 }
-                gemv_acc::<T, M>(xb, &self.hinv[s * nb * nb..(s + 1) * nb * nb], rhs, nb);
+                mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, rhs);
             } else {
                 for (o, h) in xb.iter_mut().zip(&self.hn) {
                     for l in 0..LANES {
@@ -998,8 +1189,8 @@ impl<T: Real> Scratch<T> {
             let la = &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb];
             c[..nx].copy_from_slice(e);
             c[nx..nb].copy_from_slice(&xs[nx..nb]);
-            gemv_acc::<T, M>(&mut c[..nx], &self.a[s * nx * nx..(s + 1) * nx * nx], &xs[..nx], nx);
-            gemv_acc::<T, M>(&mut c[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], &xs[nx..nb], nu);
+            mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
+            mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
             for (ci, li) in c.iter_mut().zip(la) {
                 for l in 0..LANES {
                     ci[l] -= li[l];
@@ -1013,7 +1204,7 @@ impl<T: Real> Scratch<T> {
                 *b = zero;
             }
             bv[nx..nb].copy_from_slice(du);
-            gemv_acc::<T, M>(&mut bv[..nx], &self.b[s * nx * nu..(s + 1) * nx * nu], du, nu);
+            mat_acc::<T, M>(&mut bv[..nx], &self.pb, &self.bp, &self.b, s, du);
             for (bi, bei) in bv.iter_mut().zip(be) {
                 for l in 0..LANES {
                     bi[l] += bei[l];
@@ -1095,8 +1286,10 @@ impl<T: Real> Scratch<T> {
         res
     }
 
-    /// Writes lane `l` of the current iterate as an unscaled solution.
-    fn extract(&self, l: usize, sol: &mut EnvSolution) {
+    /// Writes lane `l` of the current iterate as an unscaled solution: u from the copy z; x
+    /// from z, or (with `rollout`) the f64 rollout of the dynamics of `prob` under those u.
+    /// Zeros are written as +0 (the sign of a zero may depend on the block's other lanes).
+    fn extract(&self, l: usize, sol: &mut EnvSolution, prob: Option<&MpcProblem>, rollout: bool) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         sol.u.resize(n, Vec::new());
         sol.x.resize(n, Vec::new());
@@ -1104,33 +1297,79 @@ impl<T: Real> Scratch<T> {
             let z = &self.cur[s * nb..(s + 1) * nb];
             if let Some(x) = sol.x.get_mut(s) {
                 x.clear();
-                x.extend((0..nx).map(|i| (z[i][l] * self.sx[i][l]).to_f64()));
+                x.extend((0..nx).map(|i| (z[i][l] * self.sx[i][l]).to_f64() + 0.0));
             }
             if let Some(u) = sol.u.get_mut(s) {
                 u.clear();
-                u.extend((nx..nb).map(|i| (z[i][l] * self.sx[i][l]).to_f64()));
+                u.extend((nx..nb).map(|i| (z[i][l] * self.sx[i][l]).to_f64() + 0.0));
+            }
+        }
+        if let (true, Some(p)) = (rollout, prob) {
+            let mut xk: Vec<f64> = p.x0.clone();
+            for s in 0..n {
+                let (a, e) = (p.a_k(s), p.e_k(s));
+                let b = p.b.get(s).map(Vec::as_slice).unwrap_or(&[]);
+                let u = sol.u.get(s).map(Vec::as_slice).unwrap_or(&[]);
+                let next: Vec<f64> = (0..nx)
+                    .map(|i| {
+                        let mut acc = e.get(i).copied().unwrap_or(0.0);
+                        for (c, xc) in xk.iter().enumerate() {
+                            acc += a.get(i * nx + c).copied().unwrap_or(0.0) * xc;
+                        }
+                        for (j, uj) in u.iter().enumerate() {
+                            acc += b.get(i * nu + j).copied().unwrap_or(0.0) * uj;
+                        }
+                        acc + 0.0
+                    })
+                    .collect();
+                if let Some(x) = sol.x.get_mut(s) {
+                    x.clone_from(&next);
+                }
+                xk = next;
             }
         }
         debug_assert_eq!(sol.u.first().map(Vec::len).unwrap_or(nu), nu);
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn solve_block(
-        &mut self,
-        settings: &PiMpcSettings,
-        groups: &[usize],
-        cone_kind: Option<ConeKind>,
-        probs: &[MpcProblem],
-        warm: &mut WarmBlock<T>,
-        mode: WarmStart,
-        out: &mut [EnvSolution],
-    ) {
+    /// Loads a block (≤ LANES problems), factors it and detects its sparsity patterns; lanes
+    /// with non-finite data are finished at once with a numerical-error status.
+    fn start_block(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[&MpcProblem]) -> Ctl<T> {
         debug_assert_eq!(groups.len(), self.ngroups);
-        let (n, nb) = (self.d.n, self.d.nb());
+        let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
         let rho = T::from_f64(settings.rho);
         let ok = self.load(settings, groups, probs);
         self.factor(rho);
-        // initial iterate
+        self.pack();
+        for f in &mut self.fin {
+            *f = None;
+        }
+        let used = probs.len().min(LANES);
+        let mut ctl = Ctl {
+            used,
+            alpha: splat(T::ONE),
+            r_prev: splat(T::from_f64(f64::INFINITY)),
+            it: [0; LANES],
+            resid: [f64::NAN; LANES],
+            done: [true; LANES],
+            ok,
+        };
+        for l in 0..used {
+            ctl.done[l] = !ok[l];
+            if !ok[l]
+                && let Some(f) = self.fin.get_mut(l)
+            {
+                *f = Some(Finished {
+                    sol: crate::reference::nan_solution(nx, nu, n),
+                    y: None,
+                });
+            }
+        }
+        ctl
+    }
+
+    /// Initial iterate from the block's stored warm start (or zero).
+    fn init_from_warm(&mut self, warm: &WarmBlock<T>, mode: WarmStart, ctl: &Ctl<T>) {
+        let (n, nb) = (self.d.n, self.d.nb());
         let slot_len = n * nb;
         for (dst, src) in self.cur.chunks_exact_mut(slot_len).zip(warm.y.chunks_exact(slot_len)) {
             for s in 0..n {
@@ -1142,7 +1381,7 @@ impl<T: Real> Scratch<T> {
                     let v = src[from * nb + i];
                     let d = &mut dst[s * nb + i];
                     for l in 0..LANES {
-                        d[l] = if mode != WarmStart::Cold && warm.valid[l] && ok[l] {
+                        d[l] = if mode != WarmStart::Cold && warm.valid[l] && ctl.ok[l] {
                             v[l]
                         } else {
                             T::ZERO
@@ -1153,33 +1392,78 @@ impl<T: Real> Scratch<T> {
         }
         self.prev.copy_from_slice(&self.cur);
         self.hat.copy_from_slice(&self.cur);
-        let lanes_used = probs.len().min(LANES);
-        let mut done = [true; LANES];
-        let mut status = [SolveStatus::NumericalError; LANES];
-        for l in 0..lanes_used {
-            done[l] = !ok[l];
+    }
+
+    /// Initial iterate and acceleration state from saved lanes of an interrupted block.
+    fn init_from_states(&mut self, states: &[LaneState<T>], ctl: &mut Ctl<T>) {
+        for (c, h) in self.cur.iter_mut().zip(self.hat.iter_mut()) {
+            *c = [T::ZERO; LANES];
+            *h = [T::ZERO; LANES];
         }
-        let mut alpha = splat(T::ONE);
-        let mut r_prev = splat(T::from_f64(f64::INFINITY));
+        for (l, st) in states.iter().enumerate().take(LANES) {
+            for ((c, h), (sc, sh)) in self.cur.iter_mut().zip(self.hat.iter_mut()).zip(st.cur.iter().zip(&st.hat)) {
+                c[l] = *sc;
+                h[l] = *sh;
+            }
+            ctl.alpha[l] = st.alpha;
+            ctl.r_prev[l] = st.r_prev;
+            ctl.it[l] = st.it;
+            ctl.resid[l] = st.resid;
+        }
+        self.prev.copy_from_slice(&self.cur);
+    }
+
+    /// Saves lane `l` of an interrupted block.
+    fn save_lane(&self, l: usize, env: usize, ctl: &Ctl<T>) -> LaneState<T> {
+        LaneState {
+            env,
+            cur: self.cur.iter().map(|c| c[l]).collect(),
+            hat: self.hat.iter().map(|h| h[l]).collect(),
+            alpha: ctl.alpha[l],
+            r_prev: ctl.r_prev[l],
+            it: ctl.it[l],
+            resid: ctl.resid[l],
+        }
+    }
+
+    /// Iterates until every lane has stopped (residual ≤ eps, iteration cap or non-finite
+    /// residual), or, with `exit_at > 0`, until at most `exit_at` lanes still run (and at
+    /// least one lane stopped in this call). Stopped lanes are written to `self.fin` at the
+    /// iteration they stop.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &mut self,
+        settings: &PiMpcSettings,
+        groups: &[usize],
+        cone_kind: Option<ConeKind>,
+        probs: &[&MpcProblem],
+        ctl: &mut Ctl<T>,
+        exit_at: usize,
+    ) {
+        let (n, nb) = (self.d.n, self.d.nb());
+        let rho = T::from_f64(settings.rho);
         let eta = T::from_f64(settings.restart_eta);
         let eps = settings.eps;
         let denom = (n * nb) as f64;
-        let mut iters = [0u32; LANES];
-        let mut resid = [f64::NAN; LANES];
-        for it in 1..=settings.max_iter {
+        let start_active = (0..ctl.used).filter(|&l| !ctl.done[l]).count();
+        if start_active == 0 {
+            return;
+        }
+        let exit_at = exit_at.min(start_active - 1);
+        loop {
             let r = self.iterate(rho, groups, cone_kind);
             std::mem::swap(&mut self.cur, &mut self.prev); // cur = new, prev = old
             let mut coef = splat(T::ZERO);
             for l in 0..LANES {
-                if settings.accelerate && r[l] < eta * r_prev[l] {
-                    let a = alpha[l].to_f64();
+                if settings.accelerate && r[l] < eta * ctl.r_prev[l] {
+                    let a = ctl.alpha[l].to_f64();
                     let a_next = (1.0 + (1.0 + 4.0 * a * a).sqrt()) / 2.0;
                     coef[l] = T::from_f64((a - 1.0) / a_next);
-                    alpha[l] = T::from_f64(a_next);
-                    r_prev[l] = r[l];
+                    ctl.alpha[l] = T::from_f64(a_next);
+                    ctl.r_prev[l] = r[l];
                 } else {
-                    alpha[l] = T::ONE;
-                    r_prev[l] = r_prev[l] / eta;
+                    ctl.alpha[l] = T::ONE;
+                    ctl.r_prev[l] = ctl.r_prev[l] / eta;
                 }
             }
             for ((h, c), p) in self.hat.iter_mut().zip(&self.cur).zip(&self.prev) {
@@ -1187,52 +1471,99 @@ impl<T: Real> Scratch<T> {
                     h[l] = c[l] + coef[l] * (c[l] - p[l]);
                 }
             }
-            let mut all_done = true;
-            for l in 0..lanes_used {
-                if done[l] {
+            let mut active = 0;
+            for l in 0..ctl.used {
+                if ctl.done[l] {
                     continue;
                 }
+                ctl.it[l] += 1;
+                let it = ctl.it[l];
                 let rms = (r[l].to_f64() / denom).sqrt();
-                iters[l] = it;
-                resid[l] = rms;
-                if !rms.is_finite() {
-                    done[l] = true;
-                    status[l] = SolveStatus::NumericalError;
+                ctl.resid[l] = rms;
+                let status = if !rms.is_finite() {
+                    SolveStatus::NumericalError
                 } else if rms <= eps {
-                    done[l] = true;
-                    status[l] = SolveStatus::Solved;
-                    self.finish_lane(l, warm, out, status[l], it, rms);
+                    SolveStatus::Solved
+                } else if it >= settings.max_iter {
+                    SolveStatus::MaxIterations
                 } else {
-                    all_done = false;
+                    active += 1;
+                    continue;
+                };
+                ctl.done[l] = true;
+                let fin = if status == SolveStatus::NumericalError {
+                    let mut sol = crate::reference::nan_solution(self.d.nx, self.d.nu, n);
+                    sol.iterations = it;
+                    Finished { sol, y: None }
+                } else {
+                    let mut sol = EnvSolution::default();
+                    self.extract(l, &mut sol, probs.get(l).copied(), settings.rollout_states);
+                    sol.status = status;
+                    sol.iterations = it;
+                    sol.residual = rms;
+                    Finished {
+                        sol,
+                        y: Some(self.cur.iter().map(|c| c[l]).collect()),
+                    }
+                };
+                if let Some(f) = self.fin.get_mut(l) {
+                    *f = Some(fin);
                 }
             }
-            if all_done {
+            if active == 0 || active <= exit_at {
                 break;
             }
         }
-        for l in 0..lanes_used {
-            if !done[l] {
-                self.finish_lane(l, warm, out, SolveStatus::MaxIterations, iters[l], resid[l]);
-            } else if status[l] == SolveStatus::NumericalError {
-                if let Some(sol) = out.get_mut(l) {
-                    *sol = crate::reference::nan_solution(self.d.nx, self.d.nu, n);
-                    sol.iterations = iters[l];
+    }
+}
+
+/// Acceleration and stop state of a block's lanes.
+struct Ctl<T: Real> {
+    used: usize,
+    alpha: Lane<T>,
+    r_prev: Lane<T>,
+    it: [u32; LANES],
+    resid: [f64; LANES],
+    done: [bool; LANES],
+    ok: [bool; LANES],
+}
+
+/// A stopped lane: its solution and its final scaled iterate (the next warm start; `None`
+/// for a numerical error).
+struct Finished<T: Real> {
+    sol: EnvSolution,
+    y: Option<Vec<T>>,
+}
+
+/// A running lane of an interrupted block: everything its remaining iterations depend on
+/// besides its problem (which is reloaded bit-identically).
+struct LaneState<T: Real> {
+    env: usize,
+    cur: Vec<T>,
+    hat: Vec<T>,
+    alpha: T,
+    r_prev: T,
+    it: u32,
+    resid: f64,
+}
+
+/// Writes a stopped lane's final iterate into its warm-start block (`None`: no warm start).
+fn store_lane<T: Real>(wb: &mut WarmBlock<T>, l: usize, y: Option<&[T]>) {
+    match y {
+        Some(y) => {
+            for (w, v) in wb.y.iter_mut().zip(y) {
+                if let Some(slot) = w.get_mut(l) {
+                    *slot = *v;
                 }
-                warm.valid[l] = false;
+            }
+            if let Some(v) = wb.valid.get_mut(l) {
+                *v = true;
             }
         }
-    }
-
-    fn finish_lane(&self, l: usize, warm: &mut WarmBlock<T>, out: &mut [EnvSolution], status: SolveStatus, it: u32, rms: f64) {
-        if let Some(sol) = out.get_mut(l) {
-            self.extract(l, sol);
-            sol.status = status;
-            sol.iterations = it;
-            sol.residual = rms;
+        None => {
+            if let Some(v) = wb.valid.get_mut(l) {
+                *v = false;
+            }
         }
-        for (w, c) in warm.y.iter_mut().zip(&self.cur) {
-            w[l] = c[l];
-        }
-        warm.valid[l] = true;
     }
 }

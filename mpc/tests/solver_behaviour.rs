@@ -254,3 +254,112 @@ fn batch_file_solve_and_reference_check() {
     assert!(err.contains("missing.json"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Compaction: in a warm-started batch where half of every block stops at once, the running
+/// envs are re-packed into new blocks; every env must get exactly the result of solving it
+/// alone (one env, one block, no compaction) and of the same batch without compaction.
+#[test]
+fn compaction_gives_each_env_its_solo_result() {
+    let envs = 24; // three blocks of 8
+    let first = centroidal_batch(11, envs);
+    let other = centroidal_batch(12, envs);
+    // even envs re-solve their converged problem (stop within a few iterations), odd envs get
+    // a new problem (run much longer)
+    let second: Vec<MpcProblem> = (0..envs)
+        .map(|i| if i % 2 == 0 { first[i].clone() } else { other[i].clone() })
+        .collect();
+    let settings = PiMpcSettings {
+        rho: 3.0,
+        input_scale: 0.05,
+        eps: 1e-3,
+        max_iter: 400,
+        ..PiMpcSettings::default()
+    };
+    let run = |compact: bool, probs1: &[MpcProblem], probs2: &[MpcProblem]| {
+        let s = PiMpcSettings { compact, ..settings };
+        let mut solver = PiMpcSolver::<f32>::new(s, probs1.len(), 9, 12, 10).unwrap();
+        solver.solve(probs1, WarmStart::Cold).unwrap();
+        solver.solve(probs2, WarmStart::Unshifted).unwrap().to_vec()
+    };
+    let key = |s: &EnvSolution| {
+        let bits: Vec<u64> = s.u.iter().chain(&s.x).flatten().map(|x| x.to_bits()).collect();
+        (s.status, s.iterations, s.residual.to_bits(), bits)
+    };
+    let compacted = run(true, &first, &second);
+    let plain = run(false, &first, &second);
+    let its: Vec<u32> = compacted.iter().map(|s| s.iterations).collect();
+    let even_max = its.iter().step_by(2).max().copied().unwrap();
+    let odd_min = its.iter().skip(1).step_by(2).min().copied().unwrap();
+    assert!(
+        even_max * 4 < odd_min,
+        "the batch must have blocks that are half done early (iterations {its:?})"
+    );
+    for i in 0..envs {
+        assert_eq!(key(&compacted[i]), key(&plain[i]), "env {i}: compacted vs uncompacted batch");
+        let alone = run(true, &first[i..i + 1], &second[i..i + 1]);
+        assert_eq!(key(&compacted[i]), key(&alone[0]), "env {i}: in the batch vs alone");
+    }
+    // the warm starts stored after a compacted solve are those of the env alone too
+    let s3 = PiMpcSettings { compact: true, ..settings };
+    let mut batch = PiMpcSolver::<f32>::new(s3, envs, 9, 12, 10).unwrap();
+    batch.solve(&first, WarmStart::Cold).unwrap();
+    batch.solve(&second, WarmStart::Unshifted).unwrap();
+    let third = batch.solve(&other, WarmStart::Shifted).unwrap().to_vec();
+    for i in [1usize, 6, 23] {
+        let mut one = PiMpcSolver::<f32>::new(s3, 1, 9, 12, 10).unwrap();
+        one.solve(&first[i..i + 1], WarmStart::Cold).unwrap();
+        one.solve(&second[i..i + 1], WarmStart::Unshifted).unwrap();
+        let alone = one.solve(&other[i..i + 1], WarmStart::Shifted).unwrap().to_vec();
+        assert_eq!(key(&third[i]), key(&alone[0]), "env {i}: third solve, warm start after compaction");
+    }
+}
+
+/// The returned states are the rollout of the returned inputs through the dynamics (checked
+/// here in f64 by the test's own loop), and the rollout is closer to Clarabel's exact states
+/// than the ADMM copy z (`rollout_states = false`) at the planner's 200 iterations.
+#[test]
+fn rollout_states_follow_the_dynamics_and_beat_the_copy() {
+    let probs = centroidal_batch(5, 16);
+    let base = PiMpcSettings {
+        rho: 3.0,
+        input_scale: 0.05,
+        eps: 0.0,
+        max_iter: 200,
+        ..PiMpcSettings::default()
+    };
+    let mut s = PiMpcSolver::<f32>::new(base, 16, 9, 12, 10).unwrap();
+    let roll = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+    let mut s = PiMpcSolver::<f32>::new(PiMpcSettings { rollout_states: false, ..base }, 16, 9, 12, 10).unwrap();
+    let copy = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+    let exact = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
+    let (mut e_roll, mut e_copy) = (Vec::new(), Vec::new());
+    for ((p, r), (c, x)) in probs.iter().zip(&roll).zip(copy.iter().zip(&exact)) {
+        assert_eq!(r.u, c.u, "inputs do not depend on how states are reported");
+        let mut xk = p.x0.clone();
+        for k in 0..p.horizon_steps {
+            let (a, b, e) = (p.a_k(k), &p.b[k], p.e_k(k));
+            let next: Vec<f64> = (0..9)
+                .map(|i| {
+                    e[i] + (0..9).map(|j| a[i * 9 + j] * xk[j]).sum::<f64>()
+                        + (0..12).map(|j| b[i * 12 + j] * r.u[k][j]).sum::<f64>()
+                })
+                .collect();
+            for i in 0..9 {
+                assert!((next[i] - r.x[k][i]).abs() <= 1e-9 * (1.0 + next[i].abs()), "stage {k} state {i}");
+            }
+            xk = next;
+        }
+        let com_err = |s: &EnvSolution| {
+            s.x.iter()
+                .zip(&x.x)
+                .flat_map(|(a, b)| (0..3).map(move |i| (a[i] - b[i]).abs()))
+                .fold(0.0f64, f64::max)
+        };
+        e_roll.push(com_err(r));
+        e_copy.push(com_err(c));
+    }
+    e_roll.sort_by(f64::total_cmp);
+    e_copy.sort_by(f64::total_cmp);
+    let (mr, mc) = (e_roll[8], e_copy[8]);
+    assert!(mr < 0.5 * mc, "median CoM error: rollout {mr} m vs copy {mc} m");
+}
