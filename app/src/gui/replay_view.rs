@@ -279,7 +279,11 @@ impl ReplayApp {
                 }
             });
             ui.separator();
-            ui.label(RichText::new("REPLAY").strong().color(Color32::from_rgb(120, 170, 255)));
+            ui.label(
+                RichText::new("REPLAY")
+                    .strong()
+                    .color(Color32::from_rgb(120, 170, 255)),
+            );
             ui.label(format!("{}", self.replay.path().display()));
             ui.label(format!(
                 "env {}/{}  {}",
@@ -305,7 +309,11 @@ impl ReplayApp {
             {
                 self.execute(Command::TogglePause);
             }
-            if ui.button("Back").on_hover_text("one recorded step back").clicked() {
+            if ui
+                .button("Back")
+                .on_hover_text("one recorded step back")
+                .clicked()
+            {
                 self.playing = false;
                 self.seek(self.index.saturating_sub(1));
             }
@@ -325,7 +333,8 @@ impl ReplayApp {
         });
         let mut index = self.index;
         let width = ui.available_width();
-        ui.spacing_mut().slider_width = (width - 80.0).max(100.0);
+        // Room for the value box and the "timeline" text after the slider.
+        ui.spacing_mut().slider_width = (width - 150.0).max(100.0);
         let slider = egui::Slider::new(&mut index, 0..=last)
             .text("timeline")
             .show_value(true);
@@ -348,7 +357,10 @@ impl ReplayApp {
         for e in self.replay.events() {
             let x = tick_rect.left() + slider_w * (e.step.saturating_sub(first) as f32 / span);
             ui.painter().line_segment(
-                [egui::pos2(x, tick_rect.top()), egui::pos2(x, tick_rect.bottom())],
+                [
+                    egui::pos2(x, tick_rect.top()),
+                    egui::pos2(x, tick_rect.bottom()),
+                ],
                 egui::Stroke::new(2.0, event_color(e.kind)),
             );
         }
@@ -385,8 +397,10 @@ impl ReplayApp {
         ui.horizontal(|ui| {
             ui.strong("Reward terms");
             ui.label(
-                RichText::new("weighted value per step, mean over the recorded envs; line = shown step")
-                    .small(),
+                RichText::new(
+                    "weighted value per step, mean over the recorded envs; line = shown step",
+                )
+                .small(),
             );
         });
         let t_now = self.frame.sim_time_secs;
@@ -524,6 +538,10 @@ pub fn run_replay_native(
         renderer: eframe::Renderer::Wgpu,
         ..eframe::NativeOptions::default()
     };
-    eframe::run_native("mpcrl replay", native, Box::new(move |_cc| Ok(Box::new(app))))
-        .map_err(|e| ReplayGuiError::Eframe(e.to_string()))
+    eframe::run_native(
+        "mpcrl replay",
+        native,
+        Box::new(move |_cc| Ok(Box::new(app))),
+    )
+    .map_err(|e| ReplayGuiError::Eframe(e.to_string()))
 }

@@ -422,7 +422,10 @@ impl Replay {
             }
         }
         if !topics.contains(topic::REWARD_TERMS) {
-            warnings.push(format!("no {} channel: no reward curves", topic::REWARD_TERMS));
+            warnings.push(format!(
+                "no {} channel: no reward curves",
+                topic::REWARD_TERMS
+            ));
         }
 
         // Geometry and MPC settings from the stored config.
@@ -463,7 +466,12 @@ impl Replay {
         };
         let feet: Vec<FootSite> = model
             .as_ref()
-            .map(|m| ["left", "right"].iter().filter_map(|s| foot_site(m, s)).collect())
+            .map(|m| {
+                ["left", "right"]
+                    .iter()
+                    .filter_map(|s| foot_site(m, s))
+                    .collect()
+            })
             .unwrap_or_default();
         let mpc = config.as_ref().filter(|c| c.env.mpc.enabled).map(|c| {
             let m = &c.env.mpc;
@@ -745,11 +753,14 @@ impl Replay {
     /// The frame the live session would publish after the step at `index`, with `selected_env`
     /// selected (clamped to the recorded envs).
     pub fn frame_at(&self, index: usize, selected_env: u32) -> Result<Frame, ReplayError> {
-        let s = self.steps.get(index).ok_or_else(|| ReplayError::NoSuchStep {
-            path: self.path.clone(),
-            index,
-            len: self.steps.len(),
-        })?;
+        let s = self
+            .steps
+            .get(index)
+            .ok_or_else(|| ReplayError::NoSuchStep {
+                path: self.path.clone(),
+                index,
+                len: self.steps.len(),
+            })?;
         let selected_env = selected_env.min(self.num_envs.saturating_sub(1));
         let nb = self.bodies_per_env;
         let world_from_body = |env: u32, body: usize| -> Pose {
@@ -775,7 +786,9 @@ impl Replay {
             event_count: self.events.partition_point(|e| e.step <= s.step),
             ..Frame::default()
         };
-        frame.body_poses.reserve(self.num_envs as usize * self.visual_body.len());
+        frame
+            .body_poses
+            .reserve(self.num_envs as usize * self.visual_body.len());
         for env in 0..self.num_envs {
             for &b in &self.visual_body {
                 frame.body_poses.push(world_from_body(env, b));
@@ -837,7 +850,10 @@ impl Replay {
             let status = schema::SolveStatus::try_from(last.status)
                 .map_or_else(|_| format!("status {}", last.status), |s| format!("{s:?}"));
             frame.solver = Some(SolverView {
-                solver: format!("pi^n MPC (recorded at step {})", last.step),
+                solver: format!(
+                    "pi^n MPC (recorded at step {}; solve time not recorded)",
+                    last.step
+                ),
                 status,
                 iterations: last.iterations,
                 solve_time_secs: f64::NAN,

@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use super::{Replay, ReplayError};
-use crate::render::{RenderError, Renderer, ViewOptions, overview_camera, scene_from_frame, write_png};
+use crate::render::{
+    RenderError, Renderer, ViewOptions, overview_camera, scene_from_frame, write_png,
+};
 
 /// What `mpcrl render run.mcap` does.
 #[derive(Debug, Clone, PartialEq)]
