@@ -18,6 +18,17 @@ fn split_flags(
     names: &[&str],
     switches: &[&str],
 ) -> anyhow::Result<(Vec<(String, Option<String>)>, Vec<String>)> {
+    split_flags_opt(rest, names, switches, &[])
+}
+
+/// [`split_flags`] plus flags whose value is optional (`optional`: `--rerun` alone, or
+/// `--rerun ADDR` / `--rerun=ADDR` when the next argument is not a flag).
+fn split_flags_opt(
+    rest: &[String],
+    names: &[&str],
+    switches: &[&str],
+    optional: &[&str],
+) -> anyhow::Result<(Vec<(String, Option<String>)>, Vec<String>)> {
     let mut own = Vec::new();
     let mut overrides = Vec::new();
     let mut i = 0;
@@ -29,6 +40,18 @@ fn split_flags(
         let bare = key.trim_start_matches("--");
         if key.starts_with("--") && switches.contains(&bare) {
             own.push((bare.to_string(), None));
+        } else if key.starts_with("--") && optional.contains(&bare) {
+            let value = match inline {
+                Some(v) => Some(v),
+                None => match rest.get(i + 1) {
+                    Some(next) if !next.starts_with("--") => {
+                        i += 1;
+                        Some(next.clone())
+                    }
+                    _ => None,
+                },
+            };
+            own.push((bare.to_string(), value));
         } else if key.starts_with("--") && names.contains(&bare) {
             let value = match inline {
                 Some(v) => v,
@@ -54,10 +77,31 @@ fn switch(own: &[(String, Option<String>)], name: &str) -> bool {
     own.iter().any(|(n, _)| n == name)
 }
 
+/// Own flags of the rerun sink (`--rerun [ADDR]` takes an optional value).
+const RERUN_FLAGS: [&str; 2] = ["rerun-save", "rerun-max-envs"];
+const RERUN_OPTIONAL: [&str; 1] = ["rerun"];
+
+/// The rerun sink of `--rerun [ADDR]` / `--rerun-save PATH` / `--rerun-max-envs N`, if asked for.
+fn rerun_sink(
+    own: &[(String, Option<String>)],
+    task: &str,
+) -> anyhow::Result<Option<mpcrl_app::rerun_sink::RerunSink>> {
+    let connect = switch(own, "rerun").then(|| {
+        flag(own, "rerun").unwrap_or_else(|| mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL.to_string())
+    });
+    let max_envs = match flag(own, "rerun-max-envs") {
+        Some(v) => v.parse().with_context(|| format!("--rerun-max-envs {v}: expected a whole number of envs"))?,
+        None => mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS,
+    };
+    let options =
+        super::record::rerun_options(connect, flag(own, "rerun-save").map(PathBuf::from), max_envs, task)?;
+    Ok(options.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open))
+}
+
 /// Arguments of `mpcrl train`.
 #[derive(Debug, Args)]
 #[command(after_help = "Own flags: --runs-dir DIR (default runs), --config FILE.toml (overlaid on the preset), \
---no-progress. Everything else is a dotted override, e.g. --env.scene.num-envs 64 --agent.max-iterations 10 \
+--no-progress, --rerun [ADDR], --rerun-save FILE.rrd, --rerun-max-envs N (default 4). Everything else is a dotted override, e.g. --env.scene.num-envs 64 --agent.max-iterations 10 \
 --agent.resume True --agent.load-run <run> --agent.load-checkpoint model_<i>.pt --seed 7")]
 pub struct TrainArgs {
     /// Registered task (`MPC-Guided-Locomotion-Biped`, `Locomotion-Biped`, `…-Themis`; the seed's
@@ -85,8 +129,10 @@ fn resolve_with_file(task: &str, file: Option<String>, overrides: &[String]) -> 
 
 impl TrainArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        let (own, overrides) = split_flags(&self.rest, &["runs-dir", "config"], &["no-progress"])?;
+        let names = [&["runs-dir", "config"][..], &RERUN_FLAGS[..]].concat();
+        let (own, overrides) = split_flags_opt(&self.rest, &names, &["no-progress"], &RERUN_OPTIONAL)?;
         let cfg = resolve_with_file(&self.task, flag(&own, "config"), &overrides)?;
+        let rerun = rerun_sink(&own, &cfg.task)?;
         let runs_dir = PathBuf::from(flag(&own, "runs-dir").unwrap_or_else(|| "runs".to_string()));
         let bar = ProgressBar::new(cfg.agent.max_iterations as u64);
         if switch(&own, "no-progress") {
@@ -112,6 +158,9 @@ impl TrainArgs {
             Some(RECORDED_TRAINING_ENVS),
         )?;
         env.add_hook(Box::new(rec.hook()));
+        if let Some(sink) = &rerun {
+            env.add_hook(Box::new(sink.hook()));
+        }
         let save_every = cfg.agent.save_interval.max(1);
         let mut rec_error: Option<anyhow::Error> = None;
         let mut progress = |r: &train::IterationReport<'_>, env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
@@ -119,6 +168,14 @@ impl TrainArgs {
             let reward = m.mean_episode_reward.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
             bar.set_position(r.iteration as u64);
             bar.set_message(format!("{:.0} steps/s | mean reward {reward}", m.steps_per_sec));
+            if let Some(sink) = &rerun {
+                // Failures are reported once by the sink itself; training goes on.
+                sink.log_iteration(env.global_step(), &iteration_metrics(m));
+                if r.iteration.is_multiple_of(save_every) {
+                    let ck = r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration));
+                    sink.log_event(env.global_step(), &format!("checkpoint {}", ck.display()));
+                }
+            }
             if rec_error.is_none() {
                 let step = env.global_step();
                 let logged = rec.check().and_then(|()| rec.log_iteration(step, &iteration_metrics(m))).and_then(|()| {
@@ -137,6 +194,12 @@ impl TrainArgs {
         };
         let summary = train::train_in_run_dir(&cfg, env, &runs_dir, run_dir, &mut progress)?;
         bar.finish_and_clear();
+        if let Some(sink) = &rerun {
+            match sink.finish() {
+                Ok(()) => println!("rerun: {}", sink.target()),
+                Err(e) => println!("rerun: incomplete ({e})"),
+            }
+        }
         match rec_error {
             Some(e) => println!("recording: incomplete ({e:#}): {}", recording.display()),
             None => {
@@ -188,8 +251,9 @@ fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -> mpcrl_rec
 
 /// Arguments of `mpcrl play`.
 #[derive(Debug, Args)]
-#[command(after_help = "Own flags: --checkpoint PATH (required), --steps N (default 500). Everything else is a \
-dotted override (e.g. --env.scene.num-envs 4).")]
+#[command(after_help = "Own flags: --checkpoint PATH (required), --steps N (default 500), --rerun [ADDR], \
+--rerun-save FILE.rrd, --rerun-max-envs N (default 4). Everything else is a dotted override (e.g. \
+--env.scene.num-envs 4).")]
 pub struct PlayArgs {
     /// Registered task.
     pub task: String,
@@ -214,11 +278,22 @@ fn steps_flag(own: &[(String, Option<String>)], default: u32) -> anyhow::Result<
 
 impl PlayArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
-        let (own, overrides) = split_flags(&self.rest, &["checkpoint", "steps"], &[])?;
+        let names = [&["checkpoint", "steps"][..], &RERUN_FLAGS[..]].concat();
+        let (own, overrides) = split_flags_opt(&self.rest, &names, &[], &RERUN_OPTIONAL)?;
         let ck = checkpoint_flag(&own)?;
         let steps = steps_flag(&own, 500)?;
         let cfg = train::config_for_checkpoint(&self.task, &ck, &overrides)?;
-        let r = train::play(&cfg, &ck, steps)?;
+        let r = match rerun_sink(&own, &cfg.task)? {
+            None => train::play(&cfg, &ck, steps)?,
+            Some(sink) => {
+                let r = play_with_hook(&cfg, &ck, steps, Box::new(sink.hook()))?;
+                match sink.finish() {
+                    Ok(()) => eprintln!("rerun: {}", sink.target()),
+                    Err(e) => eprintln!("rerun: incomplete ({e})"),
+                }
+                r
+            }
+        };
         println!("| metric | value |");
         println!("|---|---|");
         println!("| task | {} |", cfg.task);
@@ -233,6 +308,57 @@ impl PlayArgs {
         println!("| track_ang_vel | {:.4} |", r.tracking[1]);
         Ok(ExitCode::SUCCESS)
     }
+}
+
+/// `train::play` with a step hook on its env (learn's `play` builds its env inside and takes no
+/// hook). The same rollout step for step: play mode, deterministic actions, the same statistics
+/// (`tests/rerun_save.rs` checks the printed table equals the hook-less one).
+fn play_with_hook(
+    cfg: &mpcrl_learn::env::config::TaskConfig,
+    checkpoint: &std::path::Path,
+    steps: u32,
+    hook: Box<dyn mpcrl_learn::env::manager_env::StepHook>,
+) -> anyhow::Result<train::PlayReport> {
+    use mpcrl_learn::env::math::quat_rotate_inv;
+    use mpcrl_learn::rl::vec_env::VecEnv as _;
+    let mut cfg = cfg.clone();
+    tasks::to_play_mode(&mut cfg);
+    let mut env = mpcrl_learn::env::manager_env::ManagerEnv::new(&cfg)?;
+    let runner = train::load_policy(checkpoint)?;
+    train::check_policy_fits(&env, &runner, checkpoint)?;
+    env.add_hook(hook);
+    let n = env.spec().num_envs;
+    let mut rep = train::PlayReport { steps, num_envs: n, ..train::PlayReport::default() };
+    let mut sq = [0.0f64; 3];
+    let mut count = 0u64;
+    let mut reward = 0.0f64;
+    for _ in 0..steps {
+        let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+        let a = runner.act_inference(&obs, n).context("policy inference")?;
+        let r = env.step(&a);
+        reward += r.rewards.iter().map(|x| *x as f64).sum::<f64>();
+        rep.falls += r.terminated.iter().filter(|t| **t).count() as u64;
+        rep.timeouts += r.truncated.iter().filter(|t| **t).count() as u64;
+        for e in 0..n {
+            let (Some(f), Some(cmd)) = (env.frame(e), env.commands().get(e)) else { continue };
+            if env.episode_step(e) == 0 {
+                continue;
+            }
+            let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
+            let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
+            sq[0] += ((v[0] - cmd[0]) as f64).powi(2);
+            sq[1] += ((v[1] - cmd[1]) as f64).powi(2);
+            sq[2] += ((w[2] - cmd[2]) as f64).powi(2);
+            count += 1;
+        }
+    }
+    let c = count.max(1) as f64;
+    rep.rmse = sq.map(|s| (s / c).sqrt());
+    rep.mean_step_reward = reward / (steps.max(1) as f64 * n.max(1) as f64);
+    let log = env.drain_log();
+    let get = |k: &str| log.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(0.0);
+    rep.tracking = [get("Metrics/track_lin_vel"), get("Metrics/track_ang_vel")];
+    Ok(rep)
 }
 
 /// Arguments of `mpcrl eval`.

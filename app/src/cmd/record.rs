@@ -46,6 +46,18 @@ pub struct RecordArgs {
     /// Size of rendered frames, `WIDTHxHEIGHT` in pixels (with `--render`).
     #[arg(long, default_value = "640x360", value_parser = parse_size)]
     pub render_size: (u32, u32),
+    /// Also stream the rollout to a rerun viewer: bare `--rerun` connects to
+    /// `rerun+http://127.0.0.1:9876/proxy` (spawning the `rerun` on PATH, bound to 127.0.0.1, when
+    /// nothing listens there); `--rerun ADDR` connects to ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL)]
+    pub rerun: Option<String>,
+    /// Also write the rollout as a rerun recording (`.rrd`).
+    #[arg(long, value_name = "PATH")]
+    pub rerun_save: Option<PathBuf>,
+    /// Envs logged to rerun (the first ones).
+    #[arg(long, default_value_t = mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS)]
+    pub rerun_max_envs: usize,
     /// Dotted config overrides, e.g. `--env.scene.num-envs 4`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub overrides: Vec<String>,
@@ -65,12 +77,14 @@ impl RecordArgs {
             every_steps: self.render_every.max(1),
             size_px: self.render_size,
         });
+        let rerun = rerun_options(self.rerun, self.rerun_save, self.rerun_max_envs, &cfg.task)?;
         let summary = record_rollout(
             &cfg,
             self.checkpoint.as_deref(),
             self.steps,
             &self.output,
             render,
+            rerun.as_ref(),
         )?;
         let total: u64 = summary.messages_per_topic.values().sum();
         println!(
@@ -84,6 +98,36 @@ impl RecordArgs {
         );
         Ok(ExitCode::SUCCESS)
     }
+}
+
+/// The rerun sink options of `--rerun [ADDR]` / `--rerun-save PATH` (at most one of them), with
+/// the task as the recording name; `None` when neither is given.
+pub fn rerun_options(
+    connect: Option<String>,
+    save: Option<PathBuf>,
+    max_envs: usize,
+    task: &str,
+) -> anyhow::Result<Option<mpcrl_app::rerun_sink::RerunOptions>> {
+    use mpcrl_app::rerun_sink::{RerunOptions, RerunTarget, parse_viewer_url};
+    let target = match (connect, save) {
+        (None, None) => return Ok(None),
+        (Some(_), Some(_)) => anyhow::bail!(
+            "--rerun and --rerun-save are exclusive: stream to a viewer or write a file"
+        ),
+        (Some(url), None) => {
+            parse_viewer_url(&url)?;
+            RerunTarget::Connect { url }
+        }
+        (None, Some(path)) => RerunTarget::Save { path },
+    };
+    if max_envs == 0 {
+        anyhow::bail!("--rerun-max-envs 0: expected at least 1 env");
+    }
+    Ok(Some(RerunOptions {
+        max_envs,
+        recording_name: Some(task.to_string()),
+        ..RerunOptions::new(target)
+    }))
 }
 
 fn parse_size(text: &str) -> Result<(u32, u32), String> {
@@ -174,13 +218,15 @@ impl FrameRenderer {
 
 /// Runs `steps` policy steps of `cfg` (zero actions, or the deterministic actions of
 /// `checkpoint`) and records them to `output` with deterministic recorder options; with
-/// `render`, off-screen frames of all envs are added.
+/// `render`, off-screen frames of all envs are added; with `rerun`, the steps also go to a rerun
+/// sink (a rerun failure is reported once and the rollout goes on).
 pub fn record_rollout(
     cfg: &TaskConfig,
     checkpoint: Option<&Path>,
     steps: u64,
     output: &Path,
     render: Option<RenderFrames>,
+    rerun: Option<&mpcrl_app::rerun_sink::RerunOptions>,
 ) -> anyhow::Result<RecordingSummary> {
     let mut env = ManagerEnv::new(cfg).context("building the environment")?;
     let runner = match checkpoint {
@@ -198,6 +244,10 @@ pub fn record_rollout(
     };
     let handle = McapHandle::create(output, &env, cfg, RecorderOptions::deterministic(), None)?;
     env.add_hook(Box::new(handle.hook()));
+    let sink = rerun.map(mpcrl_app::rerun_sink::RerunSink::open);
+    if let Some(sink) = &sink {
+        env.add_hook(Box::new(sink.hook()));
+    }
     env.reset_all(cfg.agent.seed);
     let n = env.spec().num_envs;
     let zeros = vec![0.0f32; n * env.spec().action_dim];
@@ -220,6 +270,10 @@ pub fn record_rollout(
         }
     }
     drop(env);
+    if let Some(sink) = sink {
+        // A failure was already reported once on stderr; the MCAP recording is still finished.
+        let _ = sink.finish();
+    }
     handle.finish()
 }
 
