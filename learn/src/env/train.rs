@@ -312,7 +312,7 @@ pub fn new_run_dir(cfg: &TaskConfig, runs_dir: &Path) -> Result<PathBuf, EnvErro
 }
 
 /// As [`train_with_env`], into a run directory the caller made with [`new_run_dir`] (so it can
-/// put files there, e.g. a recording, before training starts).
+/// put files there, e.g. a recording, before training starts). Runs a [`Trainer`] to the end.
 pub fn train_in_run_dir(
     cfg: &TaskConfig,
     env: ManagerEnv,
@@ -320,88 +320,264 @@ pub fn train_in_run_dir(
     run_dir: PathBuf,
     progress: &mut Progress<'_>,
 ) -> Result<TrainSummary, EnvError> {
-    let threads = cfg.agent.num_threads;
-    if threads > 0 {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| EnvError::Learner(format!("thread pool of {threads}: {e}")))?;
-        pool.install(|| train_inner(cfg, env, runs_dir, run_dir, progress))
-    } else {
-        train_inner(cfg, env, runs_dir, run_dir, progress)
+    let mut trainer = Trainer::new(cfg, env, runs_dir, run_dir)?;
+    while !trainer.is_done() {
+        trainer.run_iteration_with(None, progress)?;
+    }
+    trainer.finish()
+}
+
+/// Called before every env step of a rollout with the env at that step boundary (after the
+/// previous step's auto-resets, before the policy's actions are applied). A GUI session uses it
+/// to pause the trainer, apply live edits and pushes, and read frames; it may block. It must not
+/// change the env's shape (env count, observation or action sizes).
+pub type StepGate<'g> = dyn FnMut(&mut ManagerEnv) + Send + 'g;
+
+/// The env seen through a [`StepGate`]: every call is forwarded unchanged, `step` calls the
+/// gate first.
+struct Gated<'a, 'g> {
+    env: &'a mut ManagerEnv,
+    gate: &'a mut StepGate<'g>,
+}
+
+impl VecEnv for Gated<'_, '_> {
+    fn spec(&self) -> &crate::rl::vec_env::EnvSpec {
+        self.env.spec()
+    }
+    fn reset_all(&mut self, seed: u64) {
+        self.env.reset_all(seed);
+    }
+    fn observations(&self, group: &str) -> Option<&[f32]> {
+        self.env.observations(group)
+    }
+    fn step(&mut self, actions: &[f32]) -> crate::rl::vec_env::StepResult<'_> {
+        (self.gate)(self.env);
+        self.env.step(actions)
+    }
+    fn drain_log(&mut self) -> Vec<(String, f64)> {
+        self.env.drain_log()
+    }
+    fn save_state(&self) -> Option<Vec<u8>> {
+        self.env.save_state()
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.env.load_state(bytes)
     }
 }
 
-fn train_inner(
-    cfg: &TaskConfig,
-    mut env: ManagerEnv,
-    runs_dir: &Path,
+/// A training run driven one iteration at a time: what [`train_in_run_dir`] loops over, and
+/// what a GUI session owns to train while it is watched (`mpcrl gui <task> --train`).
+///
+/// [`Trainer::new`] writes `config.toml` and the `metrics.csv` header; each
+/// [`Trainer::run_iteration`] collects a rollout, updates, appends a CSV row and writes
+/// `model_<i>.pt` every `agent.save_interval` iterations; [`Trainer::finish`] writes the last
+/// checkpoint and the PNG curves. With `agent.num_threads > 0` every iteration runs in its own
+/// rayon pool of that many threads (same seed + same thread count = bit-identical runs).
+pub struct Trainer {
+    cfg: TaskConfig,
+    env: ManagerEnv,
+    runner: OnPolicyRunner,
     run_dir: PathBuf,
-    progress: &mut Progress<'_>,
-) -> Result<TrainSummary, EnvError> {
-    let start = Instant::now();
-    let (mut runner, resumed_from) = if cfg.agent.resume {
-        let ck = resume_checkpoint(cfg, runs_dir)?;
-        let spec = env.spec().clone();
-        let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
-        (r, Some(ck))
-    } else {
-        (OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None)
-    };
-    let cfg_path = run_dir.join("config.toml");
-    std::fs::write(&cfg_path, tasks::to_toml_string(cfg)?).map_err(|e| io_err(&cfg_path, e))?;
-    let extra = metric_columns(cfg);
-    let csv_path = run_dir.join("metrics.csv");
-    let mut csv = std::fs::File::create(&csv_path).map_err(|e| io_err(&csv_path, e))?;
-    let mut header = BASE_COLUMNS.join(",");
-    for c in &extra {
-        header.push(',');
-        header.push_str(c);
+    resumed_from: Option<PathBuf>,
+    pool: Option<rayon::ThreadPool>,
+    extra: Vec<String>,
+    csv: std::fs::File,
+    csv_path: PathBuf,
+    start: Instant,
+    last_ck: Option<PathBuf>,
+    saved_at: u32,
+    by_clock: bool,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("task", &self.cfg.task)
+            .field("run_dir", &self.run_dir)
+            .field("iteration", &self.runner.iteration())
+            .finish_non_exhaustive()
     }
-    writeln!(csv, "{header}").map_err(|e| io_err(&csv_path, e))?;
-    let max_it = cfg.agent.max_iterations;
-    let save_every = cfg.agent.save_interval.max(1);
-    let mut last_ck: Option<PathBuf> = None;
-    let mut saved_at = u32::MAX;
-    let mut by_clock = false;
-    while runner.iteration() < max_it {
-        let m = runner.learn_iteration(&mut env).map_err(learner)?;
-        let wall = start.elapsed().as_secs_f64();
-        writeln!(csv, "{}", csv_row(&m, wall, &extra)).map_err(|e| io_err(&csv_path, e))?;
-        let it = runner.iteration();
+}
+
+fn in_pool<R: Send>(pool: Option<&rayon::ThreadPool>, op: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(op),
+        None => op(),
+    }
+}
+
+impl Trainer {
+    /// Starts a run of `cfg` (resolved and validated; the env's config) on `env` in `run_dir`
+    /// (made with [`new_run_dir`] under `runs_dir`): builds the learner (or loads the resume
+    /// checkpoint, `agent.resume`), writes `config.toml` and the `metrics.csv` header.
+    pub fn new(cfg: &TaskConfig, mut env: ManagerEnv, runs_dir: &Path, run_dir: PathBuf) -> Result<Self, EnvError> {
+        let start = Instant::now();
+        let threads = cfg.agent.num_threads;
+        let pool = if threads > 0 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .map_err(|e| EnvError::Learner(format!("thread pool of {threads} (agent.num_threads): {e}")))?,
+            )
+        } else {
+            None
+        };
+        let (runner, resumed_from) = in_pool(pool.as_ref(), || -> Result<_, EnvError> {
+            if cfg.agent.resume {
+                let ck = resume_checkpoint(cfg, runs_dir)?;
+                let spec = env.spec().clone();
+                let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
+                Ok((r, Some(ck)))
+            } else {
+                Ok((OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None))
+            }
+        })?;
+        let cfg_path = run_dir.join("config.toml");
+        std::fs::write(&cfg_path, tasks::to_toml_string(cfg)?).map_err(|e| io_err(&cfg_path, e))?;
+        let extra = metric_columns(cfg);
+        let csv_path = run_dir.join("metrics.csv");
+        let mut csv = std::fs::File::create(&csv_path).map_err(|e| io_err(&csv_path, e))?;
+        let mut header = BASE_COLUMNS.join(",");
+        for c in &extra {
+            header.push(',');
+            header.push_str(c);
+        }
+        writeln!(csv, "{header}").map_err(|e| io_err(&csv_path, e))?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            env,
+            runner,
+            run_dir,
+            resumed_from,
+            pool,
+            extra,
+            csv,
+            csv_path,
+            start,
+            last_ck: None,
+            saved_at: u32::MAX,
+            by_clock: false,
+        })
+    }
+
+    /// True once `agent.max_iterations` iterations are done or `agent.max_wall_secs` ended the run.
+    pub fn is_done(&self) -> bool {
+        self.by_clock || self.runner.iteration() >= self.cfg.agent.max_iterations
+    }
+
+    /// One iteration with no gate and no progress callback.
+    pub fn run_iteration(&mut self) -> Result<IterationMetrics, EnvError> {
+        self.run_iteration_with(None, &mut |_, _| {})
+    }
+
+    /// One iteration: collect a rollout (calling `gate` before every env step), update, append
+    /// the CSV row, call `progress`, then write `model_<i>.pt` when `i` is a multiple of
+    /// `agent.save_interval`. Without a gate the env is stepped directly, exactly as `mpcrl
+    /// train` does.
+    pub fn run_iteration_with(
+        &mut self,
+        gate: Option<&mut StepGate<'_>>,
+        progress: &mut Progress<'_>,
+    ) -> Result<IterationMetrics, EnvError> {
+        let Self { runner, env, pool, .. } = self;
+        let m = in_pool(pool.as_ref(), || match gate {
+            Some(gate) => runner.learn_iteration(&mut Gated { env, gate }),
+            None => runner.learn_iteration(env),
+        })
+        .map_err(learner)?;
+        let wall = self.start.elapsed().as_secs_f64();
+        writeln!(self.csv, "{}", csv_row(&m, wall, &self.extra)).map_err(|e| io_err(&self.csv_path, e))?;
+        let it = self.runner.iteration();
         progress(
-            &IterationReport { iteration: it, max_iterations: max_it, metrics: &m, elapsed_secs: wall, run_dir: &run_dir },
-            &mut env,
+            &IterationReport {
+                iteration: it,
+                max_iterations: self.cfg.agent.max_iterations,
+                metrics: &m,
+                elapsed_secs: wall,
+                run_dir: &self.run_dir,
+            },
+            &mut self.env,
         );
-        if it % save_every == 0 {
-            let p = run_dir.join(checkpoint_file_name(it));
-            runner.save_checkpoint(&p, Some(&env)).map_err(learner)?;
-            last_ck = Some(p);
-            saved_at = it;
+        if it % self.cfg.agent.save_interval.max(1) == 0 {
+            self.save_checkpoint(it)?;
         }
-        if cfg.agent.max_wall_secs > 0.0 && wall >= cfg.agent.max_wall_secs {
-            by_clock = true;
-            break;
+        if self.cfg.agent.max_wall_secs > 0.0 && wall >= self.cfg.agent.max_wall_secs {
+            self.by_clock = true;
         }
+        Ok(m)
     }
-    let it = runner.iteration();
-    if saved_at != it {
-        let p = run_dir.join(checkpoint_file_name(it));
-        runner.save_checkpoint(&p, Some(&env)).map_err(learner)?;
-        last_ck = Some(p);
+
+    fn save_checkpoint(&mut self, it: u32) -> Result<(), EnvError> {
+        let p = self.run_dir.join(checkpoint_file_name(it));
+        self.runner.save_checkpoint(&p, Some(&self.env)).map_err(learner)?;
+        self.last_ck = Some(p);
+        self.saved_at = it;
+        Ok(())
     }
-    drop(csv);
-    write_curves(&run_dir)?;
-    let last_checkpoint = last_ck.unwrap_or_else(|| run_dir.join(checkpoint_file_name(it)));
-    Ok(TrainSummary {
-        run_dir,
-        iterations: it,
-        total_env_steps: runner.total_env_steps(),
-        last_checkpoint,
-        stopped_by_wall_clock: by_clock,
-        resumed_from,
-        wall_secs: start.elapsed().as_secs_f64(),
-    })
+
+    /// The env being trained.
+    pub fn env(&self) -> &ManagerEnv {
+        &self.env
+    }
+
+    /// The env being trained, for live edits ([`ManagerEnv::apply_edit`]) between iterations.
+    pub fn env_mut(&mut self) -> &mut ManagerEnv {
+        &mut self.env
+    }
+
+    /// The learner.
+    pub fn runner(&self) -> &OnPolicyRunner {
+        &self.runner
+    }
+
+    /// The run's config (as written to `config.toml`).
+    pub fn config(&self) -> &TaskConfig {
+        &self.cfg
+    }
+
+    /// The run directory.
+    pub fn run_dir(&self) -> &Path {
+        &self.run_dir
+    }
+
+    /// Iterations completed (including resumed ones).
+    pub fn iteration(&self) -> u32 {
+        self.runner.iteration()
+    }
+
+    /// Wall-clock seconds since [`Trainer::new`].
+    pub fn elapsed_secs(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// Ends the run: writes the last checkpoint (if the last iteration did not), closes
+    /// `metrics.csv` and draws `curves/*.png`.
+    pub fn finish(self) -> Result<TrainSummary, EnvError> {
+        self.finish_keep_env().map(|(summary, _)| summary)
+    }
+
+    /// As [`Trainer::finish`], handing back the env in its final state (a GUI keeps showing it).
+    pub fn finish_keep_env(mut self) -> Result<(TrainSummary, ManagerEnv), EnvError> {
+        let it = self.runner.iteration();
+        if self.saved_at != it {
+            self.save_checkpoint(it)?;
+        }
+        let Self { runner, env, run_dir, csv, last_ck, by_clock, resumed_from, start, .. } = self;
+        drop(csv);
+        write_curves(&run_dir)?;
+        let last_checkpoint = last_ck.unwrap_or_else(|| run_dir.join(checkpoint_file_name(it)));
+        let summary = TrainSummary {
+            iterations: it,
+            total_env_steps: runner.total_env_steps(),
+            last_checkpoint,
+            stopped_by_wall_clock: by_clock,
+            resumed_from,
+            wall_secs: start.elapsed().as_secs_f64(),
+            run_dir,
+        };
+        Ok((summary, env))
+    }
 }
 
 /// The config a checkpoint was trained with: `config.toml` beside it if present, else the
