@@ -66,6 +66,8 @@ pub struct ReplayApp {
     pub last_error: Option<String>,
     /// Weighted reward term curves, mean over envs: `[term] -> [(t, v)]`.
     curves: Vec<Vec<[f64; 2]>>,
+    /// Landmark reward curves of one env over the recording: `(env, [landmark] -> [(t, r)])`.
+    landmark_curves: Option<(u32, Vec<Vec<[f64; 2]>>)>,
     shown: Option<(usize, u32)>,
     play_debt_secs: f64,
     last_tick: Option<Instant>,
@@ -94,6 +96,23 @@ fn term_curves(replay: &Replay) -> Vec<Vec<[f64; 2]>> {
     out
 }
 
+fn landmark_curves(replay: &Replay, env: u32) -> Vec<Vec<[f64; 2]>> {
+    let steps = replay.steps();
+    let stride = steps.len().div_ceil(REPLAY_CURVE_POINTS).max(1);
+    let mut out: Vec<Vec<[f64; 2]>> = Vec::new();
+    for (index, s) in steps.iter().enumerate().step_by(stride) {
+        let t = s.log_time_ns as f64 * 1e-9;
+        let rewards = replay.landmark_rewards_of(index, env);
+        if out.len() < rewards.len() {
+            out.resize(rewards.len(), Vec::new());
+        }
+        for (curve, r) in out.iter_mut().zip(rewards) {
+            curve.push([t, f64::from(r)]);
+        }
+    }
+    out
+}
+
 impl ReplayApp {
     /// A replay window over an opened recording, at its first step.
     pub fn new(replay: Replay) -> Result<Self, ReplayError> {
@@ -104,6 +123,7 @@ impl ReplayApp {
             crate::render::overview_camera(frame.num_envs, viewport.options.env_spacing_m);
         Ok(Self {
             curves: term_curves(&replay),
+            landmark_curves: None,
             replay,
             index: 0,
             selected_env: 0,
@@ -393,26 +413,49 @@ impl ReplayApp {
         }
     }
 
-    fn curves_ui(&self, ui: &mut egui::Ui) {
-        ui.horizontal(|ui| {
-            ui.strong("Reward terms");
-            ui.label(
-                RichText::new(
-                    "weighted value per step, mean over the recorded envs; line = shown step",
-                )
-                .small(),
-            );
-        });
+    fn curves_ui(&mut self, ui: &mut egui::Ui) {
+        let env = self.selected_env;
+        if self.landmark_curves.as_ref().map(|(e, _)| *e) != Some(env) {
+            self.landmark_curves = Some((env, landmark_curves(&self.replay, env)));
+        }
         let t_now = self.frame.sim_time_secs;
-        Plot::new("replay_reward_curves")
-            .legend(Legend::default())
-            .height(ui.available_height().max(80.0))
-            .show(ui, |plot| {
-                for (name, c) in self.replay.term_names().iter().zip(&self.curves) {
-                    plot.line(Line::new(format!("{name} (mean)"), c.clone()).width(1.5));
-                }
-                plot.vline(VLine::new("shown step", t_now).color(Color32::WHITE));
-            });
+        let height = ui.available_height().max(80.0);
+        ui.columns(2, |cols| {
+            if let [left, right] = cols {
+                left.horizontal(|ui| {
+                    ui.strong("Reward terms");
+                    ui.label(
+                        RichText::new("weighted, mean over the recorded envs; line = shown step")
+                            .small(),
+                    );
+                });
+                Plot::new("replay_reward_curves")
+                    .legend(Legend::default())
+                    .height(height - 24.0)
+                    .show(left, |plot| {
+                        for (name, c) in self.replay.term_names().iter().zip(&self.curves) {
+                            plot.line(Line::new(format!("{name} (mean)"), c.clone()).width(1.5));
+                        }
+                        plot.vline(VLine::new("shown step", t_now).color(Color32::WHITE));
+                    });
+                right.horizontal(|ui| {
+                    ui.strong(format!("Landmark rewards, env {env}"));
+                    ui.label(RichText::new("over the whole recording").small());
+                });
+                let curves = self.landmark_curves.as_ref().map(|(_, c)| c.as_slice());
+                Plot::new("replay_landmark_curves")
+                    .legend(Legend::default())
+                    .include_y(0.0)
+                    .include_y(1.0)
+                    .height(height - 24.0)
+                    .show(right, |plot| {
+                        for (i, c) in curves.unwrap_or(&[]).iter().enumerate() {
+                            plot.line(Line::new(format!("L{i} reward"), c.clone()));
+                        }
+                        plot.vline(VLine::new("shown step", t_now).color(Color32::WHITE));
+                    });
+            }
+        });
     }
 
     fn help_overlay(&mut self, ctx: &egui::Context) {

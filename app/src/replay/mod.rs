@@ -750,6 +750,54 @@ impl Replay {
         out
     }
 
+    /// Landmarks per env in the frames' `landmark_rewards` at step index `index`.
+    pub fn landmarks_per_env(&self, index: usize) -> u32 {
+        match self
+            .steps
+            .get(index)
+            .and_then(|s| s.landmark_rewards.as_ref())
+        {
+            Some((n, _)) => *n,
+            None if self.has_plan_channel => self
+                .mpc
+                .as_ref()
+                .map_or(0, |m| u32::try_from(m.landmarks.alphas.len()).unwrap_or(0)),
+            None => 0,
+        }
+    }
+
+    /// Landmark rewards of env `env` at step index `index`: the recorded ones, or
+    /// `exp(−e²/σ²)` of the rebuilt CoM landmarks with e measured from the CoM of the last solve.
+    /// Empty for an unknown index or env.
+    pub fn landmark_rewards_of(&self, index: usize, env: u32) -> Vec<f32> {
+        let Some(s) = self.steps.get(index) else {
+            return Vec::new();
+        };
+        if env >= self.num_envs {
+            return Vec::new();
+        }
+        if let Some((n, r)) = &s.landmark_rewards {
+            let n = *n as usize;
+            let start = env as usize * n;
+            return r.get(start..start + n).unwrap_or(&[]).to_vec();
+        }
+        let per_env = self.landmarks_per_env(index) as usize;
+        if per_env == 0 {
+            return Vec::new();
+        }
+        let t_secs = s.step as f64 * f64::from(self.step_dt_secs as f32);
+        let (h, last) = self.history_at(env, s.step);
+        let targets = self.landmark_targets(&h, t_secs);
+        let com = last.map_or(Vec3::ZERO, |p| Vec3::from(p.com0_m));
+        (0..per_env)
+            .map(|l| {
+                targets.get(l).map_or(0.0, |(_, t)| {
+                    landmark_reward((com - Vec3::from(*t)).length())
+                })
+            })
+            .collect()
+    }
+
     /// The frame the live session would publish after the step at `index`, with `selected_env`
     /// selected (clamped to the recorded envs).
     pub fn frame_at(&self, index: usize, selected_env: u32) -> Result<Frame, ReplayError> {
@@ -796,27 +844,11 @@ impl Replay {
         }
         let t_secs = s.step as f64 * f64::from(self.step_dt_secs as f32);
         // Landmark rewards: recorded ones, else from the rebuilt landmarks of every env.
-        let per_env = self.mpc.as_ref().map_or(0, |m| m.landmarks.alphas.len());
-        match &s.landmark_rewards {
-            Some((n, r)) => {
-                frame.landmarks_per_env = *n;
-                frame.landmark_rewards.clone_from(r);
-            }
-            None if per_env > 0 && self.has_plan_channel => {
-                frame.landmarks_per_env = u32::try_from(per_env).unwrap_or(0);
-                for env in 0..self.num_envs {
-                    let (h, last) = self.history_at(env, s.step);
-                    let targets = self.landmark_targets(&h, t_secs);
-                    let com = last.map_or(Vec3::ZERO, |p| Vec3::from(p.com0_m));
-                    for l in 0..per_env {
-                        let r = targets.get(l).map_or(0.0, |(_, t)| {
-                            landmark_reward((com - Vec3::from(*t)).length())
-                        });
-                        frame.landmark_rewards.push(r);
-                    }
-                }
-            }
-            None => {}
+        frame.landmarks_per_env = self.landmarks_per_env(index);
+        for env in 0..self.num_envs {
+            frame
+                .landmark_rewards
+                .extend(self.landmark_rewards_of(index, env));
         }
         // The selected env's plan.
         let (h, last) = self.history_at(selected_env, s.step);
