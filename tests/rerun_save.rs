@@ -390,3 +390,79 @@ fn train_rrd_holds_the_training_curves_and_play_is_unchanged_by_the_sink() {
     let pd = dump(&prrd);
     assert_eq!(rows(&pd, &body).len(), 10);
 }
+
+/// A rerun gRPC server (the pip package's native binary) that saves what it receives; killed on
+/// drop.
+struct Server(std::process::Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
+    let Some(mpcrl) = prerequisites("rerun_save connect") else {
+        return;
+    };
+    let dir = TempDir::new("rerun-connect");
+    let out = Command::new("python3")
+        .args([
+            "-c",
+            "import os, rerun_cli; print(os.path.join(os.path.dirname(rerun_cli.__file__), 'rerun'))",
+        ])
+        .output()
+        .expect("python3");
+    let viewer = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
+    assert!(viewer.is_file(), "rerun-sdk ships its native binary: {}", viewer.display());
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("free port")
+        .port();
+    let got = dir.0.join("got.rrd");
+    let _server = Server(
+        Command::new(&viewer)
+            .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+            .arg(&got)
+            .env("XDG_CONFIG_HOME", &dir.0)
+            .env("XDG_DATA_HOME", &dir.0)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("start the rerun server"),
+    );
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    let up = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(100)).is_ok()
+    });
+    assert!(up, "the rerun server listens on {addr}");
+    let mcap = dir.0.join("run.mcap");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let out = run(Command::new(&mpcrl)
+        .args(["record", TASK, "--seed", "2", "--steps", "8", "-o"])
+        .arg(&mcap)
+        .args(["--rerun", &url, "--env.scene.num-envs", "1"]));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("warning: rerun"));
+    let m = read_mcap(&mcap);
+    let pelvis = format!("/envs/0/bodies/{}", m.body_names[0]);
+    // The server writes what it received as it arrives; wait for all 8 steps.
+    let mut rows_seen = 0;
+    for _ in 0..50 {
+        if got.is_file() {
+            let d = dump(&got);
+            rows_seen = d["rows"][&pelvis].as_array().map_or(0, Vec::len);
+            if rows_seen == 8 {
+                assert_eq!(d["recordings"][0]["application_id"], "mpcrl");
+                for (k, (row, (pos, _, _))) in rows(&d, &pelvis).iter().zip(m.bodies.values()).enumerate() {
+                    assert_eq!(vec_f32(&row["translation"]), pos[..3].to_vec(), "step {}", k + 1);
+                }
+                return;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    panic!("the server received {rows_seen} of 8 steps of {pelvis}");
+}
