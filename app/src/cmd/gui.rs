@@ -2,8 +2,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use std::sync::{Arc, Mutex};
+
 use anyhow::Context;
 use clap::Args;
+use mpcrl_learn::env::manager_env::ManagerEnv as ManagerEnvT;
+use mpcrl_learn::env::train::{IterationReport, TrainSummary};
+use mpcrl_learn::rl::runner::IterationMetrics;
+use mpcrl_recordings::Event;
 
 /// `mpcrl gui [<task>]`.
 #[derive(Debug, Args)]
@@ -13,19 +19,29 @@ pub struct GuiArgs {
     /// demo `stand`.
     #[arg(default_value = "MPC-Guided-Locomotion-Biped")]
     pub task: String,
-    /// Number of envs.
-    #[arg(long, default_value_t = 16)]
-    pub envs: u32,
-    /// Seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Number of envs (default 16; with --train the preset's, as `mpcrl train`).
+    #[arg(long)]
+    pub envs: Option<u32>,
+    /// Seed (default 0; with --train the preset's `agent.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Policy checkpoint (`model_<i>.pt`) driving a learn task; without it the robot gets zero
     /// actions (default pose under PD) while the MPC keeps planning.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Train while watching (not wired in yet; refused with a message).
+    /// Train while watching: the session owns a PPO trainer for the task and runs it as
+    /// `mpcrl train` does (run directory under --runs-dir with config.toml, checkpoints,
+    /// metrics.csv, curves and recording.mcap); starts running at max speed. With --checkpoint
+    /// it resumes from that checkpoint (which must be of the same task).
     #[arg(long)]
     pub train: bool,
+    /// Runs root of --train (default `runs`).
+    #[arg(long, default_value = "runs")]
+    pub runs_dir: PathBuf,
+    /// With --train: stop training after K iterations (sets agent.max-iterations), close the
+    /// window and print env steps/s (compare with `mpcrl train … --agent.max-iterations K`).
+    #[arg(long)]
+    pub exit_after_iterations: Option<u32>,
     /// Start running instead of paused.
     #[arg(long)]
     pub run: bool,
@@ -46,6 +62,10 @@ pub struct GuiArgs {
     /// instead of running a task: timeline scrubber, the same viewport, overlays and inspector.
     #[arg(long, value_name = "RUN.MCAP")]
     pub replay: Option<PathBuf>,
+    /// With --train: dotted config overrides, as `mpcrl train` takes them, after the task
+    /// (`mpcrl gui <task> --train --env.scene.num-envs 64 --agent.save-interval 10`).
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub overrides: Vec<String>,
 }
 
 impl GuiArgs {
@@ -56,22 +76,25 @@ impl GuiArgs {
             return Ok(ExitCode::SUCCESS);
         }
         if self.train {
+            return self.run_train();
+        }
+        if self.exit_after_iterations.is_some() || !self.overrides.is_empty() {
             anyhow::bail!(
-                "`mpcrl gui --train` (training while watching) is not wired in yet: train with `mpcrl train {}`, then watch with `mpcrl gui {} --checkpoint <run>/model_<i>.pt`",
-                self.task,
-                self.task
+                "--exit-after-iterations and dotted overrides ({}) apply to `mpcrl gui <task> --train` only",
+                self.overrides.join(" ")
             );
         }
         let options = mpcrl_app::gui::GuiOptions {
             task: self.task,
-            num_envs: self.envs,
-            seed: self.seed,
+            num_envs: self.envs.unwrap_or(16),
+            seed: self.seed.unwrap_or(0),
             start_running: self.run,
             quit_after_secs: self.quit_after_secs,
             free_run: self.free_run,
             no_window: self.no_window,
             max_fps: self.max_fps,
             checkpoint: self.checkpoint,
+            exit_when_finished: false,
         };
         let report = mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
         let rate = if report.wall_secs > 0.0 {
@@ -92,6 +115,234 @@ impl GuiArgs {
             );
         }
         Ok(ExitCode::SUCCESS)
+    }
+}
+
+impl GuiArgs {
+    /// `mpcrl gui <task> --train`: the run directory and recording exactly as `mpcrl train`
+    /// makes them, a [`TrainTaskEnv`](mpcrl_app::session::TrainTaskEnv) in the session.
+    fn run_train(self) -> anyhow::Result<ExitCode> {
+        use mpcrl_app::session::{TrainSetup, TrainTaskEnv, resolve_train_config};
+        use mpcrl_learn::env::{manager_env::ManagerEnv, train};
+        let mut overrides = self.overrides.clone();
+        if let Some(k) = self.exit_after_iterations {
+            overrides.extend(["--agent.max-iterations".to_string(), k.to_string()]);
+        }
+        let cfg = resolve_train_config(
+            &self.task,
+            self.envs,
+            self.seed,
+            self.checkpoint.as_deref(),
+            &overrides,
+        )
+        .context("mpcrl gui --train")?;
+        eprintln!(
+            "training {} on {} envs × {} steps, {} iterations max, while watching",
+            cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
+        );
+        let mut env = ManagerEnv::new(&cfg)?;
+        let run_dir = train::new_run_dir(&cfg, &self.runs_dir)?;
+        let recording = run_dir.join("recording.mcap");
+        let rec = super::record::McapHandle::create(
+            &recording,
+            &env,
+            &cfg,
+            mpcrl_recordings::RecorderOptions::default(),
+            Some(RECORDED_TRAINING_ENVS),
+        )?;
+        env.add_hook(Box::new(rec.hook()));
+        let outcome = Arc::new(Mutex::new(None));
+        let observer = McapObserver {
+            rec: Some(rec),
+            recording: recording.display().to_string(),
+            save_every: cfg.agent.save_interval.max(1),
+            error: None,
+            outcome: Arc::clone(&outcome),
+        };
+        let setup = TrainSetup {
+            cfg: cfg.clone(),
+            env,
+            runs_dir: self.runs_dir.clone(),
+            run_dir: run_dir.clone(),
+            observer: Box::new(observer),
+        };
+        let train_env = TrainTaskEnv::start(setup).context("mpcrl gui --train")?;
+        let options = mpcrl_app::gui::GuiOptions {
+            task: cfg.task.clone(),
+            num_envs: u32::try_from(cfg.env.scene.num_envs).unwrap_or(u32::MAX),
+            seed: cfg.agent.seed,
+            // Training starts at once, as fast as it can ([ and ] set a paced speed).
+            start_running: true,
+            quit_after_secs: self.quit_after_secs,
+            free_run: true,
+            no_window: self.no_window,
+            max_fps: self.max_fps,
+            checkpoint: None,
+            exit_when_finished: self.exit_after_iterations.is_some(),
+        };
+        let report = mpcrl_app::gui::run_native_with_env(options, Box::new(train_env))
+            .context("mpcrl gui --train")?;
+        let taken = outcome
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        match taken {
+            Some(Ok(o)) => {
+                let s = &o.summary;
+                println!("recording: {}", o.recording);
+                println!("run directory: {}", s.run_dir.display());
+                println!("iterations: {}", s.iterations);
+                println!("env steps: {}", s.total_env_steps);
+                println!("wall time: {:.1} s", s.wall_secs);
+                println!(
+                    "training: {:.1} env steps/s with the GUI {}",
+                    s.total_env_steps as f64 / s.wall_secs.max(1e-9),
+                    if self.no_window {
+                        "closed (--no-window)"
+                    } else {
+                        "open"
+                    }
+                );
+                println!("last checkpoint: {}", s.last_checkpoint.display());
+            }
+            Some(Err(e)) => {
+                anyhow::bail!("training failed: {e} (run directory {})", run_dir.display())
+            }
+            None => anyhow::bail!(
+                "training did not report its end (run directory {})",
+                run_dir.display()
+            ),
+        }
+        if report.ui_frames > 0 {
+            println!(
+                "gui: {} frames drawn ({:.1} frames/s), {:.1} ms per frame in the app's UI code",
+                report.ui_frames,
+                report.ui_frames as f64 / report.wall_secs.max(1e-9),
+                report.ui_busy_secs * 1e3 / report.ui_frames as f64
+            );
+        }
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// Envs of a training run written to its `recording.mcap` at every step (as `mpcrl train`).
+const RECORDED_TRAINING_ENVS: usize = 4;
+
+/// What `mpcrl gui --train` prints at the end.
+struct TrainOutcome {
+    summary: TrainSummary,
+    recording: String,
+}
+
+/// Writes what the trainer reports into the run's `recording.mcap` with the recorder `mpcrl
+/// train` uses: iteration metrics, checkpoint events, and the session's live edits and pushes.
+struct McapObserver {
+    rec: Option<super::record::McapHandle>,
+    recording: String,
+    save_every: u32,
+    error: Option<String>,
+    outcome: Arc<Mutex<Option<Result<TrainOutcome, String>>>>,
+}
+
+impl McapObserver {
+    fn note(&mut self, r: anyhow::Result<()>) {
+        if let (Err(e), None) = (r, &self.error) {
+            tracing::warn!("recording stopped ({e:#}); training goes on");
+            self.error = Some(format!("{e:#}"));
+        }
+    }
+}
+
+impl mpcrl_app::session::TrainObserver for McapObserver {
+    fn on_iteration(&mut self, r: &IterationReport<'_>, env: &mut ManagerEnvT) {
+        let Some(rec) = self.rec.as_ref().filter(|_| self.error.is_none()) else {
+            return;
+        };
+        let step = env.global_step();
+        let logged = rec
+            .check()
+            .and_then(|()| rec.log_iteration(step, &iteration_metrics(r.metrics)))
+            .and_then(|()| {
+                if r.iteration.is_multiple_of(self.save_every) {
+                    let ck = r
+                        .run_dir
+                        .join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(
+                            r.iteration,
+                        ));
+                    rec.log_event(step, &Event::checkpoint(&ck.display().to_string()))
+                } else {
+                    Ok(())
+                }
+            });
+        self.note(logged);
+    }
+
+    fn on_event(&mut self, global_step: u64, event: &Event) {
+        let Some(rec) = self.rec.as_ref().filter(|_| self.error.is_none()) else {
+            return;
+        };
+        let logged = rec.log_event(global_step, event);
+        self.note(logged);
+    }
+
+    fn on_finish(&mut self, summary: Result<&TrainSummary, &str>) {
+        let recording = match (self.rec.take(), &self.error) {
+            (Some(rec), None) => match rec.finish() {
+                Ok(rs) => format!(
+                    "{} ({} chunks, {} bytes)",
+                    self.recording, rs.chunks, rs.file_bytes
+                ),
+                Err(e) => format!("{}: incomplete ({e:#})", self.recording),
+            },
+            (_, Some(e)) => format!("{}: incomplete ({e})", self.recording),
+            (None, None) => self.recording.clone(),
+        };
+        let outcome = summary
+            .map(|s| TrainOutcome {
+                summary: s.clone(),
+                recording,
+            })
+            .map_err(str::to_string);
+        *self
+            .outcome
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(outcome);
+    }
+}
+
+/// The recording's view of one iteration's metrics (the fields `mpcrl train` records).
+fn iteration_metrics(m: &IterationMetrics) -> mpcrl_recordings::IterationMetrics {
+    use mpcrl_recordings::Scalar;
+    let u = &m.update;
+    let mut extra: Vec<Scalar> = vec![
+        Scalar {
+            name: "steps_per_sec".into(),
+            value: m.steps_per_sec,
+        },
+        Scalar {
+            name: "mean_step_reward".into(),
+            value: m.mean_step_reward,
+        },
+        Scalar {
+            name: "action_std".into(),
+            value: f64::from(m.mean_action_std),
+        },
+    ];
+    extra.extend(m.env_log.iter().map(|(name, value)| Scalar {
+        name: name.clone(),
+        value: *value,
+    }));
+    mpcrl_recordings::IterationMetrics {
+        iteration: u64::from(m.iteration),
+        env_steps: m.total_env_steps,
+        mean_episode_return: m.mean_episode_reward.unwrap_or(f64::NAN),
+        mean_episode_length: m.mean_episode_length.unwrap_or(f64::NAN),
+        policy_loss: f64::from(u.surrogate_loss),
+        value_loss: f64::from(u.value_loss),
+        entropy: f64::from(u.entropy),
+        approx_kl: f64::from(u.kl),
+        learning_rate: f64::from(u.learning_rate),
+        extra,
     }
 }
 

@@ -24,7 +24,8 @@ pub use panels::{
 pub use viewport::{MAX_PUSH_N_S, PUSH_N_S_PER_POINT, Viewport};
 
 use crate::session::{
-    Frame, Session, SessionCommand, SessionError, SessionHandle, build_env, build_env_with_policy,
+    Frame, Session, SessionCommand, SessionEnv, SessionError, SessionHandle, build_env,
+    build_env_with_policy,
 };
 
 /// How `mpcrl gui` starts.
@@ -48,6 +49,8 @@ pub struct GuiOptions {
     pub max_fps: f64,
     /// Policy checkpoint driving a learn task (zero actions without it).
     pub checkpoint: Option<std::path::PathBuf>,
+    /// Close the window (or end the window-less run) when a training session's run ends.
+    pub exit_when_finished: bool,
 }
 
 /// What a GUI run did.
@@ -162,6 +165,8 @@ pub struct WorkbenchApp {
     pub frames_drawn: Arc<std::sync::atomic::AtomicU64>,
     /// Microseconds spent inside [`WorkbenchApp::show`] (panels + viewport render submit).
     pub ui_busy_micros: Arc<std::sync::atomic::AtomicU64>,
+    /// Close the window once a training session's run has ended.
+    pub exit_when_finished: bool,
     pending: Vec<SessionCommand>,
 }
 
@@ -190,6 +195,7 @@ impl WorkbenchApp {
             max_fps: DEFAULT_MAX_FPS,
             frames_drawn: Arc::default(),
             ui_busy_micros: Arc::default(),
+            exit_when_finished: false,
             pending: Vec::new(),
         }
     }
@@ -323,6 +329,34 @@ impl WorkbenchApp {
                 "cmd [{:.1} m/s, {:.1} m/s, {:.1} rad/s]",
                 f.command_twist[0], f.command_twist[1], f.command_twist[2]
             ));
+            let mut fast = f.free_run;
+            if ui
+                .checkbox(&mut fast, "max speed")
+                .on_hover_text(
+                    "step as fast as possible instead of speed x real time ([ and ] set a speed)",
+                )
+                .changed()
+            {
+                self.pending.push(SessionCommand::SetFreeRun(fast));
+            }
+            if let Some(t) = &f.training {
+                ui.separator();
+                let state = match &t.state {
+                    crate::session::TrainingState::Running => RichText::new("TRAINING").strong(),
+                    crate::session::TrainingState::Finished { .. } => {
+                        RichText::new("TRAINED").strong()
+                    }
+                    crate::session::TrainingState::Failed(_) => RichText::new("TRAINING FAILED")
+                        .strong()
+                        .color(egui::Color32::from_rgb(230, 90, 80)),
+                };
+                ui.label(state);
+                ui.label(format!(
+                    "it {}/{}  {} env steps  {:.0} steps/s",
+                    t.iteration, t.max_iterations, t.total_env_steps, t.steps_per_sec
+                ))
+                .on_hover_text(format!("run directory: {}", t.run_dir));
+            }
         });
     }
 
@@ -402,6 +436,9 @@ impl WorkbenchApp {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
         }
+        if self.exit_when_finished && training_ended(&frame) {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
         let busy = show_started.elapsed().as_micros() as u64;
         self.ui_busy_micros
             .fetch_add(busy, std::sync::atomic::Ordering::Relaxed);
@@ -426,6 +463,14 @@ impl eframe::App for WorkbenchApp {
     }
 }
 
+/// Whether the frame is of a training session whose run has ended.
+fn training_ended(frame: &Frame) -> bool {
+    frame
+        .training
+        .as_ref()
+        .is_some_and(|t| !t.state.is_running())
+}
+
 /// Open the workbench window (blocks until it closes), or with `no_window` just run the session
 /// thread for `quit_after_secs`.
 pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
@@ -435,18 +480,39 @@ pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
         options.seed,
         options.checkpoint.as_deref(),
     )?;
+    run_native_with_env(options, env)
+}
+
+/// As [`run_native`] on an env the caller built (`mpcrl gui --train` passes a
+/// [`crate::session::TrainTaskEnv`]); `options.task`, `num_envs` and `checkpoint` are not used.
+/// Without a window and with `exit_when_finished`, it runs until the training run ends (or
+/// `quit_after_secs`, if given, passes).
+pub fn run_native_with_env(
+    options: GuiOptions,
+    env: Box<dyn SessionEnv>,
+) -> Result<GuiReport, GuiError> {
     let mut session = Session::new(env, options.seed);
     if options.start_running || options.free_run {
         session.submit(SessionCommand::SetPaused(false));
     }
+    if options.free_run {
+        session.submit(SessionCommand::SetFreeRun(true));
+    }
     let handle = SessionHandle::spawn(session);
-    handle.set_free_run(options.free_run);
     let counter = handle.step_counter();
     let started = Instant::now();
     if options.no_window {
-        std::thread::sleep(std::time::Duration::from_secs_f64(
-            options.quit_after_secs.unwrap_or(5.0).max(0.0),
-        ));
+        let limit = match (options.quit_after_secs, options.exit_when_finished) {
+            (Some(s), _) => s.max(0.0),
+            (None, true) => f64::INFINITY,
+            (None, false) => 5.0,
+        };
+        while started.elapsed().as_secs_f64() < limit {
+            if options.exit_when_finished && training_ended(&handle.latest()) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
         let steps = counter.load(std::sync::atomic::Ordering::Relaxed);
         drop(handle);
         return Ok(GuiReport {
@@ -459,6 +525,7 @@ pub fn run_native(options: GuiOptions) -> Result<GuiReport, GuiError> {
     let mut app = WorkbenchApp::new(SessionLink::Threaded(handle));
     app.quit_after_secs = options.quit_after_secs;
     app.max_fps = options.max_fps;
+    app.exit_when_finished = options.exit_when_finished;
     let frames_drawn = Arc::clone(&app.frames_drawn);
     let ui_busy = Arc::clone(&app.ui_busy_micros);
     let native = eframe::NativeOptions {

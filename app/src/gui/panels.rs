@@ -171,11 +171,17 @@ pub struct CurvesPanel {
     selected: Vec<VecDeque<[f64; 2]>>,
     dropped: bool,
     names: Vec<String>,
+    training: Option<std::sync::Arc<crate::session::TrainingView>>,
+    /// While training: show the per-step curves instead of the per-iteration ones.
+    pub show_steps: bool,
 }
 
 impl CurvesPanel {
     /// Take a sample from `frame` if it is a new step.
     pub fn sample(&mut self, frame: &Frame) {
+        if frame.training.is_some() {
+            self.training.clone_from(&frame.training);
+        }
         if self.last_step == Some(frame.step) {
             return;
         }
@@ -216,6 +222,60 @@ impl CurvesPanel {
     pub fn samples(&self, term: usize) -> usize {
         self.mean.get(term).map_or(0, VecDeque::len)
     }
+
+    /// Training iterations plotted (0 when the session does not train).
+    pub fn training_points(&self) -> usize {
+        self.training.as_ref().map_or(0, |t| t.history.len())
+    }
+
+    /// The training curve of one reward term: `(iteration, Episode_Reward/<term>)`.
+    pub fn training_curve(&self, term: &str) -> Vec<[f64; 2]> {
+        self.training.as_ref().map_or_else(Vec::new, |t| {
+            t.history
+                .iter()
+                .filter_map(|p| {
+                    p.terms
+                        .iter()
+                        .find(|(n, _)| n == term)
+                        .map(|(_, v)| [f64::from(p.iteration), *v])
+                })
+                .collect()
+        })
+    }
+
+    fn training_ui(&mut self, ui: &mut egui::Ui, t: &crate::session::TrainingView) {
+        ui.horizontal(|ui| {
+            ui.strong("Training curves");
+            ui.label(
+                RichText::new(format!(
+                    "per reward term: mean weighted episode return per iteration (Episode_Reward/<term>); iteration {}/{}",
+                    t.iteration, t.max_iterations
+                ))
+                .small(),
+            );
+            ui.selectable_value(&mut self.show_steps, false, "iterations");
+            ui.selectable_value(&mut self.show_steps, true, "steps");
+        });
+        Plot::new("training_curves")
+            .legend(Legend::default())
+            .height(ui.available_height().max(80.0))
+            .show(ui, |plot| {
+                for name in &self.names {
+                    let pts = self.training_curve(name);
+                    if !pts.is_empty() {
+                        plot.line(Line::new(name.clone(), pts).width(2.0));
+                    }
+                }
+                let mean: Vec<[f64; 2]> = t
+                    .history
+                    .iter()
+                    .filter_map(|p| p.mean_episode_reward.map(|r| [f64::from(p.iteration), r]))
+                    .collect();
+                if !mean.is_empty() {
+                    plot.line(Line::new("mean episode return", mean).width(1.0));
+                }
+            });
+    }
 }
 
 impl View for CurvesPanel {
@@ -225,7 +285,15 @@ impl View for CurvesPanel {
 
     fn ui(&mut self, ui: &mut egui::Ui, frame: &Frame, _commands: &mut Vec<SessionCommand>) {
         self.sample(frame);
+        if let (Some(t), false) = (self.training.clone(), self.show_steps) {
+            self.training_ui(ui, &t);
+            return;
+        }
         ui.horizontal(|ui| {
+            if self.training.is_some() {
+                ui.selectable_value(&mut self.show_steps, false, "iterations");
+                ui.selectable_value(&mut self.show_steps, true, "steps");
+            }
             ui.strong(self.title());
             ui.label(
                 RichText::new(

@@ -18,6 +18,8 @@ pub struct StepInputs {
     pub command_twist: [f32; 3],
     /// Horizontal impulses `(env, impulse)` applied at the start of this step.
     pub impulses_n_s: Vec<(u32, Vec3)>,
+    /// The env the viewer has selected (a training env applies the command to it only).
+    pub selected_env: u32,
 }
 
 /// A batch of envs the session can drive. Implementations keep all state behind this trait so
@@ -44,6 +46,16 @@ pub trait SessionEnv: Send {
     fn step(&mut self, inputs: &StepInputs);
     /// Write poses, terms, landmarks, plan and solver status into `frame`.
     fn write_frame(&self, selected_env: u32, frame: &mut Frame);
+    /// True when the env cannot step any more (a training run that ended); the session then
+    /// stays paused. Default: never.
+    fn is_finished(&self) -> bool {
+        false
+    }
+    /// Shortest interval between published frames this env wants while running (building a
+    /// frame costs a training env a trip to its trainer thread). Default: no extra limit.
+    fn min_publish_interval_secs(&self) -> f64 {
+        0.0
+    }
 }
 
 /// Gravity.

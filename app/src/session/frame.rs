@@ -173,6 +173,78 @@ pub struct Frame {
     pub event_count: usize,
     /// Last error a command caused (bad parameter value, unknown path), if any.
     pub last_error: Option<String>,
+    /// Training progress when the session trains (`mpcrl gui <task> --train`), shared across
+    /// frames (rebuilt once per iteration).
+    pub training: Option<Arc<TrainingView>>,
+    /// Whether the session steps as fast as it can instead of at `speed` × real time.
+    pub free_run: bool,
+    /// The trainer's env steps (`ManagerEnv::global_step`) when the session trains.
+    pub trainer_global_step: Option<u64>,
+}
+
+/// One training iteration's metrics, as the curves panel plots them.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct IterationPoint {
+    /// Iterations completed (1-based).
+    pub iteration: u32,
+    /// Env steps collected so far.
+    pub total_env_steps: u64,
+    /// Mean return of the last finished episodes, if any finished.
+    pub mean_episode_reward: Option<f64>,
+    /// Mean per-step reward of the iteration's rollout.
+    pub mean_step_reward: f64,
+    /// `Episode_Reward/<term>` of the iteration: mean weighted return per term of the episodes
+    /// that ended, `(term, value)`.
+    pub terms: Vec<(String, f64)>,
+}
+
+/// Where a training run stands.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum TrainingState {
+    /// Iterations are being run.
+    #[default]
+    Running,
+    /// The run ended normally (max iterations, wall clock, or the session stopped it).
+    Finished {
+        /// The run directory.
+        run_dir: String,
+        /// The last checkpoint written.
+        last_checkpoint: String,
+        /// Wall-clock seconds of the run.
+        wall_secs: f64,
+        /// Env steps collected in total.
+        total_env_steps: u64,
+    },
+    /// Training stopped with an error (the message names the stage).
+    Failed(String),
+}
+
+impl TrainingState {
+    /// True while iterations are being run.
+    pub fn is_running(&self) -> bool {
+        matches!(self, Self::Running)
+    }
+}
+
+/// Training progress of a training session.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrainingView {
+    /// The run directory (config.toml, checkpoints, metrics.csv, curves, recording.mcap).
+    pub run_dir: String,
+    /// Iterations completed.
+    pub iteration: u32,
+    /// The run's iteration target (`agent.max_iterations`).
+    pub max_iterations: u32,
+    /// Env steps collected so far.
+    pub total_env_steps: u64,
+    /// Env steps per second of the last iteration.
+    pub steps_per_sec: f64,
+    /// Wall-clock seconds since training started, at the last iteration.
+    pub elapsed_secs: f64,
+    /// Every iteration so far, oldest first.
+    pub history: Vec<IterationPoint>,
+    /// Running, finished or failed.
+    pub state: TrainingState,
 }
 
 /// How many events a frame carries.

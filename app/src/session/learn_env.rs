@@ -123,25 +123,7 @@ impl SessionEnv for LearnTaskEnv {
     }
 
     fn params(&self) -> Vec<ParamSpec> {
-        let terms = self.env.reward_terms();
-        let mut out: Vec<ParamSpec> = terms
-            .names
-            .iter()
-            .zip(&terms.weights)
-            .map(|(name, w)| {
-                let span = (5.0 * f64::from(w.abs())).max(0.1);
-                ParamSpec {
-                    path: format!("env.rewards.{name}.weight"),
-                    class: ParamClass::Live,
-                    min: -span,
-                    max: span,
-                    unit: String::new(),
-                    integer: false,
-                    value: f64::from(*w),
-                    doc: format!("weight of the `{name}` reward term (value × weight × dt)"),
-                }
-            })
-            .collect();
+        let mut out = reward_weight_params(&self.env);
         if self.cfg.env.mpc.enabled {
             out.push(ParamSpec {
                 path: "env.mpc.params.horizon_steps".into(),
@@ -158,12 +140,7 @@ impl SessionEnv for LearnTaskEnv {
     }
 
     fn set_param(&mut self, path: &str, value: f64) -> Result<(), SessionError> {
-        let literal = if path.ends_with("horizon_steps") {
-            format!("{}", value.round() as i64)
-        } else {
-            format!("{value}")
-        };
-        self.env.apply_edit(path, &literal).map_err(env_err)?;
+        set_param_literal(&mut self.env, path, value)?;
         if path == "env.mpc.params.horizon_steps" {
             self.cfg.env.mpc.params.horizon_steps = value.round() as usize;
         }
@@ -224,6 +201,46 @@ impl SessionEnv for LearnTaskEnv {
             frame.last_error.clone_from(&self.last_error);
         }
     }
+}
+
+/// The live reward weights of a learn env as parameters `env.rewards.<term>.weight` (slider
+/// range ±5 × |weight|, at least ±0.1).
+pub(crate) fn reward_weight_params(env: &ManagerEnv) -> Vec<ParamSpec> {
+    let terms = env.reward_terms();
+    terms
+        .names
+        .iter()
+        .zip(&terms.weights)
+        .map(|(name, w)| {
+            let span = (5.0 * f64::from(w.abs())).max(0.1);
+            ParamSpec {
+                path: format!("env.rewards.{name}.weight"),
+                class: ParamClass::Live,
+                min: -span,
+                max: span,
+                unit: String::new(),
+                integer: false,
+                value: f64::from(*w),
+                doc: format!("weight of the `{name}` reward term (value × weight × dt)"),
+            }
+        })
+        .collect()
+}
+
+/// Applies a validated parameter value through `ManagerEnv::apply_edit` and returns the
+/// literal it applied (integers for `…horizon_steps`).
+pub(crate) fn set_param_literal(
+    env: &mut ManagerEnv,
+    path: &str,
+    value: f64,
+) -> Result<String, SessionError> {
+    let literal = if path.ends_with("horizon_steps") {
+        format!("{}", value.round() as i64)
+    } else {
+        format!("{value}")
+    };
+    env.apply_edit(path, &literal).map_err(env_err)?;
+    Ok(literal)
 }
 
 /// Env time of one env (its episode time, the clock its plans are stamped with).

@@ -12,6 +12,7 @@ mod learn_env;
 mod params;
 mod sim_env;
 mod thread;
+mod train_env;
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -20,12 +21,17 @@ use glam::Vec3;
 
 pub use env::{GRAVITY_MPS2, SessionEnv, StandConfig, StandEnv, StepInputs};
 pub use frame::{
-    BodyVisual, EventKind, Frame, Landmark, PlanView, RECENT_EVENTS, SessionEvent, SolverView,
+    BodyVisual, EventKind, Frame, IterationPoint, Landmark, PlanView, RECENT_EVENTS, SessionEvent,
+    SolverView, TrainingState, TrainingView,
 };
 pub use learn_env::{LearnTaskEnv, write_learn_frame};
 pub use params::{ParamClass, ParamSpec};
 pub use sim_env::{KICK_INTERVAL_SECS, SimStandEnv, visuals_of};
 pub use thread::SessionHandle;
+pub use train_env::{
+    NoObserver, TRAIN_PUBLISH_INTERVAL_SECS, TrainObserver, TrainSetup, TrainTaskEnv,
+    resolve_train_config,
+};
 
 /// Errors of session commands (reported in the next frame's `last_error`, never a panic).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -89,6 +95,9 @@ pub enum SessionCommand {
     StepOnce,
     /// Set the playback speed (simulated seconds per wall second, clamped to [1/32, 8]).
     SetSpeed(f32),
+    /// Step as fast as possible (true) instead of at `speed` × real time (false); setting a
+    /// speed turns it off.
+    SetFreeRun(bool),
     /// Double the speed.
     SpeedUp,
     /// Halve the speed.
@@ -186,6 +195,7 @@ pub struct Session {
     sim_time_secs: f64,
     paused: bool,
     speed: f32,
+    free_run: bool,
     measured_speed: f32,
     selected_env: u32,
     command_twist: [f32; 3],
@@ -218,6 +228,7 @@ impl Session {
             sim_time_secs: 0.0,
             paused: true,
             speed: 1.0,
+            free_run: false,
             measured_speed: 0.0,
             selected_env: 0,
             command_twist: [0.0; 3],
@@ -247,6 +258,11 @@ impl Session {
     /// Playback speed.
     pub fn speed(&self) -> f32 {
         self.speed
+    }
+
+    /// Whether the session steps as fast as it can (see [`SessionCommand::SetFreeRun`]).
+    pub fn is_free_run(&self) -> bool {
+        self.free_run
     }
 
     /// The env.
@@ -304,6 +320,7 @@ impl Session {
                 self.steps_requested += 1;
             }
             SessionCommand::SetSpeed(s) => self.set_speed(s),
+            SessionCommand::SetFreeRun(f) => self.free_run = f,
             SessionCommand::SpeedUp => self.set_speed(self.speed * 2.0),
             SessionCommand::SpeedDown => self.set_speed(self.speed * 0.5),
             SessionCommand::Reset => {
@@ -379,6 +396,7 @@ impl Session {
     }
 
     fn set_speed(&mut self, speed: f32) {
+        self.free_run = false;
         let s = if speed.is_finite() {
             speed.clamp(SPEED_RANGE.0, SPEED_RANGE.1)
         } else {
@@ -402,7 +420,7 @@ impl Session {
 
     /// Whether [`Session::tick`] would step now (running, or a single step was asked for).
     pub fn wants_step(&self) -> bool {
-        !self.paused || self.steps_requested > 0
+        (!self.paused || self.steps_requested > 0) && !self.env.is_finished()
     }
 
     /// One boundary: apply queued commands, then advance one control step if running or a
@@ -416,6 +434,7 @@ impl Session {
         let inputs = StepInputs {
             command_twist: self.command_twist,
             impulses_n_s: std::mem::take(&mut self.impulses),
+            selected_env: self.selected_env,
         };
         self.env.step(&inputs);
         self.step += 1;
@@ -453,6 +472,7 @@ impl Session {
                 .collect(),
             event_count: self.events.len(),
             last_error: self.last_error.clone(),
+            free_run: self.free_run,
             ..Frame::default()
         };
         self.env.write_frame(self.selected_env, &mut frame);

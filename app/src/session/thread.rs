@@ -128,8 +128,9 @@ fn run(
             break;
         }
         // Drain commands; wait on the channel when idle so pause costs no CPU.
+        let fast = free_run.load(Ordering::Relaxed) || session.is_free_run();
         let wait = if session.wants_step() {
-            if free_run.load(Ordering::Relaxed) {
+            if fast {
                 Duration::ZERO
             } else {
                 next_step_at.saturating_duration_since(Instant::now())
@@ -154,7 +155,8 @@ fn run(
             }
         }
         session.apply_pending();
-        let due = free_run.load(Ordering::Relaxed) || Instant::now() >= next_step_at;
+        let fast = free_run.load(Ordering::Relaxed) || session.is_free_run();
+        let due = fast || Instant::now() >= next_step_at;
         if session.wants_step() && due {
             let was_paused = session.is_paused();
             if session.tick() {
@@ -174,8 +176,10 @@ fn run(
                     window_start = (Instant::now(), session.step_count());
                 }
                 // Always publish single steps and paced runs at low rates; throttle fast runs.
-                if was_paused || !session.wants_step() || last_publish.elapsed() >= PUBLISH_INTERVAL
-                {
+                let interval = PUBLISH_INTERVAL.max(Duration::from_secs_f64(
+                    session.env().min_publish_interval_secs().max(0.0),
+                ));
+                if was_paused || !session.wants_step() || last_publish.elapsed() >= interval {
                     publish(&session, &latest);
                     last_publish = Instant::now();
                 }
