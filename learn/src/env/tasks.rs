@@ -72,6 +72,24 @@ fn regularisation(rewards: &mut TermMap<RewardEntry>) {
     r.insert("feet_too_near", entry(-0.5, RewardTerm::FeetTooNear(DistanceParams { min_distance_m: 0.15 })));
 }
 
+/// The biped's deviations from the Themis regularisation numbers (README "Design decisions"):
+/// the compact biped (base 0.98 m up, 0.8 m legs) needs larger hip/knee/ankle excursions to
+/// walk than Themis' σ table allows — a 0.5 m/s gait with ±0.25 rad hip pitch scores pose
+/// ≈ exp(−4) with the walking σ of 0.1 rad — and a 0.15 m swing clearance is beyond a gait
+/// this small; 0.08 m is about 10 % of the leg length, as 0.15 m is for Themis.
+fn biped_regularisation(rewards: &mut TermMap<RewardEntry>) {
+    if let Some(RewardEntry { term: RewardTerm::Pose(p), .. }) = rewards.get_mut("pose") {
+        for (joint, sigma) in [("hip_pitch", [0.025, 0.3, 0.4]), ("knee", [0.05, 0.6, 0.8]), ("ankle", [0.05, 0.3, 0.4])] {
+            if let Some(s) = p.sigma_rad.get_mut(joint) {
+                *s = sigma;
+            }
+        }
+    }
+    if let Some(RewardEntry { term: RewardTerm::FootClearance(p), .. }) = rewards.get_mut("foot_clearance") {
+        p.target_height_m = 0.08;
+    }
+}
+
 /// The MPC landmark terms (spec §4.1, the released code's weights).
 fn mpc_terms(rewards: &mut TermMap<RewardEntry>) {
     let r = rewards;
@@ -146,8 +164,17 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             // (−0.28 per step against +0.18 standing still, measured over 16 envs × 200
             // steps), so early PPO learns to fall sooner; std 0.3 keeps it positive (+0.06).
             cfg.agent.policy.init_noise_std = 0.3;
+            // 4 epochs × 2 mini-batches: the spec's 5 × 4 learnt no faster per env step here
+            // (equal episode length and tracking reward at 420k steps; the adaptive KL rule
+            // just lowers the learning rate to keep the per-iteration KL at desired_kl).
             cfg.agent.algorithm.num_mini_batches = 2;
             cfg.agent.algorithm.num_learning_epochs = 4;
+            biped_regularisation(&mut cfg.env.rewards);
+            // 100 ADMM iterations instead of 200: the landmark rewards of the capped plans are
+            // within 1 % (mpc_com, mpc_lin_vel, mpc_ang_vel) and 5 % (mpc_ang_mom) of fully
+            // converged plans (2000 iterations, eps 1e-5), at half the solve time (README
+            // "Design decisions").
+            cfg.env.mpc.params.solver.max_iter = 100;
         }
         RobotKind::Themis => {
             // Spec §5 / §8.3 (the GPU settings of the paper, scaled down in env count).
@@ -196,8 +223,9 @@ pub fn resolve(task: &str, override_args: &[String]) -> Result<TaskConfig, Confi
     apply_override_args(&preset(task)?, override_args)
 }
 
-/// Play / evaluation variant (spec §3.7): no pushes, no observation noise, no falling
-/// terminations (time-out only), play command ranges.
+/// Play variant (spec §3.7): no pushes, no observation noise, play command ranges. The
+/// falling terminations (tilt, illegal contact) stay on, so `play` and the evaluation
+/// protocols count falls as terminations.
 pub fn to_play_mode(cfg: &mut TaskConfig) {
     cfg.env.events.push_robot.enabled = false;
     cfg.env.observations.actor.enable_noise = false;
