@@ -59,6 +59,10 @@ pub struct PiMpcSettings {
     /// true), so a residual-stopped batch costs about its median env, not its slowest one.
     /// Results do not change (each env's arithmetic is independent of its block).
     pub compact: bool,
+    /// Skip the entries of A, B, their transposes and the per-stage inverses that are zero in
+    /// every env of a block and every stage (default true; the centroidal B_k is 72 % zeros,
+    /// A 85 %). Results do not change beyond the sign of exact zeros.
+    pub sparse_kernels: bool,
 }
 
 impl Default for PiMpcSettings {
@@ -74,6 +78,7 @@ impl Default for PiMpcSettings {
             input_scale: 1.0,
             rollout_states: true,
             compact: true,
+            sparse_kernels: true,
         }
     }
 }
@@ -409,6 +414,33 @@ fn iterate_avx2_fma<T: Real>(s: &mut Scratch<T>, rho: T, groups: &[usize], cone_
     s.iterate_impl::<Fused>(rho, groups, cone_kind)
 }
 
+/// The setup (factors, dense inverses) compiled with AVX2 enabled; it uses no fused
+/// multiply-add, so its results are those of the portable build bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn factor_avx2<T: Real>(s: &mut Scratch<T>, rho: T) {
+    s.factor_impl(rho);
+}
+
+/// Nesterov extrapolation ĥ = c + coef ∘ (c − p) compiled with AVX2 enabled.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn extrapolate_avx2<T: Real>(hat: &mut [Lane<T>], cur: &[Lane<T>], prev: &[Lane<T>], coef: &Lane<T>) {
+    extrapolate(hat, cur, prev, coef);
+}
+
+/// Nesterov extrapolation ĥ = c + coef ∘ (c − p), lane-wise (separately rounded).
+#[inline(always)]
+fn extrapolate<T: Real>(hat: &mut [Lane<T>], cur: &[Lane<T>], prev: &[Lane<T>], coef: &Lane<T>) {
+    for ((h, c), p) in hat.iter_mut().zip(cur).zip(prev) {
+        let mut o = [T::ZERO; LANES];
+        for l in 0..LANES {
+            o[l] = c[l] + coef[l] * (c[l] - p[l]);
+        }
+        *h = o;
+    }
+}
+
 /// Packed lower-triangle length.
 fn tri(n: usize) -> usize {
     n * (n + 1) / 2
@@ -535,65 +567,50 @@ fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], c
     }
 }
 
-/// Solves (L Lᵀ) x = b in place; `lp` packed row-major lower triangle, `dinv` = 1/diag(L).
+/// Dense inverse (row-major, exactly symmetric) of L Lᵀ from its packed factor; `tmp` has
+/// length n. Column j is the solve of L Lᵀ x = e_j restricted to rows ≥ j (the forward solve
+/// of e_j is zero above j, and rows ≥ j of the backward solve do not depend on the rows
+/// above), mirrored into row j: n³/3 multiply-adds instead of n³.
 #[inline(always)]
-fn chol_solve<T: Real, M: Madd>(lp: &[Lane<T>], dinv: &[Lane<T>], x: &mut [Lane<T>]) {
-    let n = x.len();
-    // forward: L y = b
-    let mut off = 0;
-    for i in 0..n {
-        let (head, tail) = x.split_at_mut(i);
-        let Some(xi) = tail.first_mut() else { return };
-        let row = lp.get(off..off + i).unwrap_or(&[]);
-        let mut acc = *xi;
-        for (lij, xj) in row.iter().zip(head.iter()) {
-            for l in 0..LANES {
-                acc[l] = M::madd(-lij[l], xj[l], acc[l]);
-            }
-        }
-        if let Some(d) = dinv.get(i) {
-            for l in 0..LANES {
-                acc[l] *= d[l];
-            }
-        }
-        *xi = acc;
-        off += i + 1;
-    }
-    // backward: Lᵀ x = y, column-oriented (row i of L is column i of Lᵀ)
-    for i in (0..n).rev() {
-        off -= i + 1;
-        let (head, tail) = x.split_at_mut(i);
-        let Some(xi) = tail.first_mut() else { return };
-        if let Some(d) = dinv.get(i) {
-            for l in 0..LANES {
-                xi[l] *= d[l];
-            }
-        }
-        let xv = *xi;
-        let row = lp.get(off..off + i).unwrap_or(&[]);
-        for (lij, xj) in row.iter().zip(head.iter_mut()) {
-            for l in 0..LANES {
-                xj[l] = M::madd(-lij[l], xv[l], xj[l]);
-            }
-        }
-    }
-}
-
-/// Dense inverse (row-major) of L Lᵀ from its packed factor; `tmp` has length n.
 fn dense_inverse<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], out: &mut [Lane<T>], tmp: &mut [Lane<T>]) {
     let n = tmp.len();
     for j in 0..n {
-        for (i, t) in tmp.iter_mut().enumerate() {
-            *t = if i == j { [T::ONE; LANES] } else { [T::ZERO; LANES] };
+        for i in j..n {
+            let row = &lp[tri(i)..tri(i) + i];
+            let mut acc = if i == j { [T::ONE; LANES] } else { [T::ZERO; LANES] };
+            for (lik, yk) in row[j..i].iter().zip(&tmp[j..i]) {
+                for l in 0..LANES {
+                    acc[l] = acc[l] - lik[l] * yk[l];
+                }
+            }
+            let d = dinv[i];
+            for l in 0..LANES {
+                acc[l] *= d[l];
+            }
+            tmp[i] = acc;
         }
-        chol_solve::<T, Plain>(lp, dinv, tmp);
-        if let Some(row) = out.get_mut(j * n..(j + 1) * n) {
-            row.copy_from_slice(tmp);
+        for i in (j..n).rev() {
+            let d = dinv[i];
+            let mut xv = tmp[i];
+            for l in 0..LANES {
+                xv[l] *= d[l];
+            }
+            tmp[i] = xv;
+            let row = &lp[tri(i)..tri(i) + i];
+            for (lik, xk) in row[j..i].iter().zip(&mut tmp[j..i]) {
+                for l in 0..LANES {
+                    xk[l] = xk[l] - lik[l] * xv[l];
+                }
+            }
+        }
+        for i in j..n {
+            out[i * n + j] = tmp[i];
+            out[j * n + i] = tmp[i];
         }
     }
 }
 
-/// Cholesky of the dense symmetric `m` (n×n, row-major) into packed `lp` and `dinv`.
+#[inline(always)]
 fn chol_factor<T: Real>(m: &[Lane<T>], n: usize, lp: &mut [Lane<T>], dinv: &mut [Lane<T>]) {
     let mut off_i = 0;
     for i in 0..n {
@@ -696,7 +713,7 @@ struct Pattern {
 impl Pattern {
     /// Detects the pattern of `stages` row-major `nrows × ncols` matrices stored back to back
     /// in `m` and packs their kept entries stage after stage into `packed`.
-    fn detect<T: Real>(m: &[Lane<T>], stages: usize, nrows: usize, ncols: usize, packed: &mut Vec<Lane<T>>) -> Self {
+    fn detect<T: Real>(m: &[Lane<T>], stages: usize, nrows: usize, ncols: usize, sparse: bool, packed: &mut Vec<Lane<T>>) -> Self {
         let size = nrows * ncols;
         let mut nz = vec![false; size];
         for st in m.chunks_exact(size.max(1)).take(stages) {
@@ -706,7 +723,7 @@ impl Pattern {
         }
         let nnz = nz.iter().filter(|f| **f).count();
         let mut p = Pattern {
-            dense: 4 * nnz > 3 * size,
+            dense: !sparse || 4 * nnz > 3 * size,
             ncols,
             rows: Vec::with_capacity(nrows),
             cols: Vec::with_capacity(nnz),
@@ -760,14 +777,14 @@ fn mat_acc<T: Real, M: Madd>(y: &mut [Lane<T>], pat: &Pattern, packed: &[Lane<T>
 
 impl<T: Real> Scratch<T> {
     /// Detects the block's nonzero patterns and packs A, Aᵀ, B, Bᵀ, M⁻¹, H⁻¹.
-    fn pack(&mut self) {
+    fn pack(&mut self, sparse: bool) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
-        self.pa = Pattern::detect(&self.a, n, nx, nx, &mut self.ap);
-        self.pat = Pattern::detect(&self.at, n, nx, nx, &mut self.atp);
-        self.pb = Pattern::detect(&self.b, n, nx, nu, &mut self.bp);
-        self.pbt = Pattern::detect(&self.bt, n, nu, nx, &mut self.btp);
-        self.pminv = Pattern::detect(&self.minv, n, nu, nu, &mut self.minvp);
-        self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, &mut self.hinvp);
+        self.pa = Pattern::detect(&self.a, n, nx, nx, sparse, &mut self.ap);
+        self.pat = Pattern::detect(&self.at, n, nx, nx, sparse, &mut self.atp);
+        self.pb = Pattern::detect(&self.b, n, nx, nu, sparse, &mut self.bp);
+        self.pbt = Pattern::detect(&self.bt, n, nu, nx, sparse, &mut self.btp);
+        self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
+        self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, sparse, &mut self.hinvp);
     }
 
     fn new(d: Dims, ngroups: usize, portable: bool) -> Self {
@@ -972,7 +989,36 @@ impl<T: Real> Scratch<T> {
 
     /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1), the terminal diagonal
     /// (Q̄_N + ρI)⁻¹, and Cholesky of W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1).
+    /// hat = cur + coef ∘ (cur − prev), with AVX2 where available (same rounding either way).
+    fn extrapolate(&mut self, coef: &Lane<T>) {
+        #[cfg(target_arch = "x86_64")]
+        if self.fma {
+            #[allow(unsafe_code)]
+            // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
+            unsafe {
+                extrapolate_avx2(&mut self.hat, &self.cur, &self.prev, coef)
+            };
+            return;
+        }
+        extrapolate(&mut self.hat, &self.cur, &self.prev, coef);
+    }
+
+    /// Per-stage factors (see `factor_impl`), with AVX2 where available.
     fn factor(&mut self, rho: T) {
+        #[cfg(target_arch = "x86_64")]
+        if self.fma {
+            #[allow(unsafe_code)]
+            // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
+            unsafe {
+                factor_avx2(self, rho)
+            };
+            return;
+        }
+        self.factor_impl(rho);
+    }
+
+    #[inline(always)]
+    fn factor_impl(&mut self, rho: T) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
         // input factors
@@ -1339,7 +1385,7 @@ impl<T: Real> Scratch<T> {
         let rho = T::from_f64(settings.rho);
         let ok = self.load(settings, groups, probs);
         self.factor(rho);
-        self.pack();
+        self.pack(settings.sparse_kernels);
         for f in &mut self.fin {
             *f = None;
         }
@@ -1466,11 +1512,7 @@ impl<T: Real> Scratch<T> {
                     ctl.r_prev[l] = ctl.r_prev[l] / eta;
                 }
             }
-            for ((h, c), p) in self.hat.iter_mut().zip(&self.cur).zip(&self.prev) {
-                for l in 0..LANES {
-                    h[l] = c[l] + coef[l] * (c[l] - p[l]);
-                }
-            }
+            self.extrapolate(&coef);
             let mut active = 0;
             for l in 0..ctl.used {
                 if ctl.done[l] {

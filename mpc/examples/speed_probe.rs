@@ -1,0 +1,134 @@
+//! Measures each speed lever in one process (interleaved, best of `R` runs):
+//! `cargo run --release -p mpcrl-mpc --example speed_probe -- [envs] [repeats]`.
+//!
+//! 1. cold 200 iterations, dense vs sparse kernels;
+//! 2. closed-loop warm solve (shifted, eps 1e-2), with and without compaction;
+//! 3. the RL env's planner (compact biped, 256 envs, warm, its tolerance) over a closed loop
+//!    with model mismatch, old settings (dense, no compaction) vs the current defaults.
+use std::time::Instant;
+
+use mpcrl_mpc::bench::{advance_inputs, random_inputs};
+use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
+use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
+
+fn best<F: FnMut() -> f64>(r: usize, mut f: F) -> f64 {
+    (0..r).map(|_| f()).fold(f64::INFINITY, f64::min)
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let envs: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(4096);
+    let reps: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(3);
+    let only_planner = args.next().is_some();
+    let params = CentroidalParams::themis();
+    let mut inputs = random_inputs(&params, envs, 0);
+    let problems: Vec<MpcProblem> = inputs.iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
+    let base = PiMpcSettings {
+        rho: 3.0,
+        input_scale: 0.05,
+        ..PiMpcSettings::default()
+    };
+    // 1. cold
+    for sparse in [false, true] {
+        if only_planner {
+            break;
+        }
+        let s = PiMpcSettings {
+            eps: 0.0,
+            max_iter: 200,
+            sparse_kernels: sparse,
+            ..base
+        };
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else { return };
+        let t = best(reps, || {
+            let t = Instant::now();
+            let _ = solver.solve(&problems, WarmStart::Cold);
+            t.elapsed().as_secs_f64()
+        });
+        println!("cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms", t * 1e3);
+    }
+    // 2. warm closed loop
+    let warm = PiMpcSettings { eps: 1e-2, ..base };
+    let Ok(mut solver) = PiMpcSolver::<f32>::new(warm, envs, NX, 12, 10) else { return };
+    let Ok(first) = solver.solve(&problems, WarmStart::Cold).map(|s| s.to_vec()) else { return };
+    advance_inputs(&params, &mut inputs, &first);
+    let next: Vec<MpcProblem> = inputs
+        .iter()
+        .zip(&first)
+        .map(|(i, s)| build_centroidal_problem(&params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
+        .collect();
+    for compact in [false, true] {
+        let _ = solver.set_settings(PiMpcSettings { compact, ..warm });
+        let mut its = Vec::new();
+        let t = best(reps, || {
+            let _ = solver.solve(&problems, WarmStart::Cold);
+            let t = Instant::now();
+            let r = solver.solve(&next, WarmStart::Shifted).map(|s| s.iter().map(|x| x.iterations).collect::<Vec<_>>());
+            let el = t.elapsed().as_secs_f64();
+            its = r.unwrap_or_default();
+            el
+        });
+        its.sort();
+        println!(
+            "warm eps 1e-2, {envs} x 10, compact {compact}: {:.1} ms (iterations median {}, max {})",
+            t * 1e3,
+            its.get(its.len() / 2).copied().unwrap_or(0),
+            its.last().copied().unwrap_or(0)
+        );
+        let dec: Vec<u32> = (1..10).map(|d| its.get(its.len() * d / 10).copied().unwrap_or(0)).collect();
+        println!("  iteration deciles {dec:?}");
+    }
+    // 3. planner in the training setting
+    let bip = CentroidalParams::compact_biped();
+    let old = PiMpcSettings {
+        compact: false,
+        sparse_kernels: false,
+        rollout_states: false,
+        ..bip.solver
+    };
+    for (name, solver) in [("before (dense, no compaction)", old), ("now (defaults)", bip.solver)] {
+        let p = CentroidalParams { solver, ..bip.clone() };
+        let (secs, its, capped) = planner_loop(&p, 256, 40);
+        println!("planner 256 envs, {name}: {:.2} ms per solve, {its:.0} mean iterations, {:.0} % at the cap", secs * 1e3, capped * 100.0);
+    }
+}
+
+/// Closed loop of the planner: every solve, each env moves along its plan by 0.1 s (5 policy
+/// steps of 0.02 s) with a 5 % momentum mismatch and random pushes, like the simulated robot.
+fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, f64) {
+    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return (f64::NAN, 0.0, 0.0) };
+    let mut inputs: Vec<CentroidalInput> = random_inputs(p, envs, 3);
+    let mut rng = 12345u64;
+    let mut uni = move || {
+        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((rng >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    };
+    let (mut secs, mut its, mut capped, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for k in 0..solves {
+        let t = Instant::now();
+        let Ok(plans) = planner.plan(&inputs) else { break };
+        let el = t.elapsed().as_secs_f64();
+        if k >= 5 {
+            secs += el;
+            for pl in plans {
+                its += pl.iterations as f64;
+                capped += f64::from(u8::from(pl.iterations >= p.solver.max_iter));
+                n += 1.0;
+            }
+        }
+        for (inp, pl) in inputs.iter_mut().zip(plans) {
+            let tau = 0.1f32;
+            if let Some(s) = pl.sample(tau) {
+                inp.com_world_m = s.com_world_m;
+                for i in 0..3 {
+                    inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + 0.05 * uni()) + 3.0 * uni();
+                    inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + 0.05 * uni()) + 0.3 * uni();
+                }
+            }
+            inp.gait_phase_rad += (std::f64::consts::TAU * tau as f64 / p.gait_period_secs) as f32;
+            inp.base_yaw_rad += inp.command_body[2] * tau;
+        }
+    }
+    let m = (solves.saturating_sub(5)).max(1) as f64;
+    (secs / m, its / n.max(1.0), capped / n.max(1.0))
+}
