@@ -373,3 +373,48 @@ fn synthetic_recording_replays_degraded_and_truncated_copies_replay_a_prefix() {
         other => panic!("expected an error, got {other:?}"),
     }
 }
+
+#[test]
+fn long_recordings_hold_every_kth_step_with_the_plans_they_need() {
+    use mpcrl_app::replay::ReplayOptions;
+    use mpcrl_recordings::synthetic::{SyntheticSpec, write_synthetic};
+    let file = dir().join("synthetic-decimated.mcap");
+    let spec = SyntheticSpec::default();
+    write_synthetic(&file, &spec).expect("synthetic");
+    let full = Replay::open(&file).expect("replay");
+    let small = Replay::open_with(&file, &ReplayOptions { max_steps: 50 }).expect("replay");
+    // 120 steps, cap 50: at 51 held the stride doubles to 2 (26 held), at 101 steps to 4.
+    let held: Vec<u64> = small.steps().iter().map(|s| s.step).collect();
+    let expected: Vec<u64> = (0..spec.steps).step_by(4).collect();
+    assert_eq!(held, expected);
+    assert_eq!(small.recorded_steps(), spec.steps);
+    assert!(small.warnings().iter().any(|w| w.contains("every 4th")));
+    // Every held step's frame (poses, terms, landmark rewards, plan) equals the full replay's.
+    for (i, &step) in held.iter().enumerate() {
+        let a = comparable(small.frame_at(i, 2).expect("frame"));
+        let b = comparable(full.frame_at(full.index_of_step(step), 2).expect("frame"));
+        assert_eq!(a, b, "step {step}");
+    }
+    // The same on the real biped recording (plans rebuilt through PlanHistory).
+    let biped_full = Replay::open(recording()).expect("replay");
+    let biped = Replay::open_with(recording(), &ReplayOptions { max_steps: 4 }).expect("replay");
+    assert!(biped.len() <= 4 && biped.len() >= 2);
+    for (i, s) in biped.steps().iter().enumerate() {
+        let a = comparable(biped.frame_at(i, 1).expect("frame"));
+        let b = comparable(
+            biped_full
+                .frame_at(biped_full.index_of_step(s.step), 1)
+                .expect("frame"),
+        );
+        assert_eq!(a, b, "step {}", s.step);
+    }
+}
+
+/// The frame with the unrecorded solve time (NaN, which never equals itself) set to 0.
+fn comparable(mut f: Frame) -> Frame {
+    if let Some(s) = f.solver.as_mut() {
+        assert!(s.solve_time_secs.is_nan(), "solve times are not recorded");
+        s.solve_time_secs = 0.0;
+    }
+    f
+}

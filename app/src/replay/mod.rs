@@ -95,6 +95,8 @@ pub enum ReplayError {
 pub struct RecordedStep {
     /// Control step (log time / dt).
     pub step: u64,
+    /// Position of this step among the file's `/sim/bodies` messages (0, 1, …).
+    pub ordinal: u64,
     /// Log time in ns (= sim time).
     pub log_time_ns: u64,
     /// Positions `[env][body][xyz]`.
@@ -202,6 +204,60 @@ pub struct Replay {
     feet: Vec<FootSite>,
     mpc: Option<MpcSettings>,
     has_plan_channel: bool,
+    recorded_steps: u64,
+}
+
+/// Default [`ReplayOptions::max_steps`]: 20 000 held steps (≈ 6 KB each for 4 biped envs with
+/// plans, ≈ 120 MB; `app/README.md` "Design decisions").
+pub const DEFAULT_MAX_STEPS: usize = 20_000;
+
+/// How much of a recording a [`Replay`] holds in memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReplayOptions {
+    /// Most steps held; a longer recording holds every 2nd, 4th, … step (the stride doubles
+    /// whenever the count would exceed this), with the plans those steps need. Default
+    /// [`DEFAULT_MAX_STEPS`].
+    pub max_steps: usize,
+}
+
+impl Default for ReplayOptions {
+    fn default() -> Self {
+        Self {
+            max_steps: DEFAULT_MAX_STEPS,
+        }
+    }
+}
+
+/// The last of the sorted `steps` at or before `step`.
+fn last_at_or_before(steps: &[u64], step: u64) -> Option<u64> {
+    let n = steps.partition_point(|&r| r <= step);
+    n.checked_sub(1).and_then(|i| steps.get(i)).copied()
+}
+
+/// Keeps, per env, the plans some held step's history needs (the last `cap` plans at or before
+/// it, since the env's last reset) and every plan after the last held step (later steps may
+/// need them).
+fn prune_plans(plans: &mut [Vec<EnvPlan>], resets: &[Vec<u64>], held: &[RecordedStep], cap: usize) {
+    let last_held = held.last().map_or(0, |s| s.step);
+    for (env, list) in plans.iter_mut().enumerate() {
+        let mut keep = vec![false; list.len()];
+        let env_resets = resets.get(env).map_or(&[][..], Vec::as_slice);
+        for s in held {
+            let end = list.partition_point(|p| p.step <= s.step);
+            let reset = last_at_or_before(env_resets, s.step);
+            let after_reset = reset.map_or(0, |r| list.partition_point(|p| p.step < r));
+            let start = end.saturating_sub(cap).max(after_reset).min(end);
+            for k in keep.get_mut(start..end).into_iter().flatten() {
+                *k = true;
+            }
+        }
+        let mut i = 0;
+        list.retain(|p| {
+            let k = keep.get(i).copied().unwrap_or(true) || p.step > last_held;
+            i += 1;
+            k
+        });
+    }
 }
 
 fn pose_of(position: &[f32], orientation: &[f32]) -> Pose {
@@ -284,8 +340,14 @@ fn foot_site(model: &mpcrl_sim::RobotModel, side: &str) -> Option<FootSite> {
 }
 
 impl Replay {
-    /// Opens and indexes `path` (complete or truncated). Errors name the file.
+    /// Opens and indexes `path` (complete or truncated) with the default [`ReplayOptions`].
+    /// Errors name the file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, ReplayError> {
+        Self::open_with(path, &ReplayOptions::default())
+    }
+
+    /// Opens and indexes `path`, holding at most `options.max_steps` steps.
+    pub fn open_with(path: impl AsRef<Path>, options: &ReplayOptions) -> Result<Self, ReplayError> {
         let path = path.as_ref().to_path_buf();
         let read_err = |source| ReplayError::Read {
             path: path.clone(),
@@ -310,17 +372,53 @@ impl Replay {
         let dt_ns = (step_dt_secs * 1e9).round().max(1.0);
         let step_of = |t_ns: u64| (t_ns as f64 / dt_ns).round() as u64;
 
+        // The stored config gives the geometry and the MPC settings.
+        let config = if run.config_toml.trim().is_empty() {
+            warnings.push("no resolved config in the run header: bodies drawn as spheres".into());
+            None
+        } else {
+            match mpcrl_learn::env::tasks::from_toml_str(&run.config_toml, "recording config") {
+                Ok(c) => Some(c),
+                Err(e) => {
+                    warnings.push(format!(
+                        "stored config is not a task config ({e}): bodies drawn as spheres"
+                    ));
+                    None
+                }
+            }
+        };
+        let mpc = config.as_ref().filter(|c| c.env.mpc.enabled).map(|c| {
+            let m = &c.env.mpc;
+            MpcSettings {
+                landmarks: Landmarks {
+                    fractions: m.landmark_fractions.clone(),
+                    alphas: m.landmark_alphas.clone(),
+                },
+                mode: m.landmark_mode,
+                history_len: m.plan_history_len(step_dt_secs as f32),
+                plan_dt_secs: m.params.dt_secs as f32,
+            }
+        });
+        let plan_dt = mpc.as_ref().map_or(0.1, |m| m.plan_dt_secs);
+        let history_cap = mpc.as_ref().map_or(1, |m| m.history_len);
+        let num_envs = run.num_envs.max(1);
+        let n_envs = num_envs as usize;
+        let max_steps = options.max_steps.max(2);
+
         let mut body_names: Vec<String> = Vec::new();
         let mut term_names: Vec<String> = Vec::new();
         let mut steps: Vec<RecordedStep> = Vec::new();
-        let mut raw_plans: Vec<(u64, schema::MpcPlans)> = Vec::new();
+        let mut plans: Vec<Vec<EnvPlan>> = vec![Vec::new(); n_envs];
+        let mut resets: Vec<Vec<u64>> = vec![Vec::new(); n_envs];
         let mut events: Vec<ReplayEvent> = Vec::new();
         let mut iterations = Vec::new();
-        let mut pending_terms: Vec<(u64, schema::RewardTerms)> = Vec::new();
-        let mut pending_landmarks: Vec<(u64, schema::LandmarkRewards)> = Vec::new();
         let mut topics = std::collections::BTreeSet::new();
+        let mut stride: u64 = 1;
+        let mut ordinal: u64 = 0;
         while let Some(m) = reader.next_message().map_err(read_err)? {
-            topics.insert(m.channel.topic.clone());
+            if !topics.contains(&m.channel.topic) {
+                topics.insert(m.channel.topic.clone());
+            }
             let t = m.log_time_ns;
             match m.payload(&path).map_err(read_err)? {
                 Payload::BodyNames(n) => body_names = n.names,
@@ -342,23 +440,55 @@ impl Replay {
                             });
                         }
                     }
-                    steps.push(RecordedStep {
-                        step: step_of(t),
-                        log_time_ns: t,
-                        position_m: b.position_m,
-                        orientation_xyzw: b.orientation_xyzw,
-                        term_raw: Vec::new(),
-                        term_weights: Vec::new(),
-                        landmark_rewards: None,
-                    });
+                    if ordinal % stride == 0 {
+                        steps.push(RecordedStep {
+                            step: step_of(t),
+                            ordinal,
+                            log_time_ns: t,
+                            position_m: b.position_m,
+                            orientation_xyzw: b.orientation_xyzw,
+                            term_raw: Vec::new(),
+                            term_weights: Vec::new(),
+                            landmark_rewards: None,
+                        });
+                    }
+                    ordinal += 1;
+                    if steps.len() > max_steps {
+                        // Hold every other step from here on (memory stays bounded).
+                        stride *= 2;
+                        steps.retain(|s| s.ordinal % stride == 0);
+                        prune_plans(&mut plans, &resets, &steps, history_cap);
+                    } else if ordinal % 4096 == 0 && stride > 1 {
+                        prune_plans(&mut plans, &resets, &steps, history_cap);
+                    }
                 }
-                Payload::RewardTerms(r) => pending_terms.push((t, r)),
-                Payload::LandmarkRewards(l) => pending_landmarks.push((t, l)),
-                Payload::MpcPlans(p) => raw_plans.push((step_of(t), p)),
+                // Reward terms and landmark rewards follow their step's bodies (same log time).
+                Payload::RewardTerms(r) => {
+                    if let Some(s) = steps.last_mut().filter(|s| s.log_time_ns == t) {
+                        s.term_raw = r.raw;
+                        s.term_weights = r.weights;
+                    }
+                }
+                Payload::LandmarkRewards(l) => {
+                    if let Some(s) = steps.last_mut().filter(|s| s.log_time_ns == t) {
+                        s.landmark_rewards = Some((l.num_landmarks, l.reward));
+                    }
+                }
+                Payload::MpcPlans(p) => {
+                    Self::split_plans(&path, step_of(t), t, step_dt_secs, plan_dt, &p, &mut plans)?
+                }
                 Payload::Event(e) => {
                     let kind = event_kind(e.kind);
+                    let step = step_of(t);
+                    if kind == ReplayEventKind::Reset {
+                        for &id in &e.env_ids {
+                            if let Some(r) = resets.get_mut(id as usize) {
+                                r.push(step);
+                            }
+                        }
+                    }
                     events.push(ReplayEvent {
-                        step: step_of(t),
+                        step,
                         sim_time_secs: t as f64 * 1e-9,
                         kind,
                         text: event_text(&e, kind),
@@ -371,6 +501,13 @@ impl Replay {
                 }),
                 _ => {}
             }
+        }
+        if stride > 1 {
+            prune_plans(&mut plans, &resets, &steps, history_cap);
+            warnings.push(format!(
+                "{ordinal} recorded steps: holding every {stride}th ({} steps, ReplayOptions::max_steps = {max_steps})",
+                steps.len()
+            ));
         }
         let survival = reader.survival().clone();
         if survival.truncated {
@@ -386,10 +523,8 @@ impl Replay {
                 channels: topics.into_iter().collect::<Vec<_>>().join(", "),
             });
         }
-        steps.sort_by_key(|s| s.log_time_ns);
         let first = steps.first().map_or(0, |s| s.position_m.len());
-        let num_envs = run.num_envs.max(1);
-        let bodies_per_env = first / 3 / num_envs as usize;
+        let bodies_per_env = first / 3 / n_envs;
         if body_names.len() != bodies_per_env {
             if !body_names.is_empty() {
                 warnings.push(format!(
@@ -405,44 +540,12 @@ impl Replay {
             }
             body_names = (0..bodies_per_env).map(|i| format!("body{i}")).collect();
         }
-        // Attach reward terms and landmark rewards to their steps (same log time).
-        for (t, r) in pending_terms {
-            if let Ok(i) = steps.binary_search_by_key(&t, |s| s.log_time_ns) {
-                if let Some(s) = steps.get_mut(i) {
-                    s.term_raw = r.raw;
-                    s.term_weights = r.weights;
-                }
-            }
-        }
-        for (t, l) in pending_landmarks {
-            if let Ok(i) = steps.binary_search_by_key(&t, |s| s.log_time_ns) {
-                if let Some(s) = steps.get_mut(i) {
-                    s.landmark_rewards = Some((l.num_landmarks, l.reward));
-                }
-            }
-        }
         if !topics.contains(topic::REWARD_TERMS) {
             warnings.push(format!(
                 "no {} channel: no reward curves",
                 topic::REWARD_TERMS
             ));
         }
-
-        // Geometry and MPC settings from the stored config.
-        let config = if run.config_toml.trim().is_empty() {
-            warnings.push("no resolved config in the run header: bodies drawn as spheres".into());
-            None
-        } else {
-            match mpcrl_learn::env::tasks::from_toml_str(&run.config_toml, "recording config") {
-                Ok(c) => Some(c),
-                Err(e) => {
-                    warnings.push(format!(
-                        "stored config is not a task config ({e}): bodies drawn as spheres"
-                    ));
-                    None
-                }
-            }
-        };
         let model = config.as_ref().and_then(|c| {
             match mpcrl_learn::env::manager_env::robot_model(c.env.scene.robot) {
                 Ok(m) if m.bodies.len() == bodies_per_env => Some(m),
@@ -473,37 +576,9 @@ impl Replay {
                     .collect()
             })
             .unwrap_or_default();
-        let mpc = config.as_ref().filter(|c| c.env.mpc.enabled).map(|c| {
-            let m = &c.env.mpc;
-            MpcSettings {
-                landmarks: Landmarks {
-                    fractions: m.landmark_fractions.clone(),
-                    alphas: m.landmark_alphas.clone(),
-                },
-                mode: m.landmark_mode,
-                history_len: m.plan_history_len(step_dt_secs as f32),
-                plan_dt_secs: m.params.dt_secs as f32,
-            }
-        });
         let has_plan_channel = topics.contains(topic::MPC_PLAN);
         if !has_plan_channel && mpc.is_some() {
             warnings.push(format!("no {} channel: no plan overlays", topic::MPC_PLAN));
-        }
-
-        // Plans per env; resets clear an env's history (resets happen before the solve).
-        let n_envs = num_envs as usize;
-        let mut resets = vec![Vec::new(); n_envs];
-        for e in events.iter().filter(|e| e.kind == ReplayEventKind::Reset) {
-            for &id in &e.env_ids {
-                if let Some(r) = resets.get_mut(id as usize) {
-                    r.push(e.step);
-                }
-            }
-        }
-        let mut plans = vec![Vec::new(); n_envs];
-        let plan_dt = mpc.as_ref().map_or(0.1, |m| m.plan_dt_secs);
-        for (step, p) in raw_plans {
-            Self::split_plans(&path, step, step_dt_secs, plan_dt, &p, &mut plans)?;
         }
         Ok(Self {
             path,
@@ -526,12 +601,14 @@ impl Replay {
             feet,
             mpc,
             has_plan_channel,
+            recorded_steps: ordinal,
         })
     }
 
     fn split_plans(
         path: &Path,
         step: u64,
+        log_time_ns: u64,
         step_dt_secs: f64,
         plan_dt_secs: f32,
         p: &schema::MpcPlans,
@@ -544,7 +621,7 @@ impl Replay {
         let shape = |field, found, expected| ReplayError::Shape {
             path: path.to_path_buf(),
             topic: topic::MPC_PLAN,
-            log_time_ns: 0,
+            log_time_ns,
             field,
             found,
             expected,
@@ -657,7 +734,12 @@ impl Replay {
         self.config.as_ref()
     }
 
-    /// Number of recorded control steps.
+    /// `/sim/bodies` messages in the file (≥ [`Replay::len`] when the replay holds every k-th).
+    pub fn recorded_steps(&self) -> u64 {
+        self.recorded_steps
+    }
+
+    /// Number of held control steps.
     pub fn len(&self) -> usize {
         self.steps.len()
     }
@@ -731,7 +813,7 @@ impl Replay {
         let last_reset = self
             .resets
             .get(env as usize)
-            .and_then(|r| r.iter().rev().find(|&&s| s <= step).copied());
+            .and_then(|r| last_at_or_before(r, step));
         let end = list.partition_point(|p| p.step <= step);
         let start = list.partition_point(|p| last_reset.is_some_and(|r| p.step < r));
         let live = list.get(start.min(end)..end).unwrap_or(&[]);
