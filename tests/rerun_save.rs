@@ -466,3 +466,39 @@ fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
     }
     panic!("the server received {rows_seen} of 8 steps of {pelvis}");
 }
+
+#[test]
+fn same_seed_gives_the_same_rrd_by_rerun_rrd_compare() {
+    let Some(mpcrl) = prerequisites("rerun_save compare") else {
+        return;
+    };
+    let dir = TempDir::new("rerun-compare");
+    let record = |name: &str, seed: &str| {
+        let rrd = dir.0.join(format!("{name}.rrd"));
+        run(Command::new(&mpcrl)
+            .args(["record", TASK, "--seed", seed, "--steps", "8", "-o"])
+            .arg(dir.0.join(format!("{name}.mcap")))
+            .arg("--rerun-save")
+            .arg(&rrd)
+            .args(["--env.scene.num-envs", "2"]));
+        rrd
+    };
+    let (a, b, c) = (record("a", "4"), record("b", "4"), record("c", "9"));
+    let compare = |x: &Path, y: &Path| {
+        Command::new("python3")
+            .args(["-m", "rerun", "rrd", "compare", "--unordered"])
+            .args([x, y])
+            .env("XDG_CONFIG_HOME", &dir.0)
+            .env("XDG_DATA_HOME", &dir.0)
+            .output()
+            .expect("rerun rrd compare")
+            .status
+            .code()
+    };
+    // No wall-clock timeline is logged, so one seed gives the same data; another seed differs.
+    assert_eq!(compare(&a, &b), Some(0), "same seed");
+    assert_eq!(compare(&a, &c), Some(1), "different seed");
+    let d = dump(&a);
+    let tl = timelines(&d, "/envs/0/reward/total");
+    assert_eq!(tl, vec!["sim_time".to_string(), "step".to_string()]);
+}

@@ -55,6 +55,16 @@ pub const DEFAULT_FORCE_SCALE_M_PER_N: f32 = 1.0 / 600.0;
 /// the run).
 const FLUSH_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// Chunk batching of `.rrd` files: every flush writes one chunk (with its own Arrow schema) per
+/// entity, so the SDK default (a flush every 200 ms) made a 16-env record run 12× its MCAP size;
+/// files are not watched live, so flush every 2 s or 8 MiB (the viewer connection keeps the SDK's
+/// low-latency default).
+const FILE_BATCHING: re_sdk::log::ChunkBatcherConfig = re_sdk::log::ChunkBatcherConfig {
+    flush_tick: Duration::from_secs(2),
+    flush_num_bytes: 8 * 1024 * 1024,
+    ..re_sdk::log::ChunkBatcherConfig::DEFAULT
+};
+
 /// Where the recording goes.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
@@ -536,7 +546,10 @@ impl RerunSink {
             source,
         };
         let rec = match &options.target {
-            RerunTarget::Save { path } => builder.save(path).map_err(open_err)?,
+            RerunTarget::Save { path } => builder
+                .batcher_config(FILE_BATCHING)
+                .save(path)
+                .map_err(open_err)?,
             RerunTarget::Connect { url } => {
                 let (host, port) = parse_viewer_url(url)?;
                 if is_loopback(&host) && !listening(port) {
@@ -545,6 +558,9 @@ impl RerunSink {
                 builder.connect_grpc_opts(url.clone()).map_err(open_err)?
             }
         };
+        // Wall-clock `log_time` would make two runs of one seed differ and costs 8 B per row;
+        // `sim_time` and `step` are the timelines.
+        rec.set_log_time_enabled(false);
         Ok(Self {
             inner: Arc::new(Mutex::new(Inner {
                 rec: Some(rec),
