@@ -55,9 +55,11 @@ pub struct GuiArgs {
     /// baseline that --free-run with a window is compared against.
     #[arg(long)]
     pub no_window: bool,
-    /// Redraw rate while the session runs (frames/s).
-    #[arg(long, default_value_t = 30.0)]
-    pub max_fps: f64,
+    /// Passive redraw rate while the session runs (frames/s; default 30, with --train 1: on
+    /// this CPU-only machine each window frame costs the trainer ≈ 0.25 s of CPU, see
+    /// app/README.md). Input still redraws at once.
+    #[arg(long)]
+    pub max_fps: Option<f64>,
     /// Replay a recording (`run.mcap` from `mpcrl record` or `runs/<exp>/<time>/recording.mcap`)
     /// instead of running a task: timeline scrubber, the same viewport, overlays and inspector.
     #[arg(long, value_name = "RUN.MCAP")]
@@ -92,7 +94,7 @@ impl GuiArgs {
             quit_after_secs: self.quit_after_secs,
             free_run: self.free_run,
             no_window: self.no_window,
-            max_fps: self.max_fps,
+            max_fps: self.max_fps.unwrap_or(mpcrl_app::gui::DEFAULT_MAX_FPS),
             checkpoint: self.checkpoint,
             exit_when_finished: false,
         };
@@ -176,7 +178,7 @@ impl GuiArgs {
             quit_after_secs: self.quit_after_secs,
             free_run: true,
             no_window: self.no_window,
-            max_fps: self.max_fps,
+            max_fps: self.max_fps.unwrap_or(TRAIN_DEFAULT_MAX_FPS),
             checkpoint: None,
             exit_when_finished: self.exit_after_iterations.is_some(),
         };
@@ -224,6 +226,9 @@ impl GuiArgs {
         Ok(ExitCode::SUCCESS)
     }
 }
+
+/// Passive redraw rate of `mpcrl gui --train` (frames/s): measured ratios in app/README.md.
+const TRAIN_DEFAULT_MAX_FPS: f64 = 1.0;
 
 /// Envs of a training run written to its `recording.mcap` at every step (as `mpcrl train`).
 const RECORDED_TRAINING_ENVS: usize = 4;

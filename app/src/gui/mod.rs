@@ -448,7 +448,7 @@ impl WorkbenchApp {
             ctx.request_repaint();
         } else if !frame.paused {
             ctx.request_repaint_after(std::time::Duration::from_secs_f64(
-                1.0 / self.max_fps.clamp(1.0, 240.0),
+                1.0 / self.max_fps.clamp(0.1, 240.0),
             ));
         } else {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
