@@ -40,13 +40,12 @@ pub const COM_LANDMARK_SIGMA_M: f32 = 1.0;
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     /// The file could not be read (missing, not MCAP, corrupt, newer schema); names the file.
-    #[error("replay: cannot read recording {path}: {source}")]
+    #[error("replay: cannot read recording {path}: {cause}")]
     Read {
         /// The file.
         path: PathBuf,
-        /// What the reader said.
-        #[source]
-        source: RecordingError,
+        /// What the reader said (in the message, not chained, so CLIs print it once).
+        cause: RecordingError,
     },
     /// The recording holds no `/sim/bodies` message, so there is nothing to show.
     #[error(
@@ -349,9 +348,9 @@ impl Replay {
     /// Opens and indexes `path`, holding at most `options.max_steps` steps.
     pub fn open_with(path: impl AsRef<Path>, options: &ReplayOptions) -> Result<Self, ReplayError> {
         let path = path.as_ref().to_path_buf();
-        let read_err = |source| ReplayError::Read {
+        let read_err = |cause| ReplayError::Read {
             path: path.clone(),
-            source,
+            cause,
         };
         let mut reader = Reader::open(&path).map_err(read_err)?;
         let run = reader.run().clone();
