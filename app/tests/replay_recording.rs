@@ -110,6 +110,16 @@ fn replayed_frames_hold_exactly_the_recorded_body_poses() {
             }
         }
     }
+    // Cost of one scrub (informational; speed targets live in benchmarks, not tests).
+    let started = std::time::Instant::now();
+    for index in 0..replay.len() {
+        std::hint::black_box(replay.frame_at(index, 1).expect("frame"));
+    }
+    eprintln!(
+        "frame_at: {:.1} us per frame ({} envs)",
+        started.elapsed().as_secs_f64() * 1e6 / replay.len() as f64,
+        ENVS
+    );
     assert!(matches!(
         replay.frame_at(STEPS as usize, 0),
         Err(ReplayError::NoSuchStep { .. })
