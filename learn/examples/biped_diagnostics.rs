@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p mpcrl-learn --example biped_diagnostics -- <task> [steps] [checkpoint]
 //! [--dotted.overrides …]`; `MPCRL_DIAG_NOISE_STD=0.3` adds N(0, σ²) exploration noise to every
-//! action, as PPO's rollouts do.
+//! action, as PPO's rollouts do; `MPCRL_DIAG_WRITE_CONFIG=path.toml` writes the resolved config.
 use mpcrl_learn::env::manager_env::ManagerEnv;
 use mpcrl_learn::env::tasks;
 use mpcrl_learn::env::train;
@@ -18,6 +18,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let checkpoint = positional.get(1).map(std::path::PathBuf::from);
     let overrides: Vec<String> = args.iter().skip(1 + positional.len()).cloned().collect();
     let cfg = tasks::resolve(&task, &overrides)?;
+    if let Ok(path) = std::env::var("MPCRL_DIAG_WRITE_CONFIG") {
+        std::fs::write(&path, tasks::to_toml_string(&cfg)?)?;
+    }
     let mut env = ManagerEnv::new(&cfg)?;
     let noise_std: f32 = std::env::var("MPCRL_DIAG_NOISE_STD").ok().map(|s| s.parse()).transpose()?.unwrap_or(0.0);
     let mut rng = mpcrl_learn::rl::rng::Rng::seed_from_u64(7);

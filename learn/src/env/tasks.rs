@@ -164,6 +164,18 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             // (−0.28 per step against +0.18 standing still, measured over 16 envs × 200
             // steps), so early PPO learns to fall sooner; std 0.3 keeps it positive (+0.06).
             cfg.agent.policy.init_noise_std = 0.3;
+            // Action scale 0.25 (spec: 0.5): the exploration noise in joint space is scale × std,
+            // and with k_p 400 every 0.02-s step of white target noise jolts the 11-kg trunk.
+            // Random actions of std 0.3 over 16 envs × 200 steps: scale 0.5 falls 23 times,
+            // rms |ω_xy| 3.7 rad/s, track_angular_velocity ≈ 0.008 (no signal); scale 0.25 falls
+            // 3 times, 1.85 rad/s, 0.057. Training at equal env steps: 210- vs 94-step episodes
+            // after 90k steps, tracking reward 0.65 vs 0.40 per second after 336k.
+            cfg.env.actions.joint_pos.scale = 0.25;
+            // desired_kl 0.02 (spec 0.01): the adaptive rule keeps the per-iteration KL at
+            // desired_kl, so an ~850-iteration budget moves the policy ~850 × desired_kl; at
+            // equal env steps (scale 0.5) 0.02 gave 202- vs 129-step episodes after 582k steps,
+            // and with scale 0.25 the same joint-space change costs 4× the KL.
+            cfg.agent.algorithm.desired_kl = 0.02;
             // 4 epochs × 2 mini-batches: the spec's 5 × 4 learnt no faster per env step here
             // (equal episode length and tracking reward at 420k steps; the adaptive KL rule
             // just lowers the learning rate to keep the per-iteration KL at desired_kl).
