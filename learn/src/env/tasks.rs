@@ -183,8 +183,8 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.agent.algorithm.num_learning_epochs = 4;
             biped_regularisation(&mut cfg.env.rewards);
             // 100 ADMM iterations instead of 200: the landmark rewards of the capped plans are
-            // within 1 % (mpc_com, mpc_lin_vel, mpc_ang_vel) and 5 % (mpc_ang_mom) of fully
-            // converged plans (2000 iterations, eps 1e-5), at half the solve time (README
+            // within 0.5 % (mpc_com, mpc_lin_vel, mpc_ang_vel) and 6 % (mpc_ang_mom) of fully
+            // converged plans (2000 iterations, eps 1e-5), at about half the solve time (README
             // "Design decisions").
             cfg.env.mpc.params.solver.max_iter = 100;
         }
