@@ -9,7 +9,19 @@ use std::time::Instant;
 
 use mpcrl_mpc::bench::{advance_inputs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
-use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
+use mpcrl_mpc::{
+    CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart,
+    solve_clarabel_batch,
+};
+
+/// CPU seconds of this process so far (user + system, from /proc/self/stat; NaN elsewhere).
+fn cpu_secs() -> f64 {
+    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else { return f64::NAN };
+    let Some(rest) = st.rsplit(')').next() else { return f64::NAN };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    (t(11) + t(12)) / 100.0
+}
 
 fn best<F: FnMut() -> f64>(r: usize, mut f: F) -> f64 {
     (0..r).map(|_| f()).fold(f64::INFINITY, f64::min)
@@ -57,8 +69,12 @@ fn main() {
         .zip(&first)
         .map(|(i, s)| build_centroidal_problem(&params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
         .collect();
-    for compact in [false, true] {
-        let _ = solver.set_settings(PiMpcSettings { compact, ..warm });
+    for (compact, below) in [(false, 4), (true, 4), (true, 6), (true, 7)] {
+        let _ = solver.set_settings(PiMpcSettings {
+            compact,
+            compact_below: below,
+            ..warm
+        });
         let mut its = Vec::new();
         let t = best(reps, || {
             let _ = solver.solve(&problems, WarmStart::Cold);
@@ -70,7 +86,7 @@ fn main() {
         });
         its.sort();
         println!(
-            "warm eps 1e-2, {envs} x 10, compact {compact}: {:.1} ms (iterations median {}, max {})",
+            "warm eps 1e-2, {envs} x 10, compact {compact} below {below}: {:.1} ms (iterations median {}, max {})",
             t * 1e3,
             its.get(its.len() / 2).copied().unwrap_or(0),
             its.last().copied().unwrap_or(0)
@@ -86,17 +102,31 @@ fn main() {
         rollout_states: false,
         ..bip.solver
     };
-    for (name, solver) in [("before (dense, no compaction)", old), ("now (defaults)", bip.solver)] {
+    let mut cases = vec![("before (dense, no compaction, eps 1e-2)".to_string(), old)];
+    for eps in [1e-2, 2e-2, 3e-2, 5e-2] {
+        cases.push((format!("now, eps {eps}"), PiMpcSettings { eps, ..bip.solver }));
+    }
+    for (name, solver) in cases {
         let p = CentroidalParams { solver, ..bip.clone() };
-        let (secs, its, capped) = planner_loop(&p, 256, 40);
-        println!("planner 256 envs, {name}: {:.2} ms per solve, {its:.0} mean iterations, {:.0} % at the cap", secs * 1e3, capped * 100.0);
+        let (secs, its, capped, rel, com) = planner_loop(&p, 256, 40);
+        println!(
+            "planner 256 envs, {name}: {:.2} ms CPU per solve, {its:.0} mean iterations, {:.0} % at the cap; last solve vs Clarabel (32 envs): u0 rel err median {rel:.1e}, CoM median {:.2} mm",
+            secs * 1e3,
+            capped * 100.0,
+            com * 1e3
+        );
     }
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
 /// Closed loop of the planner: every solve, each env moves along its plan by 0.1 s (5 policy
-/// steps of 0.02 s) with a 5 % momentum mismatch and random pushes, like the simulated robot.
-fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, f64) {
-    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return (f64::NAN, 0.0, 0.0) };
+/// steps of 0.02 s) with a 5 % momentum mismatch (the simulated robot never follows its plan exactly).
+fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, f64, f64, f64) {
+    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return (f64::NAN, 0.0, 0.0, 0.0, 0.0) };
     let mut inputs: Vec<CentroidalInput> = random_inputs(p, envs, 3);
     let mut rng = 12345u64;
     let mut uni = move || {
@@ -105,9 +135,9 @@ fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, 
     };
     let (mut secs, mut its, mut capped, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for k in 0..solves {
-        let t = Instant::now();
+        let t = cpu_secs();
         let Ok(plans) = planner.plan(&inputs) else { break };
-        let el = t.elapsed().as_secs_f64();
+        let el = cpu_secs() - t;
         if k >= 5 {
             secs += el;
             for pl in plans {
@@ -121,14 +151,37 @@ fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, 
             if let Some(s) = pl.sample(tau) {
                 inp.com_world_m = s.com_world_m;
                 for i in 0..3 {
-                    inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + 0.05 * uni()) + 3.0 * uni();
-                    inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + 0.05 * uni()) + 0.3 * uni();
+                    inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + 0.05 * uni());
+                    inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + 0.05 * uni());
                 }
+            }
+            if let Some(f) = pl.contact.footholds_world_m.get(1) {
+                inp.foot_pos_world_m = *f;
             }
             inp.gait_phase_rad += (std::f64::consts::TAU * tau as f64 / p.gait_period_secs) as f32;
             inp.base_yaw_rad += inp.command_body[2] * tau;
         }
     }
     let m = (solves.saturating_sub(5)).max(1) as f64;
-    (secs / m, its / n.max(1.0), capped / n.max(1.0))
+    // accuracy of the last solve against Clarabel on 32 envs
+    let _ = planner.plan(&inputs);
+    let probs: Vec<MpcProblem> = planner.last_problems().iter().take(32).cloned().collect();
+    let (mut rel, mut com) = (Vec::new(), Vec::new());
+    if let Ok(exact) = solve_clarabel_batch(&probs, &ClarabelSettings::default()) {
+        for (pl, ex) in planner.plans().iter().zip(&exact) {
+            let (Some(w), Some(u)) = (pl.foot_wrenches.first(), ex.u.first()) else { continue };
+            let ua: Vec<f64> = w.iter().flatten().map(|v| *v as f64).collect();
+            let d = ua.iter().zip(u).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+            let nr = u.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+            rel.push(d / nr);
+            let e = pl
+                .states
+                .iter()
+                .zip(&ex.x)
+                .flat_map(|(a, b)| (0..3).map(move |i| (a[i] as f64 - b[i]).abs()))
+                .fold(0.0f64, f64::max);
+            com.push(e);
+        }
+    }
+    (secs / m, its / n.max(1.0), capped / n.max(1.0), median(rel), median(com))
 }

@@ -59,6 +59,9 @@ pub struct PiMpcSettings {
     /// true), so a residual-stopped batch costs about its median env, not its slowest one.
     /// Results do not change (each env's arithmetic is independent of its block).
     pub compact: bool,
+    /// With `compact`, a block hands on its running envs once at most this many of its
+    /// [`LANES`] envs still run (default 4; 1…7).
+    pub compact_below: usize,
     /// Skip the entries of A, B, their transposes and the per-stage inverses that are zero in
     /// every env of a block and every stage (default true; the centroidal B_k is 72 % zeros,
     /// A 85 %). Results do not change beyond the sign of exact zeros.
@@ -78,6 +81,7 @@ impl Default for PiMpcSettings {
             input_scale: 1.0,
             rollout_states: true,
             compact: true,
+            compact_below: LANES / 2,
             sparse_kernels: true,
         }
     }
@@ -96,6 +100,12 @@ impl PiMpcSettings {
             return Err(MpcError::Config {
                 field: "input_scale",
                 reason: format!("expected finite > 0, got {}", self.input_scale),
+            });
+        }
+        if !(1..LANES).contains(&self.compact_below) {
+            return Err(MpcError::Config {
+                field: "compact_below",
+                reason: format!("expected 1..={}, got {}", LANES - 1, self.compact_below),
             });
         }
         if self.max_iter == 0 {
@@ -312,7 +322,7 @@ impl<T: Real> PiMpcSolver<T> {
         let new_scratch = || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels);
         // Round 1: the env blocks in order, warm-started in place. With compaction a block
         // stops once half of its lanes have finished and hands its running lanes on.
-        let exit_first = if compact && self.warm.len() > 1 { LANES / 2 } else { 0 };
+        let exit_first = if compact && self.warm.len() > 1 { settings.compact_below } else { 0 };
         let mut pending: Vec<LaneState<T>> = self
             .warm
             .par_iter_mut()
@@ -345,7 +355,7 @@ impl<T: Real> PiMpcSolver<T> {
         // solve), until every env has stopped.
         while !pending.is_empty() {
             let blocks = pending.len().div_ceil(LANES);
-            let exit_at = if compact && blocks > 1 { LANES / 2 } else { 0 };
+            let exit_at = if compact && blocks > 1 { settings.compact_below } else { 0 };
             let results: Vec<(Vec<(usize, Finished<T>)>, Vec<LaneState<T>>)> = pending
                 .par_chunks(LANES)
                 .map_init(new_scratch, |scratch, chunk| {

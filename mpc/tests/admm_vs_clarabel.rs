@@ -275,3 +275,24 @@ fn planner_defaults_reach_5e3_in_200_iterations() {
     rel_ref.sort_by(f64::total_cmp);
     assert!(rel_ref[envs / 2] > 5.0 * rel[envs / 2]);
 }
+
+/// The planner's warm-start tolerance stops a closed-loop re-plan (one MPC step along the
+/// plan, shifted warm start) at the accuracy against Clarabel: median relative u₀
+/// error ≤ 5e-3 and median CoM trajectory error ≤ 1 mm, in fewer iterations than the cap.
+#[test]
+fn planner_tolerance_meets_the_accuracy_target_warm() {
+    let params = CentroidalParams::themis();
+    let cfg = mpcrl_mpc::bench::BenchConfig {
+        envs: vec![128],
+        horizons: vec![10],
+        warm_eps: params.solver.eps,
+        cold_iters: 200,
+        clarabel_sample: 128,
+        ..Default::default()
+    };
+    let rows = mpcrl_mpc::bench::run_bench(&cfg, |_| {}).unwrap();
+    let warm = rows.iter().find(|r| r.mode == "warm").unwrap();
+    assert!(warm.u0_rel_err_median <= 5e-3, "{warm:?}");
+    assert!(warm.com_err_median_m <= 1e-3, "{warm:?}");
+    assert!(warm.iters_median < 150.0, "{warm:?}");
+}

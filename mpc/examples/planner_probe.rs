@@ -1,0 +1,57 @@
+//! Planner (compact biped, 256 envs, warm, its tolerance) in a closed loop with model mismatch:
+//! CPU ms per solve and iterations.
+use mpcrl_mpc::bench::random_inputs;
+use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner};
+
+fn cpu_secs() -> f64 {
+    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else { return f64::NAN };
+    let Some(rest) = st.rsplit(')').next() else { return f64::NAN };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    (t(11) + t(12)) / 100.0
+}
+
+fn main() {
+    let eps: f64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1e-2);
+    let mut p = CentroidalParams::compact_biped();
+    p.solver.eps = eps;
+    let envs = 256;
+    let solves = 40;
+    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return };
+    let mut inputs: Vec<CentroidalInput> = random_inputs(&p, envs, 3);
+    let mut rng = 12345u64;
+    let mut uni = move || {
+        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((rng >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    };
+    let (mut secs, mut wall, mut its, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for k in 0..solves {
+        let (t, w) = (cpu_secs(), std::time::Instant::now());
+        let Ok(plans) = planner.plan(&inputs) else { break };
+        if k >= 5 {
+            secs += cpu_secs() - t;
+            wall += w.elapsed().as_secs_f64();
+            for pl in plans {
+                its += pl.iterations as f64;
+                n += 1.0;
+            }
+        }
+        for (inp, pl) in inputs.iter_mut().zip(plans) {
+            let tau = 0.1f32;
+            if let Some(s) = pl.sample(tau) {
+                inp.com_world_m = s.com_world_m;
+                for i in 0..3 {
+                    inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + 0.05 * uni());
+                    inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + 0.05 * uni());
+                }
+            }
+            if let Some(f) = pl.contact.footholds_world_m.get(1) {
+                inp.foot_pos_world_m = *f;
+            }
+            inp.gait_phase_rad += (std::f64::consts::TAU * tau as f64 / p.gait_period_secs) as f32;
+            inp.base_yaw_rad += inp.command_body[2] * tau;
+        }
+    }
+    let m = (solves - 5) as f64;
+    println!("planner 256 envs eps {eps}: {:.2} ms CPU, {:.2} ms wall per solve, {:.1} mean iterations", secs / m * 1e3, wall / m * 1e3, its / n);
+}
