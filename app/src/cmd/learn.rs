@@ -460,3 +460,33 @@ impl ExportArgs {
         Ok(ExitCode::SUCCESS)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(text: &str) -> Vec<String> {
+        text.split_whitespace().map(str::to_string).collect()
+    }
+
+    #[test]
+    fn rerun_takes_an_optional_address_and_leaves_overrides_alone() {
+        let names = [&["runs-dir"][..], &RERUN_FLAGS[..]].concat();
+        let split = |t: &str| split_flags_opt(&args(t), &names, &["no-progress"], &RERUN_OPTIONAL).expect("split");
+        let (own, rest) = split("--rerun --env.scene.num-envs 2 --no-progress");
+        assert_eq!(own, vec![("rerun".into(), None), ("no-progress".into(), None)]);
+        assert_eq!(rest, args("--env.scene.num-envs 2"));
+        let (own, rest) = split("--rerun rerun+http://127.0.0.1:9877/proxy --seed 3");
+        assert_eq!(flag(&own, "rerun").as_deref(), Some("rerun+http://127.0.0.1:9877/proxy"));
+        assert_eq!(rest, args("--seed 3"));
+        let (own, _) = split("--rerun=rerun+http://127.0.0.1:1/proxy --rerun-save x.rrd --rerun-max-envs 2");
+        assert_eq!(flag(&own, "rerun").as_deref(), Some("rerun+http://127.0.0.1:1/proxy"));
+        assert_eq!(flag(&own, "rerun-save").as_deref(), Some("x.rrd"));
+        assert_eq!(flag(&own, "rerun-max-envs").as_deref(), Some("2"));
+        // A trailing bare flag has no value.
+        let (own, rest) = split("--seed 1 --rerun");
+        assert_eq!(own, vec![("rerun".into(), None)]);
+        assert_eq!(rest, args("--seed 1"));
+        assert!(split_flags_opt(&args("--rerun-save"), &names, &[], &RERUN_OPTIONAL).is_err());
+    }
+}
