@@ -55,8 +55,8 @@ pub struct GuiArgs {
     /// baseline that --free-run with a window is compared against.
     #[arg(long)]
     pub no_window: bool,
-    /// Passive redraw rate while the session runs (frames/s; default 30, with --train 1: on
-    /// this CPU-only machine each window frame costs the trainer ≈ 0.25 s of CPU, see
+    /// Passive redraw rate while the session runs (frames/s; default 30, with --train 0.25: on
+    /// this CPU-only machine each window frame costs the trainer ≈ 0.23 s of CPU, see
     /// app/README.md). Input still redraws at once.
     #[arg(long)]
     pub max_fps: Option<f64>,
@@ -228,7 +228,7 @@ impl GuiArgs {
 }
 
 /// Passive redraw rate of `mpcrl gui --train` (frames/s): measured ratios in app/README.md.
-const TRAIN_DEFAULT_MAX_FPS: f64 = 1.0;
+const TRAIN_DEFAULT_MAX_FPS: f64 = 0.25;
 
 /// Envs of a training run written to its `recording.mcap` at every step (as `mpcrl train`).
 const RECORDED_TRAINING_ENVS: usize = 4;
