@@ -64,8 +64,11 @@ fn renderer_or_skip() -> Option<Renderer> {
     }
 }
 
+/// One `/sim/bodies` message: log time, positions, orientations.
+type BodyMessage = (u64, Vec<f32>, Vec<f32>);
+
 /// `/sim/bodies` and the steps with an `/mpc/plan`, read straight from the file.
-fn recorded_bodies(file: &Path) -> (Vec<(u64, Vec<f32>, Vec<f32>)>, Vec<u64>) {
+fn recorded_bodies(file: &Path) -> (Vec<BodyMessage>, Vec<u64>) {
     let mut bodies = Vec::new();
     let mut plan_times = Vec::new();
     let mut reader = Reader::open(file).expect("open");
@@ -362,7 +365,7 @@ fn synthetic_recording_replays_degraded_and_truncated_copies_replay_a_prefix() {
     let truncated = Replay::open(&cut).expect("a truncated file replays");
     assert!(truncated.survival().truncated);
     assert!(truncated.warnings().iter().any(|w| w.contains("truncated")));
-    assert!(truncated.len() > 0 && truncated.len() < full.len());
+    assert!(!truncated.is_empty() && truncated.len() < full.len());
     for i in 0..truncated.len() {
         assert_eq!(
             truncated.frame_at(i, 0).expect("frame").body_poses,

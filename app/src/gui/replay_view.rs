@@ -522,10 +522,10 @@ impl ReplayApp {
         for c in commands {
             self.apply(c);
         }
-        if let Some(limit) = self.quit_after_secs {
-            if self.started.elapsed().as_secs_f64() >= limit {
-                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-            }
+        if let Some(limit) = self.quit_after_secs
+            && self.started.elapsed().as_secs_f64() >= limit
+        {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
         if self.playing {
             ctx.request_repaint_after(std::time::Duration::from_secs_f64(1.0 / 30.0));

@@ -45,7 +45,7 @@ pub enum ReplayError {
         /// The file.
         path: PathBuf,
         /// What the reader said (in the message, not chained, so CLIs print it once).
-        cause: RecordingError,
+        cause: Box<RecordingError>,
     },
     /// The recording holds no `/sim/bodies` message, so there is nothing to show.
     #[error(
@@ -350,7 +350,7 @@ impl Replay {
         let path = path.as_ref().to_path_buf();
         let read_err = |cause| ReplayError::Read {
             path: path.clone(),
-            cause,
+            cause: Box::new(cause),
         };
         let mut reader = Reader::open(&path).map_err(read_err)?;
         let run = reader.run().clone();
@@ -439,7 +439,7 @@ impl Replay {
                             });
                         }
                     }
-                    if ordinal % stride == 0 {
+                    if ordinal.is_multiple_of(stride) {
                         steps.push(RecordedStep {
                             step: step_of(t),
                             ordinal,
@@ -455,9 +455,9 @@ impl Replay {
                     if steps.len() > max_steps {
                         // Hold every other step from here on (memory stays bounded).
                         stride *= 2;
-                        steps.retain(|s| s.ordinal % stride == 0);
+                        steps.retain(|s| s.ordinal.is_multiple_of(stride));
                         prune_plans(&mut plans, &resets, &steps, history_cap);
-                    } else if ordinal % 4096 == 0 && stride > 1 {
+                    } else if ordinal.is_multiple_of(4096) && stride > 1 {
                         prune_plans(&mut plans, &resets, &steps, history_cap);
                     }
                 }
