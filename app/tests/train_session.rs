@@ -12,7 +12,7 @@ use eframe::egui;
 use egui_kittest::Harness;
 use mpcrl_app::gui::{Command as UiCommand, SessionLink, WorkbenchApp};
 use mpcrl_app::session::{
-    Session, SessionCommand, SessionHandle, TrainObserver, TrainSetup, TrainTaskEnv,
+    EventKind, Session, SessionCommand, SessionHandle, TrainObserver, TrainSetup, TrainTaskEnv,
     resolve_train_config,
 };
 use mpcrl_learn::env::manager_env::ManagerEnv;
@@ -166,13 +166,33 @@ fn a_weight_edit_reaches_the_trainer_env_and_is_an_event_in_the_recording() {
         session.submit(SessionCommand::StepOnce);
         assert!(session.tick());
     }
+    session.submit(SessionCommand::Reset);
+    session.apply_pending();
+    let refused = session.frame().last_error.unwrap_or_default();
+    assert!(
+        refused.contains("reset is not available while training"),
+        "{refused}"
+    );
+    assert!(
+        session
+            .events()
+            .iter()
+            .all(|e| !matches!(e.kind, EventKind::Reset { .. }))
+    );
     session.submit(SessionCommand::EditParam {
         path: path.into(),
         value: new,
     });
     session.apply_pending();
     let frame = session.frame();
-    assert_eq!(frame.last_error, None);
+    assert!(
+        frame
+            .last_error
+            .as_deref()
+            .unwrap_or_default()
+            .contains("reset"),
+        "only the reset error"
+    );
     assert_eq!(session.param(path), Some(new));
     // term_weights come from the trainer's own env (its term table).
     assert_eq!(

@@ -51,6 +51,11 @@ pub trait SessionEnv: Send {
     fn is_finished(&self) -> bool {
         false
     }
+    /// Why [`SessionEnv::reset`] is refused, if it is (a training env: the trainer owns episode
+    /// resets). Default: resets are allowed.
+    fn reset_refusal(&self) -> Option<String> {
+        None
+    }
     /// Shortest interval between published frames this env wants while running (building a
     /// frame costs a training env a trip to its trainer thread). Default: no extra limit.
     fn min_publish_interval_secs(&self) -> f64 {

@@ -324,6 +324,9 @@ impl Session {
             SessionCommand::SpeedUp => self.set_speed(self.speed * 2.0),
             SessionCommand::SpeedDown => self.set_speed(self.speed * 0.5),
             SessionCommand::Reset => {
+                if let Some(reason) = self.env.reset_refusal() {
+                    return Err(SessionError::Env { reason });
+                }
                 self.resets += 1;
                 let seed = self.seed.wrapping_add(self.resets);
                 self.env.reset(seed);

@@ -609,12 +609,12 @@ impl SessionEnv for TrainTaskEnv {
     }
 
     fn reset(&mut self, _seed: u64) {
-        // The trainer owns episode resets; resetting every env mid-rollout would corrupt it.
-        // `Session::new` calls this once before anything ran, which is a no-op here too.
-        if self.global_step > 0 {
-            self.last_error =
-                Some("reset is not available while training (the trainer resets episodes)".into());
-        }
+        // The trainer owns episode resets (the session refuses Reset through `reset_refusal`);
+        // `Session::new` calls this once before anything ran: nothing to do.
+    }
+
+    fn reset_refusal(&self) -> Option<String> {
+        Some("reset is not available while training (the trainer resets episodes)".into())
     }
 
     fn step(&mut self, inputs: &StepInputs) {
