@@ -431,3 +431,38 @@ fn comparable(mut f: Frame) -> Frame {
     }
     f
 }
+
+#[test]
+fn a_recording_with_only_bodies_replays_the_real_robot_without_overlays() {
+    use mpcrl_recordings::{Recorder, RunHeader};
+    // The biped run's header (config, names) with nothing but three steps of its body poses.
+    let full = Replay::open(recording()).expect("replay");
+    let run = full.run().clone();
+    let file = dir().join("bodies-only.mcap");
+    let header = RunHeader {
+        task: run.task.clone(),
+        config_toml: run.config_toml.clone(),
+        seeds: run.seeds.clone(),
+        num_envs: run.num_envs,
+        dt_secs: run.dt_secs,
+        body_names: full.body_names().to_vec(),
+        ..RunHeader::default()
+    };
+    let mut rec = Recorder::create(&file, header).expect("create");
+    for s in full.steps().iter().take(3) {
+        rec.log_bodies(s.log_time_ns, &s.position_m, &s.orientation_xyzw)
+            .expect("bodies");
+    }
+    rec.finish().expect("finish");
+    let bare = Replay::open(&file).expect("a degraded replay, not an error");
+    let warnings = bare.warnings().join("\n");
+    assert!(warnings.contains(topic::MPC_PLAN), "{warnings}");
+    assert!(warnings.contains(topic::REWARD_TERMS), "{warnings}");
+    assert!(!warnings.contains("spheres"), "{warnings}");
+    let a = bare.frame_at(2, 1).expect("frame");
+    let b = full.frame_at(2, 1).expect("frame");
+    assert_eq!(a.bodies, b.bodies, "the same robot geometry");
+    assert_eq!(a.body_poses, b.body_poses);
+    assert!(a.plan.com_path_m.is_empty() && a.solver.is_none() && a.term_raw.is_empty());
+    assert!(a.landmark_rewards.is_empty());
+}
