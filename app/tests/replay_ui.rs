@@ -144,3 +144,33 @@ fn replay_window_renders_with_the_viewport() {
         Err(e) => panic!("{e}"),
     }
 }
+
+#[test]
+fn playback_advances_by_recorded_time_also_when_every_kth_step_is_held() {
+    use mpcrl_app::replay::ReplayOptions;
+    use mpcrl_recordings::synthetic::{SyntheticSpec, write_synthetic};
+    let file = dir().join("synthetic-play.mcap");
+    write_synthetic(&file, &SyntheticSpec::default()).expect("synthetic");
+    // All 120 steps held, 20 ms each: 0.1 s of wall time at 1x = 5 steps.
+    let mut app = ReplayApp::open(&file).expect("replay");
+    app.execute(mpcrl_app::gui::Command::TogglePause);
+    assert!(app.playing);
+    app.advance_by(0.1 + 1e-9);
+    assert_eq!(app.index, 5);
+    app.execute(mpcrl_app::gui::Command::SpeedUp);
+    assert_eq!(app.speed, 2.0);
+    app.advance_by(0.05 + 1e-9);
+    assert_eq!(app.index, 10, "2x: 0.05 s = 5 steps");
+    // Every 4th step held (max_steps 50): 80 ms per held step.
+    let small = Replay::open_with(&file, &ReplayOptions { max_steps: 50 }).expect("replay");
+    let mut app = ReplayApp::new(small).expect("app");
+    app.execute(mpcrl_app::gui::Command::TogglePause);
+    app.advance_by(0.1);
+    assert_eq!(app.index, 1, "0.1 s reaches the held step at 80 ms");
+    app.advance_by(0.06 + 1e-9);
+    assert_eq!(app.index, 2, "the 20 ms left over carry: 160 ms");
+    // At the end playback stops.
+    app.advance_by(100.0);
+    assert_eq!(app.index, app.replay.len() - 1);
+    assert!(!app.playing);
+}

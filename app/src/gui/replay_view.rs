@@ -253,19 +253,31 @@ impl ReplayApp {
             .last_tick
             .map_or(0.0, |t| now.duration_since(t).as_secs_f64());
         self.last_tick = Some(now);
+        self.advance_by(dt);
+    }
+
+    /// While playing, advance by `wall_secs` of wall time × `speed` of recorded time (to the
+    /// last held step at or before it; the remainder carries over). Stops at the end.
+    pub fn advance_by(&mut self, wall_secs: f64) {
         if !self.playing {
             return;
         }
-        self.play_debt_secs += dt * f64::from(self.speed);
-        let step_secs = self.replay.step_dt_secs().max(1e-6);
-        let steps = (self.play_debt_secs / step_secs).floor();
-        if steps >= 1.0 {
-            self.play_debt_secs -= steps * step_secs;
-            let next = self.index.saturating_add(steps as usize);
+        self.play_debt_secs += wall_secs.max(0.0) * f64::from(self.speed);
+        // Advance by recorded time, so a replay holding every k-th step plays at the same pace.
+        let steps = self.replay.steps();
+        let now_ns = steps.get(self.index).map_or(0, |s| s.log_time_ns);
+        let target_ns = now_ns.saturating_add((self.play_debt_secs * 1e9) as u64);
+        let next = steps
+            .partition_point(|s| s.log_time_ns <= target_ns)
+            .saturating_sub(1)
+            .max(self.index);
+        if next > self.index {
+            let reached_ns = steps.get(next).map_or(now_ns, |s| s.log_time_ns);
+            self.play_debt_secs -= reached_ns.saturating_sub(now_ns) as f64 * 1e-9;
             self.index = next.min(self.last_index());
-            if self.index >= self.last_index() {
-                self.playing = false;
-            }
+        }
+        if self.index >= self.last_index() {
+            self.playing = false;
         }
     }
 
