@@ -431,12 +431,10 @@ impl WorkbenchApp {
         for c in commands {
             self.link.send(c);
         }
-        if let Some(limit) = self.quit_after_secs {
-            if self.started.elapsed().as_secs_f64() >= limit {
-                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-            }
-        }
-        if self.exit_when_finished && training_ended(&frame) {
+        let timed_out = self
+            .quit_after_secs
+            .is_some_and(|limit| self.started.elapsed().as_secs_f64() >= limit);
+        if timed_out || (self.exit_when_finished && training_ended(&frame)) {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
         let busy = show_started.elapsed().as_micros() as u64;

@@ -499,7 +499,7 @@ impl Trainer {
             },
             &mut self.env,
         );
-        if it % self.cfg.agent.save_interval.max(1) == 0 {
+        if it.is_multiple_of(self.cfg.agent.save_interval.max(1)) {
             self.save_checkpoint(it)?;
         }
         if self.cfg.agent.max_wall_secs > 0.0 && wall >= self.cfg.agent.max_wall_secs {
