@@ -1,11 +1,10 @@
-//! Measures each speed lever in one process (interleaved, best of `R` runs):
+//! Measures each speed lever in one process (CPU time of the process, best of `R` runs):
 //! `cargo run --release -p mpcrl-mpc --example speed_probe -- [envs] [repeats]`.
 //!
 //! 1. cold 200 iterations, dense vs sparse kernels;
 //! 2. closed-loop warm solve (shifted, eps 1e-2), with and without compaction;
 //! 3. the RL env's planner (compact biped, 256 envs, warm, its tolerance) over a closed loop
 //!    with model mismatch, old settings (dense, no compaction) vs the current defaults.
-use std::time::Instant;
 
 use mpcrl_mpc::bench::{advance_inputs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
@@ -53,11 +52,11 @@ fn main() {
         };
         let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else { return };
         let t = best(reps, || {
-            let t = Instant::now();
+            let t = cpu_secs();
             let _ = solver.solve(&problems, WarmStart::Cold);
-            t.elapsed().as_secs_f64()
+            cpu_secs() - t
         });
-        println!("cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms", t * 1e3);
+        println!("cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms CPU", t * 1e3);
     }
     // 2. warm closed loop
     let warm = PiMpcSettings { eps: 1e-2, ..base };
@@ -78,15 +77,15 @@ fn main() {
         let mut its = Vec::new();
         let t = best(reps, || {
             let _ = solver.solve(&problems, WarmStart::Cold);
-            let t = Instant::now();
+            let t = cpu_secs();
             let r = solver.solve(&next, WarmStart::Shifted).map(|s| s.iter().map(|x| x.iterations).collect::<Vec<_>>());
-            let el = t.elapsed().as_secs_f64();
+            let el = cpu_secs() - t;
             its = r.unwrap_or_default();
             el
         });
         its.sort();
         println!(
-            "warm eps 1e-2, {envs} x 10, compact {compact} below {below}: {:.1} ms (iterations median {}, max {})",
+            "warm eps 1e-2, {envs} x 10, compact {compact} below {below}: {:.1} ms CPU (iterations median {}, max {})",
             t * 1e3,
             its.get(its.len() / 2).copied().unwrap_or(0),
             its.last().copied().unwrap_or(0)
@@ -106,7 +105,7 @@ fn main() {
     for eps in [1e-2, 2e-2, 3e-2, 5e-2] {
         cases.push((format!("now, eps {eps}"), PiMpcSettings { eps, ..bip.solver }));
     }
-    for (name, solver) in cases {
+    for (name, solver) in cases.into_iter().take(if only_planner { 5 } else { 2 }) {
         let p = CentroidalParams { solver, ..bip.clone() };
         let (secs, its, capped, rel, com) = planner_loop(&p, 256, 40);
         println!(

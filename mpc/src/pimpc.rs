@@ -52,8 +52,9 @@ pub struct PiMpcSettings {
     /// Report the state trajectory as the dynamics' response to the returned inputs,
     /// x_{k+1} = A_k x_k + B_k u_k + e_k from x_0 in f64 (default true), instead of the ADMM
     /// copy z, which satisfies the dynamics only at convergence. The rollout is consistent with
-    /// the inputs (and more accurate: median CoM error 4.7 → see `mpc/README.md`); it can
-    /// violate state boxes by the remaining ADMM error, the copy z cannot.
+    /// the inputs and, at N = 10, more accurate (median CoM error vs Clarabel at 200 iterations
+    /// 4.7 → 1.0 mm; at N = 50 it is worse, see `mpc/README.md`); it can violate state boxes by
+    /// the remaining ADMM error, the copy z cannot.
     pub rollout_states: bool,
     /// Re-pack still-running envs into full blocks when half of a block has stopped (default
     /// true), so a residual-stopped batch costs about its median env, not its slowest one.
