@@ -405,11 +405,14 @@ impl ReplayApp {
             return;
         }
         let mut jump = None;
+        let events = self.replay.events();
+        let row_height = ui.text_style_height(&egui::TextStyle::Body) + 4.0;
+        // Only the visible rows are laid out (a training run logs thousands of resets).
         egui::ScrollArea::vertical()
             .max_height(200.0)
             .id_salt("replay_events")
-            .show(ui, |ui| {
-                for e in self.replay.events() {
+            .show_rows(ui, row_height, events.len(), |ui, rows| {
+                for e in events.get(rows).unwrap_or(&[]) {
                     let text = RichText::new(format!("step {:>6}  {}", e.step, e.text))
                         .color(event_color(e.kind));
                     let current = e.step == self.frame.step;
