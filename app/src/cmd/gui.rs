@@ -158,6 +158,8 @@ impl GuiArgs {
             rec: Some(rec),
             recording: recording.display().to_string(),
             save_every: cfg.agent.save_interval.max(1),
+            steps_per_iteration: (cfg.env.scene.num_envs * cfg.agent.num_steps_per_env) as u64,
+            resumed_env_steps: None,
             error: None,
             outcome: Arc::clone(&outcome),
         };
@@ -196,9 +198,11 @@ impl GuiArgs {
                 println!("iterations: {}", s.iterations);
                 println!("env steps: {}", s.total_env_steps);
                 println!("wall time: {:.1} s", s.wall_secs);
+                // Steps of this run only (a resumed run's total includes the earlier ones).
+                let steps = s.total_env_steps.saturating_sub(o.resumed_env_steps);
                 println!(
                     "training: {:.1} env steps/s with the GUI {}",
-                    s.total_env_steps as f64 / s.wall_secs.max(1e-9),
+                    steps as f64 / s.wall_secs.max(1e-9),
                     if self.no_window {
                         "closed (--no-window)"
                     } else {
@@ -237,6 +241,8 @@ const RECORDED_TRAINING_ENVS: usize = 4;
 struct TrainOutcome {
     summary: TrainSummary,
     recording: String,
+    /// Env steps of the checkpoint a resumed run started from (0 for a fresh run).
+    resumed_env_steps: u64,
 }
 
 /// Writes what the trainer reports into the run's `recording.mcap` with the recorder `mpcrl
@@ -245,6 +251,10 @@ struct McapObserver {
     rec: Option<super::record::McapHandle>,
     recording: String,
     save_every: u32,
+    /// Env steps one iteration collects.
+    steps_per_iteration: u64,
+    /// Env steps before this run's first iteration (set at the first iteration).
+    resumed_env_steps: Option<u64>,
     error: Option<String>,
     outcome: Arc<Mutex<Option<Result<TrainOutcome, String>>>>,
 }
@@ -260,6 +270,13 @@ impl McapObserver {
 
 impl mpcrl_app::session::TrainObserver for McapObserver {
     fn on_iteration(&mut self, r: &IterationReport<'_>, env: &mut ManagerEnvT) {
+        if self.resumed_env_steps.is_none() {
+            self.resumed_env_steps = Some(
+                r.metrics
+                    .total_env_steps
+                    .saturating_sub(self.steps_per_iteration),
+            );
+        }
         let Some(rec) = self.rec.as_ref().filter(|_| self.error.is_none()) else {
             return;
         };
@@ -306,6 +323,7 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
             .map(|s| TrainOutcome {
                 summary: s.clone(),
                 recording,
+                resumed_env_steps: self.resumed_env_steps.unwrap_or(0),
             })
             .map_err(str::to_string);
         *self
