@@ -502,3 +502,73 @@ fn same_seed_gives_the_same_rrd_by_rerun_rrd_compare() {
     let tl = timelines(&d, "/envs/0/reward/total");
     assert_eq!(tl, vec!["sim_time".to_string(), "step".to_string()]);
 }
+
+/// Kills the process whose id a spawned script wrote to `pid_file`, on drop.
+struct KillPidFile(PathBuf);
+
+impl Drop for KillPidFile {
+    fn drop(&mut self) {
+        if let Ok(pid) = std::fs::read_to_string(&self.0) {
+            let _ = Command::new("kill").arg(pid.trim()).status();
+        }
+    }
+}
+
+#[test]
+fn rerun_spawns_the_viewer_on_path_bound_to_loopback_when_none_listens() {
+    let Some(mpcrl) = prerequisites("rerun_save spawn") else {
+        return;
+    };
+    let dir = TempDir::new("rerun-spawn");
+    let out = Command::new("python3")
+        .args([
+            "-c",
+            "import os, rerun_cli; print(os.path.join(os.path.dirname(rerun_cli.__file__), 'rerun'))",
+        ])
+        .output()
+        .expect("python3");
+    let viewer = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    // A `rerun` on PATH that records its arguments and runs the real binary as a saving server.
+    let bin = dir.0.join("bin");
+    std::fs::create_dir_all(&bin).expect("bin dir");
+    let (args, pid, got) = (dir.0.join("args.txt"), dir.0.join("pid.txt"), dir.0.join("got.rrd"));
+    let script = format!(
+        "#!/bin/sh\necho \"$@\" > '{}'\necho $$ > '{}'\nexec '{viewer}' \"$@\" --save '{}'\n",
+        args.display(),
+        pid.display(),
+        got.display()
+    );
+    let exe = bin.join("rerun");
+    std::fs::write(&exe, script).expect("script");
+    run(Command::new("chmod").arg("+x").arg(&exe));
+    let _kill = KillPidFile(pid.clone());
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("free port")
+        .port();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let out = run(Command::new(&mpcrl)
+        .args(["record", TASK, "--steps", "6", "-o"])
+        .arg(dir.0.join("run.mcap"))
+        .args(["--rerun", &url, "--env.scene.num-envs", "1"])
+        .env("PATH", format!("{}:/usr/bin:/bin", bin.display()))
+        .env("XDG_CONFIG_HOME", &dir.0)
+        .env("XDG_DATA_HOME", &dir.0));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("warning: rerun"));
+    let spawned_with = std::fs::read_to_string(&args).expect("the viewer was spawned");
+    assert!(
+        spawned_with.contains("--bind 127.0.0.1") && spawned_with.contains(&format!("--port {port}")),
+        "{spawned_with}"
+    );
+    let root = format!("/envs/0/bodies/{}", read_mcap(&dir.0.join("run.mcap")).body_names[0]);
+    for _ in 0..50 {
+        if got.is_file() {
+            let d = dump(&got);
+            if d["rows"][&root].as_array().map_or(0, Vec::len) == 6 {
+                return;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    panic!("the spawned viewer did not receive the 6 steps");
+}
