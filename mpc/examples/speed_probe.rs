@@ -1,5 +1,6 @@
 //! Measures each speed lever in one process (CPU time of the process, best of `R` runs):
-//! `cargo run --release -p mpcrl-mpc --example speed_probe -- [envs] [repeats]`.
+//! `cargo run --release -p mpcrl-mpc --example speed_probe -- [envs] [repeats] [p | cold]`
+//! (`p`: only the planner part, `cold`: only the cold part).
 //!
 //! 1. cold 200 iterations, dense vs sparse kernels;
 //! 2. closed-loop warm solve (shifted, eps 1e-2), with and without compaction;
@@ -30,7 +31,7 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let envs: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(4096);
     let reps: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(3);
-    let only_planner = args.next().is_some();
+    let only_planner = args.next().is_some_and(|a| a == "p");
     let params = CentroidalParams::themis();
     let mut inputs = random_inputs(&params, envs, 0);
     let problems: Vec<MpcProblem> = inputs.iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
@@ -56,7 +57,11 @@ fn main() {
             let _ = solver.solve(&problems, WarmStart::Cold);
             cpu_secs() - t
         });
-        println!("cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms CPU", t * 1e3);
+        let rel = accuracy(&problems[..32.min(envs)], solver.solutions());
+        println!("cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms CPU; u0 rel err median {rel:.2e}", t * 1e3);
+    }
+    if std::env::args().nth(3).is_some_and(|a| a == "cold") {
+        return;
     }
     // 2. warm closed loop
     let warm = PiMpcSettings { eps: 1e-2, ..base };
@@ -115,6 +120,21 @@ fn main() {
             com * 1e3
         );
     }
+}
+
+/// Median relative u0 error of the first envs against Clarabel.
+fn accuracy(problems: &[MpcProblem], sols: &[mpcrl_mpc::EnvSolution]) -> f64 {
+    let Ok(exact) = solve_clarabel_batch(problems, &ClarabelSettings::default()) else { return f64::NAN };
+    let rel = sols
+        .iter()
+        .zip(&exact)
+        .filter_map(|(a, r)| {
+            let (ua, ur) = (a.u.first()?, r.u.first()?);
+            let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+            Some(d / ur.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0))
+        })
+        .collect();
+    median(rel)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
