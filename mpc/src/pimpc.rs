@@ -357,7 +357,7 @@ impl<T: Real> PiMpcSolver<T> {
         while !pending.is_empty() {
             let blocks = pending.len().div_ceil(LANES);
             let exit_at = if compact && blocks > 1 { settings.compact_below } else { 0 };
-            let results: Vec<(Vec<(usize, Finished<T>)>, Vec<LaneState<T>>)> = pending
+            let results: Vec<RoundOut<T>> = pending
                 .par_chunks(LANES)
                 .map_init(new_scratch, |scratch, chunk| {
                     let refs: Vec<&MpcProblem> = chunk.iter().filter_map(|st| problems.get(st.env)).collect();
@@ -591,7 +591,7 @@ fn dense_inverse<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], out: &mut [Lane<T>],
             let mut acc = if i == j { [T::ONE; LANES] } else { [T::ZERO; LANES] };
             for (lik, yk) in row[j..i].iter().zip(&tmp[j..i]) {
                 for l in 0..LANES {
-                    acc[l] = acc[l] - lik[l] * yk[l];
+                    acc[l] -= lik[l] * yk[l];
                 }
             }
             let d = dinv[i];
@@ -610,7 +610,7 @@ fn dense_inverse<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], out: &mut [Lane<T>],
             let row = &lp[tri(i)..tri(i) + i];
             for (lik, xk) in row[j..i].iter().zip(&mut tmp[j..i]) {
                 for l in 0..LANES {
-                    xk[l] = xk[l] - lik[l] * xv[l];
+                    xk[l] -= lik[l] * xv[l];
                 }
             }
         }
@@ -1569,6 +1569,10 @@ impl<T: Real> Scratch<T> {
         }
     }
 }
+
+/// What a later-round block returns: its stopped envs (env index, result) and its still
+/// running lanes.
+type RoundOut<T> = (Vec<(usize, Finished<T>)>, Vec<LaneState<T>>);
 
 /// Acceleration and stop state of a block's lanes.
 struct Ctl<T: Real> {
