@@ -11,13 +11,16 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mpcrl_learn::env::{tasks, train};
 
+/// A command's own flags as `(name, value)` pairs, in the order given.
+type OwnFlags = Vec<(String, Option<String>)>;
+
 /// Splits `rest` into this command's own flags (`names`, each taking one value, or none when
 /// listed in `switches`) and the dotted overrides.
 fn split_flags(
     rest: &[String],
     names: &[&str],
     switches: &[&str],
-) -> anyhow::Result<(Vec<(String, Option<String>)>, Vec<String>)> {
+) -> anyhow::Result<(OwnFlags, Vec<String>)> {
     split_flags_opt(rest, names, switches, &[])
 }
 
@@ -28,7 +31,7 @@ fn split_flags_opt(
     names: &[&str],
     switches: &[&str],
     optional: &[&str],
-) -> anyhow::Result<(Vec<(String, Option<String>)>, Vec<String>)> {
+) -> anyhow::Result<(OwnFlags, Vec<String>)> {
     let mut own = Vec::new();
     let mut overrides = Vec::new();
     let mut i = 0;
