@@ -107,10 +107,21 @@ fn main() {
         ..bip.solver
     };
     let mut cases = vec![("before (dense, no compaction, eps 1e-2)".to_string(), old)];
-    for eps in [1e-2, 2e-2, 3e-2, 5e-2] {
+    for eps in [1e-2, 3e-2] {
         cases.push((format!("now, eps {eps}"), PiMpcSettings { eps, ..bip.solver }));
     }
-    for (name, solver) in cases.into_iter().take(if only_planner { 5 } else { 2 }) {
+    for (rho, scale) in [(2.0, 0.05), (5.0, 0.05), (3.0, 0.03), (3.0, 0.08)] {
+        cases.push((
+            format!("now, eps 3e-2, rho {rho}, input_scale {scale}"),
+            PiMpcSettings {
+                eps: 3e-2,
+                rho,
+                input_scale: scale,
+                ..bip.solver
+            },
+        ));
+    }
+    for (name, solver) in cases.into_iter().take(if only_planner { 7 } else { 3 }) {
         let p = CentroidalParams { solver, ..bip.clone() };
         let (secs, its, capped, rel, com) = planner_loop(&p, 256, 40);
         println!(
