@@ -345,7 +345,8 @@ fn train_rrd_holds_the_training_curves_and_play_is_unchanged_by_the_sink() {
     let d = dump(&rrd);
     // Training curves: one row per iteration, on the iteration and step timelines, with the
     // values of the MCAP's /learn/iteration.
-    let curves: [(&str, fn(&mpcrl_recordings::IterationMetrics) -> f64); 4] = [
+    type Field = fn(&mpcrl_recordings::IterationMetrics) -> f64;
+    let curves: [(&str, Field); 4] = [
         ("policy_loss", |i| i.policy_loss),
         ("value_loss", |i| i.value_loss),
         ("learning_rate", |i| i.learning_rate),
