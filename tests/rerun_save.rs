@@ -392,6 +392,43 @@ fn train_rrd_holds_the_training_curves_and_play_is_unchanged_by_the_sink() {
     assert_eq!(rows(&pd, &body).len(), 10);
 }
 
+/// `mpcrl gui <task> --train --no-window --rerun-save`: the session's trainer logs the same
+/// curves as `mpcrl train` (checked against the run's own MCAP) and its bodies every step.
+#[test]
+fn gui_train_rrd_holds_the_sessions_curves_and_bodies() {
+    let Some(mpcrl) = prerequisites("rerun_save gui --train") else {
+        return;
+    };
+    let dir = TempDir::new("rerun-gui-train");
+    let runs = dir.0.join("runs");
+    let rrd = dir.0.join("gui.rrd");
+    run(Command::new(&mpcrl)
+        .args(["gui", TASK, "--train", "--no-window", "--exit-after-iterations", "2", "--envs", "2"])
+        .arg("--runs-dir")
+        .arg(&runs)
+        .arg("--rerun-save")
+        .arg(&rrd)
+        .args(["--agent.num-steps-per-env", "8", "--agent.save-interval", "1"]));
+    verify(&rrd, &dir.0);
+    let run_dir = std::fs::read_dir(runs.join(TASK))
+        .expect("experiment dir")
+        .flatten()
+        .next()
+        .expect("one run")
+        .path();
+    let m = read_mcap(&run_dir.join("recording.mcap"));
+    assert_eq!(m.iterations.len(), 2);
+    let d = dump(&rrd);
+    let rs = rows(&d, "/train/value_loss");
+    assert_eq!(rs.len(), 2);
+    for (row, it) in rs.iter().zip(&m.iterations) {
+        assert_eq!(row["iteration"].as_u64(), Some(it.iteration));
+        assert_eq!(scalar(row), it.value_loss, "iteration {}", it.iteration);
+    }
+    let body = format!("/envs/1/bodies/{}", m.body_names[0]);
+    assert_eq!(rows(&d, &body).len(), 16, "2 iterations × 8 steps");
+}
+
 /// A rerun gRPC server (the pip package's native binary) that saves what it receives; killed on
 /// drop.
 struct Server(std::process::Child);

@@ -64,6 +64,19 @@ pub struct GuiArgs {
     /// instead of running a task: timeline scrubber, the same viewport, overlays and inspector.
     #[arg(long, value_name = "RUN.MCAP")]
     pub replay: Option<PathBuf>,
+    /// Also stream the session to a rerun viewer (learn tasks): bare `--rerun` connects to
+    /// `rerun+http://127.0.0.1:9876/proxy` (spawning the `rerun` on PATH, bound to 127.0.0.1,
+    /// when nothing listens there); `--rerun ADDR` connects to ADDR. Same entity tree as
+    /// `mpcrl train/play/record --rerun`; with --train also the training curves and edits.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL)]
+    pub rerun: Option<String>,
+    /// Also write the session as a rerun recording (`.rrd`; learn tasks).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun_save: Option<PathBuf>,
+    /// Envs logged to rerun (the first ones).
+    #[arg(long, default_value_t = mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS)]
+    pub rerun_max_envs: usize,
     /// With --train: dotted config overrides, as `mpcrl train` takes them, after the task
     /// (`mpcrl gui <task> --train --env.scene.num-envs 64 --agent.save-interval 10`).
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -86,10 +99,39 @@ impl GuiArgs {
                 self.overrides.join(" ")
             );
         }
+        let rerun = super::record::rerun_options(
+            self.rerun.clone(),
+            self.rerun_save.clone(),
+            self.rerun_max_envs,
+            &self.task,
+        )?;
+        let sink = rerun.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open);
+        let num_envs = self.envs.unwrap_or(16);
+        let seed = self.seed.unwrap_or(0);
+        let env: Option<Box<dyn mpcrl_app::session::SessionEnv>> = match &sink {
+            None => None,
+            Some(sink) => {
+                if mpcrl_learn::env::tasks::canonical_task_name(&self.task).is_none() {
+                    anyhow::bail!(
+                        "--rerun/--rerun-save need a learn task (got `{}`: the app's demo envs have no step hooks)",
+                        self.task
+                    );
+                }
+                let mut env = mpcrl_app::session::LearnTaskEnv::new(
+                    &self.task,
+                    num_envs,
+                    seed,
+                    self.checkpoint.as_deref(),
+                )
+                .context("mpcrl gui")?;
+                env.add_hook(Box::new(sink.hook()));
+                Some(Box::new(env))
+            }
+        };
         let options = mpcrl_app::gui::GuiOptions {
             task: self.task,
-            num_envs: self.envs.unwrap_or(16),
-            seed: self.seed.unwrap_or(0),
+            num_envs,
+            seed,
             start_running: self.run,
             quit_after_secs: self.quit_after_secs,
             free_run: self.free_run,
@@ -98,7 +140,17 @@ impl GuiArgs {
             checkpoint: self.checkpoint,
             exit_when_finished: false,
         };
-        let report = mpcrl_app::gui::run_native(options).context("mpcrl gui")?;
+        let report = match env {
+            Some(env) => mpcrl_app::gui::run_native_with_env(options, env),
+            None => mpcrl_app::gui::run_native(options),
+        }
+        .context("mpcrl gui")?;
+        if let Some(sink) = &sink {
+            match sink.finish() {
+                Ok(()) => println!("rerun: {}", sink.target()),
+                Err(e) => println!("rerun: incomplete ({e})"),
+            }
+        }
         let rate = if report.wall_secs > 0.0 {
             report.steps as f64 / report.wall_secs
         } else {
@@ -153,9 +205,20 @@ impl GuiArgs {
             Some(RECORDED_TRAINING_ENVS),
         )?;
         env.add_hook(Box::new(rec.hook()));
+        let rerun = super::record::rerun_options(
+            self.rerun.clone(),
+            self.rerun_save.clone(),
+            self.rerun_max_envs,
+            &cfg.task,
+        )?;
+        let sink = rerun.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open);
+        if let Some(sink) = &sink {
+            env.add_hook(Box::new(sink.hook()));
+        }
         let outcome = Arc::new(Mutex::new(None));
         let observer = McapObserver {
             rec: Some(rec),
+            rerun: sink,
             recording: recording.display().to_string(),
             save_every: cfg.agent.save_interval.max(1),
             steps_per_iteration: (cfg.env.scene.num_envs * cfg.agent.num_steps_per_env) as u64,
@@ -249,6 +312,8 @@ struct TrainOutcome {
 /// train` uses: iteration metrics, checkpoint events, and the session's live edits and pushes.
 struct McapObserver {
     rec: Option<super::record::McapHandle>,
+    /// The rerun sink of `--rerun`/`--rerun-save` (curves and events; steps come through its hook).
+    rerun: Option<mpcrl_app::rerun_sink::RerunSink>,
     recording: String,
     save_every: u32,
     /// Env steps one iteration collects.
@@ -277,13 +342,17 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
                     .saturating_sub(self.steps_per_iteration),
             );
         }
+        let step = env.global_step();
+        let metrics = iteration_metrics(r.metrics);
+        if let Some(sink) = &self.rerun {
+            sink.log_iteration(step, &metrics);
+        }
         let Some(rec) = self.rec.as_ref().filter(|_| self.error.is_none()) else {
             return;
         };
-        let step = env.global_step();
         let logged = rec
             .check()
-            .and_then(|()| rec.log_iteration(step, &iteration_metrics(r.metrics)))
+            .and_then(|()| rec.log_iteration(step, &metrics))
             .and_then(|()| {
                 if r.iteration.is_multiple_of(self.save_every) {
                     let ck = r
@@ -300,6 +369,9 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
     }
 
     fn on_event(&mut self, global_step: u64, event: &Event) {
+        if let Some(sink) = &self.rerun {
+            sink.log_event(global_step, &event_text(event));
+        }
         let Some(rec) = self.rec.as_ref().filter(|_| self.error.is_none()) else {
             return;
         };
@@ -308,6 +380,12 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
     }
 
     fn on_finish(&mut self, summary: Result<&TrainSummary, &str>) {
+        if let Some(sink) = self.rerun.take() {
+            match sink.finish() {
+                Ok(()) => eprintln!("rerun: {}", sink.target()),
+                Err(e) => eprintln!("rerun: incomplete ({e})"),
+            }
+        }
         let recording = match (self.rec.take(), &self.error) {
             (Some(rec), None) => match rec.finish() {
                 Ok(rs) => format!(
@@ -528,5 +606,19 @@ impl RenderArgs {
             );
         }
         Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// The text of a recording event as the rerun sink's `events` log shows it
+/// (`path old -> new` for an edit, as `mpcrl train --rerun` writes them).
+fn event_text(e: &Event) -> String {
+    use mpcrl_recordings::EventKind;
+    match EventKind::try_from(e.kind).unwrap_or(EventKind::Unspecified) {
+        EventKind::ParamEdit => format!("edit {} {} -> {}", e.name, e.previous_value, e.value),
+        EventKind::Push => format!("push {} envs {:?} force {:?} N", e.name, e.env_ids, e.vector),
+        EventKind::Reset => format!("reset envs {:?}", e.env_ids),
+        EventKind::Checkpoint => format!("checkpoint {}", e.name),
+        EventKind::NanDetected => format!("NaN at {} envs {:?}", e.name, e.env_ids),
+        EventKind::Unspecified => format!("event {}", e.name),
     }
 }

@@ -95,6 +95,11 @@ impl LearnTaskEnv {
             last_error: None,
         })
     }
+
+    /// Adds a per-step hook to the env (a rerun sink or a recorder watching the session).
+    pub fn add_hook(&mut self, hook: Box<dyn mpcrl_learn::env::manager_env::StepHook>) {
+        self.env.add_hook(hook);
+    }
 }
 
 fn v3(a: [f32; 3]) -> Vec3 {
