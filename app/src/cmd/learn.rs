@@ -289,7 +289,7 @@ impl PlayArgs {
         let r = match rerun_sink(&own, &cfg.task)? {
             None => train::play(&cfg, &ck, steps)?,
             Some(sink) => {
-                let r = play_with_hook(&cfg, &ck, steps, Box::new(sink.hook()))?;
+                let r = train::play_with_hooks(&cfg, &ck, steps, vec![Box::new(sink.hook())])?;
                 match sink.finish() {
                     Ok(()) => eprintln!("rerun: {}", sink.target()),
                     Err(e) => eprintln!("rerun: incomplete ({e})"),
@@ -311,57 +311,6 @@ impl PlayArgs {
         println!("| track_ang_vel | {:.4} |", r.tracking[1]);
         Ok(ExitCode::SUCCESS)
     }
-}
-
-/// `train::play` with a step hook on its env (learn's `play` builds its env inside and takes no
-/// hook). The same rollout step for step: play mode, deterministic actions, the same statistics
-/// (`tests/rerun_save.rs` checks the printed table equals the hook-less one).
-fn play_with_hook(
-    cfg: &mpcrl_learn::env::config::TaskConfig,
-    checkpoint: &std::path::Path,
-    steps: u32,
-    hook: Box<dyn mpcrl_learn::env::manager_env::StepHook>,
-) -> anyhow::Result<train::PlayReport> {
-    use mpcrl_learn::env::math::quat_rotate_inv;
-    use mpcrl_learn::rl::vec_env::VecEnv as _;
-    let mut cfg = cfg.clone();
-    tasks::to_play_mode(&mut cfg);
-    let mut env = mpcrl_learn::env::manager_env::ManagerEnv::new(&cfg)?;
-    let runner = train::load_policy(checkpoint)?;
-    train::check_policy_fits(&env, &runner, checkpoint)?;
-    env.add_hook(hook);
-    let n = env.spec().num_envs;
-    let mut rep = train::PlayReport { steps, num_envs: n, ..train::PlayReport::default() };
-    let mut sq = [0.0f64; 3];
-    let mut count = 0u64;
-    let mut reward = 0.0f64;
-    for _ in 0..steps {
-        let obs = env.observations("actor").unwrap_or(&[]).to_vec();
-        let a = runner.act_inference(&obs, n).context("policy inference")?;
-        let r = env.step(&a);
-        reward += r.rewards.iter().map(|x| *x as f64).sum::<f64>();
-        rep.falls += r.terminated.iter().filter(|t| **t).count() as u64;
-        rep.timeouts += r.truncated.iter().filter(|t| **t).count() as u64;
-        for e in 0..n {
-            let (Some(f), Some(cmd)) = (env.frame(e), env.commands().get(e)) else { continue };
-            if env.episode_step(e) == 0 {
-                continue;
-            }
-            let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
-            let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
-            sq[0] += ((v[0] - cmd[0]) as f64).powi(2);
-            sq[1] += ((v[1] - cmd[1]) as f64).powi(2);
-            sq[2] += ((w[2] - cmd[2]) as f64).powi(2);
-            count += 1;
-        }
-    }
-    let c = count.max(1) as f64;
-    rep.rmse = sq.map(|s| (s / c).sqrt());
-    rep.mean_step_reward = reward / (steps.max(1) as f64 * n.max(1) as f64);
-    let log = env.drain_log();
-    let get = |k: &str| log.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(0.0);
-    rep.tracking = [get("Metrics/track_lin_vel"), get("Metrics/track_ang_vel")];
-    Ok(rep)
 }
 
 /// Arguments of `mpcrl eval`.

@@ -666,11 +666,25 @@ pub struct PlayReport {
 
 /// Headless rollouts of a checkpoint (deterministic actions, no observation noise).
 pub fn play(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Result<PlayReport, EnvError> {
+    play_with_hooks(cfg, checkpoint, steps, Vec::new())
+}
+
+/// As [`play`], with step hooks (a recorder, a rerun sink) attached to the play env; the hooks
+/// only read, so the report is the same as without them.
+pub fn play_with_hooks(
+    cfg: &TaskConfig,
+    checkpoint: &Path,
+    steps: u32,
+    hooks: Vec<Box<dyn crate::env::manager_env::StepHook>>,
+) -> Result<PlayReport, EnvError> {
     let mut cfg = cfg.clone();
     tasks::to_play_mode(&mut cfg);
     let mut env = ManagerEnv::new(&cfg)?;
     let runner = load_policy(checkpoint)?;
-        check_policy_fits(&env, &runner, checkpoint)?;
+    check_policy_fits(&env, &runner, checkpoint)?;
+    for h in hooks {
+        env.add_hook(h);
+    }
     let n = env.spec().num_envs;
     let mut rep = PlayReport { steps, num_envs: n, ..PlayReport::default() };
     let mut sq = [0.0f64; 3];
