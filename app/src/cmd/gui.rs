@@ -8,7 +8,6 @@ use anyhow::Context;
 use clap::Args;
 use mpcrl_learn::env::manager_env::ManagerEnv as ManagerEnvT;
 use mpcrl_learn::env::train::{IterationReport, TrainSummary};
-use mpcrl_learn::rl::runner::IterationMetrics;
 use mpcrl_recordings::Event;
 
 /// `mpcrl gui [<task>]`.
@@ -343,7 +342,7 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
             );
         }
         let step = env.global_step();
-        let metrics = iteration_metrics(r.metrics);
+        let metrics = super::learn::iteration_metrics(r.metrics);
         if let Some(sink) = &self.rerun {
             sink.log_iteration(step, &metrics);
         }
@@ -408,42 +407,6 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
             .outcome
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(outcome);
-    }
-}
-
-/// The recording's view of one iteration's metrics (the fields `mpcrl train` records).
-fn iteration_metrics(m: &IterationMetrics) -> mpcrl_recordings::IterationMetrics {
-    use mpcrl_recordings::Scalar;
-    let u = &m.update;
-    let mut extra: Vec<Scalar> = vec![
-        Scalar {
-            name: "steps_per_sec".into(),
-            value: m.steps_per_sec,
-        },
-        Scalar {
-            name: "mean_step_reward".into(),
-            value: m.mean_step_reward,
-        },
-        Scalar {
-            name: "action_std".into(),
-            value: f64::from(m.mean_action_std),
-        },
-    ];
-    extra.extend(m.env_log.iter().map(|(name, value)| Scalar {
-        name: name.clone(),
-        value: *value,
-    }));
-    mpcrl_recordings::IterationMetrics {
-        iteration: u64::from(m.iteration),
-        env_steps: m.total_env_steps,
-        mean_episode_return: m.mean_episode_reward.unwrap_or(f64::NAN),
-        mean_episode_length: m.mean_episode_length.unwrap_or(f64::NAN),
-        policy_loss: f64::from(u.surrogate_loss),
-        value_loss: f64::from(u.value_loss),
-        entropy: f64::from(u.entropy),
-        approx_kl: f64::from(u.kl),
-        learning_rate: f64::from(u.learning_rate),
-        extra,
     }
 }
 

@@ -230,7 +230,7 @@ impl TrainArgs {
 const RECORDED_TRAINING_ENVS: usize = 4;
 
 /// The recording's view of one iteration's metrics.
-fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -> mpcrl_recordings::IterationMetrics {
+pub(crate) fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -> mpcrl_recordings::IterationMetrics {
     let u = &m.update;
     let mut extra: Vec<mpcrl_recordings::Scalar> = vec![
         mpcrl_recordings::Scalar { name: "steps_per_sec".into(), value: m.steps_per_sec },
