@@ -177,6 +177,7 @@ impl GuiArgs {
     fn run_train(self) -> anyhow::Result<ExitCode> {
         use mpcrl_app::session::{TrainSetup, TrainTaskEnv, resolve_train_config};
         use mpcrl_learn::env::{manager_env::ManagerEnv, train};
+        misplaced_gui_flag(&self.overrides)?;
         let mut overrides = self.overrides.clone();
         if let Some(k) = self.exit_after_iterations {
             overrides.extend(["--agent.max-iterations".to_string(), k.to_string()]);
@@ -583,5 +584,42 @@ fn event_text(e: &Event) -> String {
         EventKind::Checkpoint => format!("checkpoint {}", e.name),
         EventKind::NanDetected => format!("NaN at {} envs {:?}", e.name, e.env_ids),
         EventKind::Unspecified => format!("event {}", e.name),
+    }
+}
+
+/// `mpcrl gui`'s own flags given after a dotted override are taken as overrides by the
+/// trailing argument list; name the flag and the fix instead of a config-path error.
+fn misplaced_gui_flag(overrides: &[String]) -> anyhow::Result<()> {
+    const OWN: [&str; 14] = [
+        "--envs", "--seed", "--checkpoint", "--train", "--runs-dir", "--exit-after-iterations",
+        "--run", "--quit-after-secs", "--free-run", "--no-window", "--max-fps", "--rerun",
+        "--rerun-save", "--rerun-max-envs",
+    ];
+    for arg in overrides {
+        let name = arg.split('=').next().unwrap_or(arg);
+        if OWN.contains(&name) {
+            anyhow::bail!(
+                "`{name}` came after a dotted override ({}): put mpcrl gui's own flags before the \
+                 dotted overrides, e.g. `mpcrl gui <task> --train {name} … --env.scene.num-envs 64`",
+                overrides.first().map(String::as_str).unwrap_or("")
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::misplaced_gui_flag;
+
+    #[test]
+    fn own_flags_after_overrides_are_named() {
+        let args = |s: &str| s.split(' ').map(String::from).collect::<Vec<_>>();
+        assert!(misplaced_gui_flag(&args("--env.scene.num-envs 64 --agent.max-iterations 3")).is_ok());
+        let e = misplaced_gui_flag(&args("--env.scene.num-envs 64 --exit-after-iterations 15"))
+            .expect_err("misplaced flag");
+        let msg = e.to_string();
+        assert!(msg.contains("`--exit-after-iterations` came after a dotted override (--env.scene.num-envs)"), "{msg}");
+        assert!(misplaced_gui_flag(&args("--env.scene.num-envs 4 --rerun-save=x.rrd")).is_err());
     }
 }
