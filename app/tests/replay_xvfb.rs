@@ -2,27 +2,18 @@
 //! `mpcrl record`, a screenshot (ImageMagick `import`) is not blank and is kept as an artefact
 //! (`target/tmp/replay_xvfb.png`), and the window closes cleanly after `--quit-after-secs`.
 //! Skips with a message when Xvfb or `import` is missing, unless `MPCRL_REQUIRE_PYTHON_CHECKS=1`.
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
-fn installed(tool: &str) -> bool {
-    Command::new("sh")
-        .arg("-c")
-        .arg(format!("command -v {tool}"))
-        .stdout(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
-}
+mod common;
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Duration;
+
+use common::xvfb::{Xvfb, colours, tools_or_skip};
 
 #[test]
 fn replay_window_opens_under_xvfb() {
-    if !installed("Xvfb") || !installed("import") {
-        assert!(
-            std::env::var("MPCRL_REQUIRE_PYTHON_CHECKS").as_deref() != Ok("1"),
-            "Xvfb and ImageMagick are required"
-        );
-        eprintln!("skipping: Xvfb or ImageMagick `import` not installed");
+    if !tools_or_skip("replay_xvfb") {
         return;
     }
     let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
@@ -40,61 +31,32 @@ fn replay_window_opens_under_xvfb() {
         String::from_utf8_lossy(&rec.stderr)
     );
 
-    // A display number apart from the workbench smoke test's (100 + pid % 400).
-    let display = format!(":{}", 600 + std::process::id() % 300);
-    let mut xvfb = Command::new("Xvfb")
-        .args([
-            display.as_str(),
-            "-screen",
-            "0",
-            "1440x900x24",
-            "-nolisten",
-            "tcp",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start Xvfb");
-    let socket = PathBuf::from(format!("/tmp/.X11-unix/X{}", &display[1..]));
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !socket.exists() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let x = Xvfb::start(800);
     let shot_path = tmp.join("replay_xvfb.png");
     let _ = std::fs::remove_file(&shot_path);
-    let gui = Command::new(env!("CARGO_BIN_EXE_mpcrl"))
+    let gui = x
+        .mpcrl()
         .args(["gui", "--replay"])
         .arg(&file)
         .args(["--quit-after-secs", "7"])
-        .env("DISPLAY", &display)
-        .env_remove("WAYLAND_DISPLAY")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
         .spawn()
         .expect("start mpcrl gui --replay");
     std::thread::sleep(Duration::from_secs(4));
-    let shot = Command::new("import")
-        .args(["-window", "root"])
-        .arg(&shot_path)
-        .env("DISPLAY", &display)
-        .status();
+    let shot = x.screenshot(&shot_path);
     let gui_out = gui.wait_with_output().expect("gui exits");
-    let _ = xvfb.kill();
-    let _ = xvfb.wait();
+    drop(x);
     let _ = std::fs::remove_file(&file);
     assert!(
         gui_out.status.success(),
         "mpcrl gui --replay failed: {}",
         String::from_utf8_lossy(&gui_out.stderr)
     );
-    assert!(shot.is_ok_and(|s| s.success()), "import failed");
+    assert!(shot, "import failed");
     let image = image::open(&shot_path).expect("screenshot").to_rgba8();
-    let colours: std::collections::HashSet<[u8; 4]> =
-        image.pixels().step_by(11).map(|p| p.0).collect();
+    let n = colours(&image);
     assert!(
-        colours.len() > 50,
-        "screenshot {} looks blank ({} colours)",
-        shot_path.display(),
-        colours.len()
+        n > 50,
+        "screenshot {} looks blank ({n} colours)",
+        shot_path.display()
     );
 }
