@@ -228,3 +228,13 @@ mod tests {
         assert_eq!(Command::Push.shortcut_text(), "P");
     }
 }
+
+/// The shortcut table's rows (key, label with its tooltip), one per [`Command`], for a
+/// `Grid` in the help overlays of the workbench and the replay window.
+pub(crate) fn shortcut_rows(ui: &mut egui::Ui) {
+    for c in Command::ALL {
+        ui.monospace(c.shortcut_text());
+        ui.label(c.label()).on_hover_text(c.tooltip());
+        ui.end_row();
+    }
+}

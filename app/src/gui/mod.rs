@@ -367,11 +367,7 @@ impl WorkbenchApp {
             .collapsible(false)
             .show(ctx, |ui| {
                 egui::Grid::new("help_grid").striped(true).show(ui, |ui| {
-                    for c in Command::ALL {
-                        ui.monospace(c.shortcut_text());
-                        ui.label(c.label()).on_hover_text(c.tooltip());
-                        ui.end_row();
-                    }
+                    commands::shortcut_rows(ui);
                     ui.monospace("ctrl-drag");
                     ui.label("push the robot under the cursor");
                     ui.end_row();

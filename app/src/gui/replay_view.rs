@@ -480,11 +480,7 @@ impl ReplayApp {
             .collapsible(false)
             .show(ctx, |ui| {
                 egui::Grid::new("replay_help_grid").striped(true).show(ui, |ui| {
-                    for c in Command::ALL {
-                        ui.monospace(c.shortcut_text());
-                        ui.label(c.label()).on_hover_text(c.tooltip());
-                        ui.end_row();
-                    }
+                    super::commands::shortcut_rows(ui);
                 });
                 ui.label("In a replay, Space plays/pauses, the right arrow steps one recorded step, Backspace rewinds; push and command keys do nothing.");
             });
