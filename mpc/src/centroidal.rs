@@ -123,7 +123,17 @@ pub struct CentroidalParams {
     pub solver: PiMpcSettings,
     /// Warm start each solve from the env's previous solution shifted by one stage (default true).
     pub warm_start: bool,
+    /// Plan the whole horizon in double support when the command speed
+    /// s_cmd = ‖v_xy‖ + |ω_z| is at most [`STANDING_COMMAND_SPEED`] (default true). With false,
+    /// the released code's schedule: the clock keeps alternating single support over the
+    /// horizon even for a standing command (spec §8.1 item 11), so a standing robot is planned
+    /// on one foot and the `mpc_grf` landmark rewards a force the robot does not need.
+    pub double_support_when_standing: bool,
 }
+
+/// Command speed s_cmd = ‖v_xy‖ + |ω_z| (m/s + rad/s) at or below which a command counts as
+/// standing: the gait clock's threshold (spec §1.7).
+pub const STANDING_COMMAND_SPEED: f32 = 0.1;
 
 impl Default for CentroidalParams {
     fn default() -> Self {
@@ -162,6 +172,7 @@ impl CentroidalParams {
                 ..PiMpcSettings::default()
             },
             warm_start: true,
+            double_support_when_standing: true,
         }
     }
 
@@ -485,8 +496,14 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
     let theta = (std::f64::consts::PI * params.duty_factor).cos() as f32;
     let phi = input.gait_phase_rad;
     let dt32 = dt as f32;
+    let cmd = input.command_body;
+    let standing = params.double_support_when_standing
+        && cmd[0].hypot(cmd[1]) + cmd[2].abs() <= STANDING_COMMAND_SPEED;
     let stance: Vec<[bool; 2]> = (0..n)
         .map(|k| {
+            if standing {
+                return [true, true];
+            }
             let pk = phi + omega_gait * dt32 * k as f32;
             [(pk + std::f32::consts::PI).sin() < theta, pk.sin() < theta]
         })

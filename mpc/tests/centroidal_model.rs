@@ -234,3 +234,33 @@ fn plan_sample_interpolates_and_clamps() {
     assert_eq!(s.com_world_m[0], 0.0);
     assert!(CentroidalPlan::default().sample(0.0).is_none());
 }
+
+#[test]
+fn a_standing_command_is_planned_in_double_support_unless_the_released_schedule_is_asked_for() {
+    let mut params = CentroidalParams::themis();
+    let mut inp = CentroidalInput::standing(&params);
+    inp.gait_phase_rad = 0.3;
+    // s_cmd = ‖(0.06, 0.02)‖ + 0.03 = 0.093 ≤ 0.1: standing.
+    inp.command_body = [0.06, 0.02, 0.03];
+    let (p, contact) = build_centroidal_problem(&params, &inp, &[0.0; 12]);
+    assert!(contact.stance.iter().all(|s| *s == [true, true]), "{:?}", contact.stance);
+    assert!(contact.landing_targets.iter().all(Option::is_none));
+    // Both feet may push: the z-force bound of each foot is open at every stage.
+    for k in 0..10 {
+        assert_eq!(p.u_max[k][2], 800.0, "left f_z max at stage {k}");
+        assert_eq!(p.u_max[k][8], 800.0, "right f_z max at stage {k}");
+    }
+    // The released schedule: alternating single support from the clock, as for walking.
+    params.double_support_when_standing = false;
+    let (_, released) = build_centroidal_problem(&params, &inp, &[0.0; 12]);
+    let w = std::f64::consts::TAU / 0.9;
+    for k in 0..10 {
+        let phi = 0.3 + w * 0.07 * k as f64;
+        assert_eq!(released.stance[k], [(phi + std::f64::consts::PI).sin() < 0.0, phi.sin() < 0.0], "stage {k}");
+    }
+    // Just above the threshold (0.101): walking, single support.
+    params.double_support_when_standing = true;
+    inp.command_body = [0.101, 0.0, 0.0];
+    let (_, walking) = build_centroidal_problem(&params, &inp, &[0.0; 12]);
+    assert!(walking.stance.iter().any(|s| *s != [true, true]));
+}
