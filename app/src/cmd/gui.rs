@@ -590,8 +590,9 @@ fn event_text(e: &Event) -> String {
 /// `mpcrl gui`'s own flags given after a dotted override are taken as overrides by the
 /// trailing argument list; name the flag and the fix instead of a config-path error.
 fn misplaced_gui_flag(overrides: &[String]) -> anyhow::Result<()> {
-    const OWN: [&str; 14] = [
-        "--envs", "--seed", "--checkpoint", "--train", "--runs-dir", "--exit-after-iterations",
+    // `--seed` is left out: the dotted overrides take it too (as `agent.seed`).
+    const OWN: [&str; 13] = [
+        "--envs", "--checkpoint", "--train", "--runs-dir", "--exit-after-iterations",
         "--run", "--quit-after-secs", "--free-run", "--no-window", "--max-fps", "--rerun",
         "--rerun-save", "--rerun-max-envs",
     ];
