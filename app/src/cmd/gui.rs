@@ -579,7 +579,10 @@ fn event_text(e: &Event) -> String {
     use mpcrl_recordings::EventKind;
     match EventKind::try_from(e.kind).unwrap_or(EventKind::Unspecified) {
         EventKind::ParamEdit => format!("edit {} {} -> {}", e.name, e.previous_value, e.value),
-        EventKind::Push => format!("push {} envs {:?} force {:?} N", e.name, e.env_ids, e.vector),
+        EventKind::Push => format!(
+            "push {} envs {:?} force {:?} N",
+            e.name, e.env_ids, e.vector
+        ),
         EventKind::Reset => format!("reset envs {:?}", e.env_ids),
         EventKind::Checkpoint => format!("checkpoint {}", e.name),
         EventKind::NanDetected => format!("NaN at {} envs {:?}", e.name, e.env_ids),
@@ -592,9 +595,19 @@ fn event_text(e: &Event) -> String {
 fn misplaced_gui_flag(overrides: &[String]) -> anyhow::Result<()> {
     // `--seed` is left out: the dotted overrides take it too (as `agent.seed`).
     const OWN: [&str; 13] = [
-        "--envs", "--checkpoint", "--train", "--runs-dir", "--exit-after-iterations",
-        "--run", "--quit-after-secs", "--free-run", "--no-window", "--max-fps", "--rerun",
-        "--rerun-save", "--rerun-max-envs",
+        "--envs",
+        "--checkpoint",
+        "--train",
+        "--runs-dir",
+        "--exit-after-iterations",
+        "--run",
+        "--quit-after-secs",
+        "--free-run",
+        "--no-window",
+        "--max-fps",
+        "--rerun",
+        "--rerun-save",
+        "--rerun-max-envs",
     ];
     for arg in overrides {
         let name = arg.split('=').next().unwrap_or(arg);
@@ -616,11 +629,18 @@ mod tests {
     #[test]
     fn own_flags_after_overrides_are_named() {
         let args = |s: &str| s.split(' ').map(String::from).collect::<Vec<_>>();
-        assert!(misplaced_gui_flag(&args("--env.scene.num-envs 64 --agent.max-iterations 3")).is_ok());
+        assert!(
+            misplaced_gui_flag(&args("--env.scene.num-envs 64 --agent.max-iterations 3")).is_ok()
+        );
         let e = misplaced_gui_flag(&args("--env.scene.num-envs 64 --exit-after-iterations 15"))
             .expect_err("misplaced flag");
         let msg = e.to_string();
-        assert!(msg.contains("`--exit-after-iterations` came after a dotted override (--env.scene.num-envs)"), "{msg}");
+        assert!(
+            msg.contains(
+                "`--exit-after-iterations` came after a dotted override (--env.scene.num-envs)"
+            ),
+            "{msg}"
+        );
         assert!(misplaced_gui_flag(&args("--env.scene.num-envs 4 --rerun-save=x.rrd")).is_err());
     }
 }
