@@ -63,19 +63,10 @@ pub struct GuiArgs {
     /// instead of running a task: timeline scrubber, the same viewport, overlays and inspector.
     #[arg(long, value_name = "RUN.MCAP")]
     pub replay: Option<PathBuf>,
-    /// Also stream the session to a rerun viewer (learn tasks): bare `--rerun` connects to
-    /// `rerun+http://127.0.0.1:9876/proxy` (spawning the `rerun` on PATH, bound to 127.0.0.1,
-    /// when nothing listens there); `--rerun ADDR` connects to ADDR. Same entity tree as
-    /// `mpcrl train/play/record --rerun`; with --train also the training curves and edits.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1,
-          default_missing_value = mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL)]
-    pub rerun: Option<String>,
-    /// Also write the session as a rerun recording (`.rrd`; learn tasks).
-    #[arg(long, value_name = "FILE.rrd")]
-    pub rerun_save: Option<PathBuf>,
-    /// Envs logged to rerun (the first ones).
-    #[arg(long, default_value_t = mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS)]
-    pub rerun_max_envs: usize,
+    /// The rerun sink flags (learn tasks): the same entity tree as `mpcrl train/play/record
+    /// --rerun`; with --train also the training curves and edits.
+    #[command(flatten)]
+    pub rerun: super::record::RerunArgs,
     /// With --train: dotted config overrides, as `mpcrl train` takes them, after the task
     /// (`mpcrl gui <task> --train --env.scene.num-envs 64 --agent.save-interval 10`).
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -98,12 +89,7 @@ impl GuiArgs {
                 self.overrides.join(" ")
             );
         }
-        let rerun = super::record::rerun_options(
-            self.rerun.clone(),
-            self.rerun_save.clone(),
-            self.rerun_max_envs,
-            &self.task,
-        )?;
+        let rerun = self.rerun.options(&self.task)?;
         let sink = rerun.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open);
         let num_envs = self.envs.unwrap_or(16);
         let seed = self.seed.unwrap_or(0);
@@ -205,12 +191,7 @@ impl GuiArgs {
             Some(RECORDED_TRAINING_ENVS),
         )?;
         env.add_hook(Box::new(rec.hook()));
-        let rerun = super::record::rerun_options(
-            self.rerun.clone(),
-            self.rerun_save.clone(),
-            self.rerun_max_envs,
-            &cfg.task,
-        )?;
+        let rerun = self.rerun.options(&cfg.task)?;
         let sink = rerun.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open);
         if let Some(sink) = &sink {
             env.add_hook(Box::new(sink.hook()));

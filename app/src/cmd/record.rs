@@ -46,18 +46,9 @@ pub struct RecordArgs {
     /// Size of rendered frames, `WIDTHxHEIGHT` in pixels (with `--render`).
     #[arg(long, default_value = "640x360", value_parser = parse_size)]
     pub render_size: (u32, u32),
-    /// Also stream the rollout to a rerun viewer: bare `--rerun` connects to
-    /// `rerun+http://127.0.0.1:9876/proxy` (spawning the `rerun` on PATH, bound to 127.0.0.1, when
-    /// nothing listens there); `--rerun ADDR` connects to ADDR.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1,
-          default_missing_value = mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL)]
-    pub rerun: Option<String>,
-    /// Also write the rollout as a rerun recording (`.rrd`).
-    #[arg(long, value_name = "PATH")]
-    pub rerun_save: Option<PathBuf>,
-    /// Envs logged to rerun (the first ones).
-    #[arg(long, default_value_t = mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS)]
-    pub rerun_max_envs: usize,
+    /// The rerun sink flags.
+    #[command(flatten)]
+    pub rerun: RerunArgs,
     /// Dotted config overrides, e.g. `--env.scene.num-envs 4`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub overrides: Vec<String>,
@@ -77,7 +68,7 @@ impl RecordArgs {
             every_steps: self.render_every.max(1),
             size_px: self.render_size,
         });
-        let rerun = rerun_options(self.rerun, self.rerun_save, self.rerun_max_envs, &cfg.task)?;
+        let rerun = self.rerun.options(&cfg.task)?;
         let summary = record_rollout(
             &cfg,
             self.checkpoint.as_deref(),
@@ -97,6 +88,31 @@ impl RecordArgs {
             summary.file_bytes
         );
         Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// `--rerun [ADDR]`, `--rerun-save PATH`, `--rerun-max-envs N`: the rerun sink flags of `mpcrl
+/// record` and `mpcrl gui` (`train` and `play` take the same flags next to dotted overrides).
+#[derive(Debug, Clone, clap::Args)]
+pub struct RerunArgs {
+    /// Also stream to a rerun viewer: bare `--rerun` connects to
+    /// `rerun+http://127.0.0.1:9876/proxy` (spawning the `rerun` on PATH, bound to 127.0.0.1, when
+    /// nothing listens there); `--rerun ADDR` connects to ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL)]
+    pub rerun: Option<String>,
+    /// Also write a rerun recording (`.rrd`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun_save: Option<PathBuf>,
+    /// Envs logged to rerun (the first ones).
+    #[arg(long, default_value_t = mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS)]
+    pub rerun_max_envs: usize,
+}
+
+impl RerunArgs {
+    /// The sink options these flags ask for (see [`rerun_options`]).
+    pub fn options(&self, task: &str) -> anyhow::Result<Option<mpcrl_app::rerun_sink::RerunOptions>> {
+        rerun_options(self.rerun.clone(), self.rerun_save.clone(), self.rerun_max_envs, task)
     }
 }
 

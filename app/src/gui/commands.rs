@@ -238,3 +238,18 @@ pub(crate) fn shortcut_rows(ui: &mut egui::Ui) {
         ui.end_row();
     }
 }
+
+/// The commands whose shortcuts were pressed this frame (consumed from the input), unless a
+/// text field has the keyboard. Shift+Tab is tried before Tab: `consume_shortcut` matches
+/// modifiers loosely.
+pub(crate) fn pressed_commands(ctx: &egui::Context) -> Vec<Command> {
+    if ctx.egui_wants_keyboard_input() {
+        return Vec::new();
+    }
+    let mut order: Vec<Command> = Command::ALL.to_vec();
+    order.sort_by_key(|c| !c.shortcut().modifiers.shift);
+    order
+        .into_iter()
+        .filter(|c| ctx.input_mut(|i| i.consume_shortcut(&c.shortcut())))
+        .collect()
+}

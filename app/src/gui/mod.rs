@@ -255,17 +255,7 @@ impl WorkbenchApp {
     }
 
     fn handle_shortcuts(&mut self, ctx: &egui::Context) {
-        if ctx.egui_wants_keyboard_input() {
-            return;
-        }
-        // Shift+Tab before Tab: consume_shortcut matches modifiers loosely.
-        let mut order: Vec<Command> = Command::ALL.to_vec();
-        order.sort_by_key(|c| !c.shortcut().modifiers.shift);
-        let fired: Vec<Command> = order
-            .into_iter()
-            .filter(|c| ctx.input_mut(|i| i.consume_shortcut(&c.shortcut())))
-            .collect();
-        for c in fired {
+        for c in commands::pressed_commands(ctx) {
             self.execute(c);
         }
     }
