@@ -162,7 +162,6 @@ impl GuiArgs {
     /// makes them, a [`TrainTaskEnv`](mpcrl_app::session::TrainTaskEnv) in the session.
     fn run_train(self) -> anyhow::Result<ExitCode> {
         use mpcrl_app::session::{TrainSetup, TrainTaskEnv, resolve_train_config};
-        use mpcrl_learn::env::{manager_env::ManagerEnv, train};
         misplaced_gui_flag(&self.overrides)?;
         let mut overrides = self.overrides.clone();
         if let Some(k) = self.exit_after_iterations {
@@ -180,22 +179,14 @@ impl GuiArgs {
             "training {} on {} envs × {} steps, {} iterations max, while watching",
             cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
         );
-        let mut env = ManagerEnv::new(&cfg)?;
-        let run_dir = train::new_run_dir(&cfg, &self.runs_dir)?;
-        let recording = run_dir.join("recording.mcap");
-        let rec = super::record::McapHandle::create(
-            &recording,
-            &env,
-            &cfg,
-            mpcrl_recordings::RecorderOptions::default(),
-            Some(RECORDED_TRAINING_ENVS),
-        )?;
-        env.add_hook(Box::new(rec.hook()));
         let rerun = self.rerun.options(&cfg.task)?;
         let sink = rerun.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open);
-        if let Some(sink) = &sink {
-            env.add_hook(Box::new(sink.hook()));
-        }
+        let super::learn::TrainingRun {
+            env,
+            run_dir,
+            recording,
+            rec,
+        } = super::learn::start_training_run(&cfg, &self.runs_dir, sink.as_ref())?;
         let outcome = Arc::new(Mutex::new(None));
         let observer = McapObserver {
             rec: Some(rec),
@@ -278,9 +269,6 @@ impl GuiArgs {
 /// Passive redraw rate of `mpcrl gui --train` (frames/s): measured ratios in app/README.md.
 const TRAIN_DEFAULT_MAX_FPS: f64 = 0.25;
 
-/// Envs of a training run written to its `recording.mcap` at every step (as `mpcrl train`).
-const RECORDED_TRAINING_ENVS: usize = 4;
-
 /// What `mpcrl gui --train` prints at the end.
 struct TrainOutcome {
     summary: TrainSummary,
@@ -323,29 +311,14 @@ impl mpcrl_app::session::TrainObserver for McapObserver {
                     .saturating_sub(self.steps_per_iteration),
             );
         }
-        let step = env.global_step();
-        let metrics = super::learn::iteration_metrics(r.metrics);
-        if let Some(sink) = &self.rerun {
-            sink.log_iteration(step, &metrics);
-        }
-        let Some(rec) = self.rec.as_ref().filter(|_| self.error.is_none()) else {
-            return;
-        };
-        let logged = rec
-            .check()
-            .and_then(|()| rec.log_iteration(step, &metrics))
-            .and_then(|()| {
-                if r.iteration.is_multiple_of(self.save_every) {
-                    let ck = r
-                        .run_dir
-                        .join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(
-                            r.iteration,
-                        ));
-                    rec.log_event(step, &Event::checkpoint(&ck.display().to_string()))
-                } else {
-                    Ok(())
-                }
-            });
+        let rec = self.rec.as_ref().filter(|_| self.error.is_none());
+        let logged = super::learn::log_training_iteration(
+            rec,
+            self.rerun.as_ref(),
+            r,
+            env.global_step(),
+            self.save_every,
+        );
         self.note(logged);
     }
 
@@ -434,23 +407,8 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 0)]
     pub env: u32,
     /// Image size `WIDTHxHEIGHT` in pixels (overrides --width/--height).
-    #[arg(long, value_parser = parse_size)]
+    #[arg(long, value_parser = super::record::parse_size)]
     pub size: Option<(u32, u32)>,
-}
-
-fn parse_size(text: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("expected WIDTHxHEIGHT in pixels, e.g. 640x360, got `{text}`");
-    let (w, h) = text.split_once('x').ok_or_else(bad)?;
-    let (w, h) = (
-        w.trim().parse::<u32>().map_err(|_| bad())?,
-        h.trim().parse::<u32>().map_err(|_| bad())?,
-    );
-    if !(16..=4096).contains(&w) || !(16..=4096).contains(&h) {
-        return Err(format!(
-            "frame size {w}x{h} outside 16..=4096 pixels per side"
-        ));
-    }
-    Ok((w, h))
 }
 
 impl RenderArgs {

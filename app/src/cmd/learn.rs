@@ -149,21 +149,7 @@ impl TrainArgs {
             "training {} on {} envs × {} steps, {} iterations max",
             cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
         );
-        // The run directory is made first so the recording lives in it from the first step.
-        let mut env = mpcrl_learn::env::manager_env::ManagerEnv::new(&cfg)?;
-        let run_dir = train::new_run_dir(&cfg, &runs_dir)?;
-        let recording = run_dir.join("recording.mcap");
-        let rec = super::record::McapHandle::create(
-            &recording,
-            &env,
-            &cfg,
-            mpcrl_recordings::RecorderOptions::default(),
-            Some(RECORDED_TRAINING_ENVS),
-        )?;
-        env.add_hook(Box::new(rec.hook()));
-        if let Some(sink) = &rerun {
-            env.add_hook(Box::new(sink.hook()));
-        }
+        let TrainingRun { env, run_dir, recording, rec } = start_training_run(&cfg, &runs_dir, rerun.as_ref())?;
         let save_every = cfg.agent.save_interval.max(1);
         let mut rec_error: Option<anyhow::Error> = None;
         let mut progress = |r: &train::IterationReport<'_>, env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
@@ -171,28 +157,11 @@ impl TrainArgs {
             let reward = m.mean_episode_reward.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
             bar.set_position(r.iteration as u64);
             bar.set_message(format!("{:.0} steps/s | mean reward {reward}", m.steps_per_sec));
-            if let Some(sink) = &rerun {
-                // Failures are reported once by the sink itself; training goes on.
-                sink.log_iteration(env.global_step(), &iteration_metrics(m));
-                if r.iteration.is_multiple_of(save_every) {
-                    let ck = r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration));
-                    sink.log_event(env.global_step(), &format!("checkpoint {}", ck.display()));
-                }
-            }
-            if rec_error.is_none() {
-                let step = env.global_step();
-                let logged = rec.check().and_then(|()| rec.log_iteration(step, &iteration_metrics(m))).and_then(|()| {
-                    if r.iteration.is_multiple_of(save_every) {
-                        let ck = r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration));
-                        rec.log_event(step, &mpcrl_recordings::Event::checkpoint(&ck.display().to_string()))
-                    } else {
-                        Ok(())
-                    }
-                });
-                if let Err(e) = logged {
-                    bar.println(format!("warning: recording stopped ({e:#}); training goes on"));
-                    rec_error = Some(e);
-                }
+            let step = env.global_step();
+            let rec = if rec_error.is_none() { Some(&rec) } else { None };
+            if let Err(e) = log_training_iteration(rec, rerun.as_ref(), r, step, save_every) {
+                bar.println(format!("warning: recording stopped ({e:#}); training goes on"));
+                rec_error = Some(e);
             }
         };
         let summary = train::train_in_run_dir(&cfg, env, &runs_dir, run_dir, &mut progress)?;
@@ -228,6 +197,69 @@ impl TrainArgs {
 /// Envs of a training run written to its `recording.mcap` at every step (all envs would be
 /// ≈ 1 KB per env per step: gigabytes for a full run).
 const RECORDED_TRAINING_ENVS: usize = 4;
+
+/// A training run's env with its recorder (and rerun sink) attached, its directory and its
+/// `recording.mcap`, as `mpcrl train` and `mpcrl gui --train` make them.
+pub(crate) struct TrainingRun {
+    pub env: mpcrl_learn::env::manager_env::ManagerEnv,
+    pub run_dir: PathBuf,
+    pub recording: PathBuf,
+    pub rec: super::record::McapHandle,
+}
+
+/// Builds the env of `cfg` and its run directory first, so the recording lives in the run
+/// directory from the first step; the rerun sink's hook is added when there is one.
+pub(crate) fn start_training_run(
+    cfg: &mpcrl_learn::env::config::TaskConfig,
+    runs_dir: &std::path::Path,
+    rerun: Option<&mpcrl_app::rerun_sink::RerunSink>,
+) -> anyhow::Result<TrainingRun> {
+    let mut env = mpcrl_learn::env::manager_env::ManagerEnv::new(cfg)?;
+    let run_dir = train::new_run_dir(cfg, runs_dir)?;
+    let recording = run_dir.join("recording.mcap");
+    let rec = super::record::McapHandle::create(
+        &recording,
+        &env,
+        cfg,
+        mpcrl_recordings::RecorderOptions::default(),
+        Some(RECORDED_TRAINING_ENVS),
+    )?;
+    env.add_hook(Box::new(rec.hook()));
+    if let Some(sink) = rerun {
+        env.add_hook(Box::new(sink.hook()));
+    }
+    Ok(TrainingRun { env, run_dir, recording, rec })
+}
+
+/// Logs a finished iteration at env step `step`: its metrics, and a checkpoint event when the
+/// iteration saved one, to the rerun sink (which reports its own failures once) and to the
+/// recording (`None` once it failed). The error is the recording's.
+pub(crate) fn log_training_iteration(
+    rec: Option<&super::record::McapHandle>,
+    rerun: Option<&mpcrl_app::rerun_sink::RerunSink>,
+    r: &train::IterationReport<'_>,
+    step: u64,
+    save_every: u32,
+) -> anyhow::Result<()> {
+    let metrics = iteration_metrics(r.metrics);
+    let checkpoint = r
+        .iteration
+        .is_multiple_of(save_every.max(1))
+        .then(|| r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration)));
+    if let Some(sink) = rerun {
+        sink.log_iteration(step, &metrics);
+        if let Some(ck) = &checkpoint {
+            sink.log_event(step, &format!("checkpoint {}", ck.display()));
+        }
+    }
+    let Some(rec) = rec else { return Ok(()) };
+    rec.check()?;
+    rec.log_iteration(step, &metrics)?;
+    if let Some(ck) = &checkpoint {
+        rec.log_event(step, &mpcrl_recordings::Event::checkpoint(&ck.display().to_string()))?;
+    }
+    Ok(())
+}
 
 /// The recording's view of one iteration's metrics.
 pub(crate) fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -> mpcrl_recordings::IterationMetrics {

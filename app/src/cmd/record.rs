@@ -146,7 +146,8 @@ pub fn rerun_options(
     }))
 }
 
-fn parse_size(text: &str) -> Result<(u32, u32), String> {
+/// `WIDTHxHEIGHT` in pixels, 16..=4096 per side (`--render-size`, `mpcrl render --size`).
+pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
     let bad = || format!("expected WIDTHxHEIGHT in pixels, e.g. 640x360, got `{text}`");
     let (w, h) = text.split_once('x').ok_or_else(bad)?;
     let (w, h) = (
