@@ -512,13 +512,7 @@ pub fn run_native_with_env(
     app.exit_when_finished = options.exit_when_finished;
     let frames_drawn = Arc::clone(&app.frames_drawn);
     let ui_busy = Arc::clone(&app.ui_busy_micros);
-    let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
-            .with_inner_size([1440.0, 900.0])
-            .with_title("mpcrl workbench"),
-        renderer: eframe::Renderer::Wgpu,
-        ..eframe::NativeOptions::default()
-    };
+    let native = native_options("mpcrl workbench");
     eframe::run_native(
         "mpcrl workbench",
         native,
@@ -531,4 +525,15 @@ pub fn run_native_with_env(
         ui_frames: frames_drawn.load(std::sync::atomic::Ordering::Relaxed),
         ui_busy_secs: ui_busy.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6,
     })
+}
+
+/// The eframe window of the workbench and the replay viewer: 1440×900, wgpu renderer.
+pub(crate) fn native_options(title: &str) -> eframe::NativeOptions {
+    eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1440.0, 900.0])
+            .with_title(title),
+        renderer: eframe::Renderer::Wgpu,
+        ..eframe::NativeOptions::default()
+    }
 }

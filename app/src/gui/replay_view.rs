@@ -576,13 +576,7 @@ pub fn run_replay_native(
     for w in app.replay.warnings() {
         tracing::warn!("{w}");
     }
-    let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
-            .with_inner_size([1440.0, 900.0])
-            .with_title("mpcrl replay"),
-        renderer: eframe::Renderer::Wgpu,
-        ..eframe::NativeOptions::default()
-    };
+    let native = super::native_options("mpcrl replay");
     eframe::run_native(
         "mpcrl replay",
         native,
