@@ -440,12 +440,8 @@ impl Drop for Server {
     }
 }
 
-#[test]
-fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
-    let Some(mpcrl) = prerequisites("rerun_save connect") else {
-        return;
-    };
-    let dir = TempDir::new("rerun-connect");
+/// The native `rerun` binary the rerun-sdk wheel ships (`rerun_cli/rerun`).
+fn rerun_native_binary() -> PathBuf {
     let out = Command::new("python3")
         .args([
             "-c",
@@ -453,7 +449,16 @@ fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
         ])
         .output()
         .expect("python3");
-    let viewer = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+#[test]
+fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
+    let Some(mpcrl) = prerequisites("rerun_save connect") else {
+        return;
+    };
+    let dir = TempDir::new("rerun-connect");
+    let viewer = rerun_native_binary();
     assert!(viewer.is_file(), "rerun-sdk ships its native binary: {}", viewer.display());
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
@@ -558,14 +563,7 @@ fn rerun_spawns_the_viewer_on_path_bound_to_loopback_when_none_listens() {
         return;
     };
     let dir = TempDir::new("rerun-spawn");
-    let out = Command::new("python3")
-        .args([
-            "-c",
-            "import os, rerun_cli; print(os.path.join(os.path.dirname(rerun_cli.__file__), 'rerun'))",
-        ])
-        .output()
-        .expect("python3");
-    let viewer = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    let viewer = rerun_native_binary().display().to_string();
     // A `rerun` on PATH that records its arguments and runs the real binary as a saving server.
     let bin = dir.0.join("bin");
     std::fs::create_dir_all(&bin).expect("bin dir");
