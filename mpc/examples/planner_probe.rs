@@ -11,10 +11,19 @@ fn cpu_secs() -> f64 {
     (t(11) + t(12)) / 100.0
 }
 
+/// `planner_probe [eps] [max_iter] [relaxation]` (defaults 1e-2, the planner's cap, 1.0). The
+/// RL training setting is `planner_probe 3e-2 100` (biped preset: eps 3e-2, cap 100).
 fn main() {
-    let eps: f64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1e-2);
+    let arg = |i: usize| std::env::args().nth(i).and_then(|s| s.parse::<f64>().ok());
+    let eps: f64 = arg(1).unwrap_or(1e-2);
     let mut p = CentroidalParams::compact_biped();
     p.solver.eps = eps;
+    if let Some(cap) = arg(2) {
+        p.solver.max_iter = cap as u32;
+    }
+    if let Some(alpha) = arg(3) {
+        p.solver.relaxation = alpha;
+    }
     let envs = 256;
     let solves = 40;
     let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return };
@@ -24,7 +33,8 @@ fn main() {
         rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         ((rng >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
     };
-    let (mut secs, mut wall, mut its, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut secs, mut wall, mut its, mut n, mut capped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let mut all_its = Vec::new();
     for k in 0..solves {
         let (t, w) = (cpu_secs(), std::time::Instant::now());
         let Ok(plans) = planner.plan(&inputs) else { break };
@@ -34,6 +44,10 @@ fn main() {
             for pl in plans {
                 its += pl.iterations as f64;
                 n += 1.0;
+                all_its.push(pl.iterations);
+                if pl.iterations >= p.solver.max_iter {
+                    capped += 1.0;
+                }
             }
         }
         for (inp, pl) in inputs.iter_mut().zip(plans) {
@@ -53,5 +67,16 @@ fn main() {
         }
     }
     let m = (solves - 5) as f64;
-    println!("planner 256 envs eps {eps}: {:.2} ms CPU, {:.2} ms wall per solve, {:.1} mean iterations", secs / m * 1e3, wall / m * 1e3, its / n);
+    all_its.sort_unstable();
+    let q = |f: f64| all_its.get(((all_its.len().max(1) - 1) as f64 * f) as usize).copied().unwrap_or(0);
+    println!(
+        "planner 256 envs eps {eps} cap {}: {:.2} ms CPU, {:.2} ms wall per solve, {:.1} mean iterations (median {}, p90 {}, {:.1} % at the cap)",
+        p.solver.max_iter,
+        secs / m * 1e3,
+        wall / m * 1e3,
+        its / n,
+        q(0.5),
+        q(0.9),
+        100.0 * capped / n.max(1.0)
+    );
 }

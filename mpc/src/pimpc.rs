@@ -67,6 +67,21 @@ pub struct PiMpcSettings {
     /// every env of a block and every stage (default true; the centroidal B_k is 72 % zeros,
     /// A 85 %). Results do not change beyond the sign of exact zeros.
     pub sparse_kernels: bool,
+    /// Residual-balancing ρ per env (default false): every `rho_adapt_interval` iterations of
+    /// an env, ρ ← ρ·√(r_prim / r_dual) (primal residual = change of the scaled duals, dual
+    /// residual = ρ × change of the copies z, v) if that changes ρ by more than
+    /// `rho_adapt_tolerance`×, clamped to [ρ/10⁴, 10⁴ρ] of `rho`; the env's scaled duals are
+    /// rescaled, its acceleration restarts, and its block refactors. Each env's ρ depends only
+    /// on its own iterates (results stay bit-identical for any batch composition and thread
+    /// count), and a warm-started env starts from its last ρ.
+    pub adaptive_rho: bool,
+    /// Iterations between ρ checks of an env (default 25; ≥ 1).
+    pub rho_adapt_interval: u32,
+    /// Minimum factor of a ρ change (default 5; > 1).
+    pub rho_adapt_tolerance: f64,
+    /// Over-relaxation α of the copy and dynamics constraints (default 1.0 = none; 0 < α < 2):
+    /// the z, v step and the duals use α·(x̄, B̄Δu, Āx̄ + ē) + (1 − α)·(ẑ, v̂, ẑ − v̂).
+    pub relaxation: f64,
 }
 
 impl Default for PiMpcSettings {
@@ -84,6 +99,10 @@ impl Default for PiMpcSettings {
             compact: true,
             compact_below: LANES / 2,
             sparse_kernels: true,
+            adaptive_rho: false,
+            rho_adapt_interval: 25,
+            rho_adapt_tolerance: 5.0,
+            relaxation: 1.0,
         }
     }
 }
@@ -119,6 +138,24 @@ impl PiMpcSettings {
             return Err(MpcError::Config {
                 field: "eps",
                 reason: format!("expected finite >= 0, got {}", self.eps),
+            });
+        }
+        if self.rho_adapt_interval == 0 {
+            return Err(MpcError::Config {
+                field: "rho_adapt_interval",
+                reason: "expected >= 1, got 0".into(),
+            });
+        }
+        if !(self.rho_adapt_tolerance.is_finite() && self.rho_adapt_tolerance > 1.0) {
+            return Err(MpcError::Config {
+                field: "rho_adapt_tolerance",
+                reason: format!("expected finite > 1, got {}", self.rho_adapt_tolerance),
+            });
+        }
+        if !(self.relaxation > 0.0 && self.relaxation < 2.0) {
+            return Err(MpcError::Config {
+                field: "relaxation",
+                reason: format!("expected in (0, 2), got {}", self.relaxation),
             });
         }
         if !(self.restart_eta > 0.0 && self.restart_eta <= 1.0) {
@@ -173,6 +210,8 @@ struct WarmBlock<T: Real> {
     y: Vec<Lane<T>>,
     /// Lane has a stored solution.
     valid: [bool; LANES],
+    /// ρ of each lane at the end of its last solve (the duals in `y` are scaled by it).
+    rho: Lane<T>,
 }
 
 /// The batched π^n MPC solver for `num_envs` problems of fixed dimensions, in precision `T`.
@@ -211,6 +250,7 @@ impl<T: Real> PiMpcSolver<T> {
             .map(|_| WarmBlock {
                 y: vec![[T::ZERO; LANES]; SLOTS * horizon_steps * dims.nb()],
                 valid: [false; LANES],
+                rho: [T::ZERO; LANES],
             })
             .collect();
         let solutions = (0..num_envs)
@@ -321,6 +361,7 @@ impl<T: Real> PiMpcSolver<T> {
         let cone_kind = problems.first().and_then(|p| p.cones.as_ref()).map(|c| c.kind);
         let compact = settings.compact && settings.eps > 0.0;
         let new_scratch = || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels);
+        let rho0 = T::from_f64(settings.rho);
         // Round 1: the env blocks in order, warm-started in place. With compaction a block
         // stops once half of its lanes have finished and hands its running lanes on.
         let exit_first = if compact && self.warm.len() > 1 { settings.compact_below } else { 0 };
@@ -332,14 +373,22 @@ impl<T: Real> PiMpcSolver<T> {
             .enumerate()
             .map_init(new_scratch, |scratch, (bi, ((wb, out), probs))| {
                 let refs: Vec<&MpcProblem> = probs.iter().collect();
-                let mut ctl = scratch.start_block(&settings, &groups, &refs);
+                let mut rho = splat(rho0);
+                if settings.adaptive_rho && warm != WarmStart::Cold {
+                    for l in 0..LANES {
+                        if wb.valid[l] && wb.rho[l] > T::ZERO {
+                            rho[l] = wb.rho[l];
+                        }
+                    }
+                }
+                let mut ctl = scratch.start_block(&settings, &groups, &refs, rho);
                 scratch.init_from_warm(wb, warm, &ctl);
                 scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_first);
                 let mut left = Vec::new();
                 for l in 0..refs.len() {
                     match scratch.fin.get_mut(l).and_then(Option::take) {
                         Some(f) => {
-                            store_lane(wb, l, f.y.as_deref());
+                            store_lane(wb, l, f.y.as_deref(), f.rho);
                             if let Some(o) = out.get_mut(l) {
                                 *o = f.sol;
                             }
@@ -361,7 +410,11 @@ impl<T: Real> PiMpcSolver<T> {
                 .par_chunks(LANES)
                 .map_init(new_scratch, |scratch, chunk| {
                     let refs: Vec<&MpcProblem> = chunk.iter().filter_map(|st| problems.get(st.env)).collect();
-                    let mut ctl = scratch.start_block(&settings, &groups, &refs);
+                    let mut rho = splat(rho0);
+                    for (r, st) in rho.iter_mut().zip(chunk) {
+                        *r = st.rho;
+                    }
+                    let mut ctl = scratch.start_block(&settings, &groups, &refs, rho);
                     scratch.init_from_states(chunk, &mut ctl);
                     scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_at);
                     let mut done = Vec::new();
@@ -379,7 +432,7 @@ impl<T: Real> PiMpcSolver<T> {
             for (done, left) in results {
                 for (env, f) in done {
                     if let Some(wb) = self.warm.get_mut(env / LANES) {
-                        store_lane(wb, env % LANES, f.y.as_deref());
+                        store_lane(wb, env % LANES, f.y.as_deref(), f.rho);
                     }
                     if let Some(o) = self.solutions.get_mut(env) {
                         *o = f.sol;
@@ -421,15 +474,15 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
 /// to 256-bit FMAs).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn iterate_avx2_fma<T: Real>(s: &mut Scratch<T>, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
-    s.iterate_impl::<Fused>(rho, groups, cone_kind)
+fn iterate_avx2_fma<T: Real>(s: &mut Scratch<T>, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+    s.iterate_impl::<Fused>(rho, relax, groups, cone_kind)
 }
 
 /// The setup (factors, dense inverses) compiled with AVX2 enabled; it uses no fused
 /// multiply-add, so its results are those of the portable build bit for bit.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn factor_avx2<T: Real>(s: &mut Scratch<T>, rho: T) {
+fn factor_avx2<T: Real>(s: &mut Scratch<T>, rho: &Lane<T>) {
     s.factor_impl(rho);
 }
 
@@ -536,6 +589,17 @@ impl Madd for Fused {
     fn madd<T: Real>(a: T, b: T, c: T) -> T {
         a.mul_add(b, c)
     }
+}
+
+/// A lane built element by element in registers (then stored whole, so the lane loops of the
+/// kernels vectorise instead of storing element by element through possibly aliased slices).
+#[inline(always)]
+fn lanes<T: Real>(f: impl Fn(usize) -> T) -> Lane<T> {
+    let mut o = [T::ZERO; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    o
 }
 
 #[inline(always)]
@@ -798,6 +862,14 @@ impl<T: Real> Scratch<T> {
         self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, sparse, &mut self.hinvp);
     }
 
+    /// Re-packs the per-stage inverses after a refactorisation (A, B and their patterns do
+    /// not depend on ρ).
+    fn pack_inverses(&mut self, sparse: bool) {
+        let (nu, n, nb) = (self.d.nu, self.d.n, self.d.nb());
+        self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
+        self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, sparse, &mut self.hinvp);
+    }
+
     fn new(d: Dims, ngroups: usize, portable: bool) -> Self {
         let (nx, nu, n, nb) = (d.nx, d.nu, d.n, d.nb());
         let z = || [T::ZERO; LANES];
@@ -1015,7 +1087,7 @@ impl<T: Real> Scratch<T> {
     }
 
     /// Per-stage factors (see `factor_impl`), with AVX2 where available.
-    fn factor(&mut self, rho: T) {
+    fn factor(&mut self, rho: &Lane<T>) {
         #[cfg(target_arch = "x86_64")]
         if self.fma {
             #[allow(unsafe_code)]
@@ -1029,7 +1101,7 @@ impl<T: Real> Scratch<T> {
     }
 
     #[inline(always)]
-    fn factor_impl(&mut self, rho: T) {
+    fn factor_impl(&mut self, rho: &Lane<T>) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
         // input factors
@@ -1046,9 +1118,9 @@ impl<T: Real> Scratch<T> {
                         }
                     }
                     for l in 0..LANES {
-                        s[l] = rho * s[l];
+                        s[l] = rho[l] * s[l];
                         if i == j {
-                            s[l] += rho + self.wrate[i][l];
+                            s[l] += rho[l] + self.wrate[i][l];
                         }
                     }
                     m[i * nu + j] = s;
@@ -1079,10 +1151,10 @@ impl<T: Real> Scratch<T> {
                         }
                     }
                     for l in 0..LANES {
-                        acc[l] = rho * acc[l];
+                        acc[l] = rho[l] * acc[l];
                         if i == j {
-                            let extra = if i >= nx { rho } else { T::ZERO };
-                            acc[l] += extra + rho + self.qdiag[s * nb + i][l];
+                            let extra = if i >= nx { rho[l] } else { T::ZERO };
+                            acc[l] += extra + rho[l] + self.qdiag[s * nb + i][l];
                         }
                     }
                     m[i * nb + j] = acc;
@@ -1098,7 +1170,7 @@ impl<T: Real> Scratch<T> {
         }
         for i in 0..nb {
             for l in 0..LANES {
-                self.hn[i][l] = T::ONE / (self.qdiag[(n - 1) * nb + i][l] + rho);
+                self.hn[i][l] = T::ONE / (self.qdiag[(n - 1) * nb + i][l] + rho[l]);
             }
         }
         // dense inverses from the factors (one solve per unit vector; symmetric) and the
@@ -1129,22 +1201,24 @@ impl<T: Real> Scratch<T> {
         }
     }
 
-    /// One ADMM iteration from `hat` into `prev` (which then holds the new iterate); returns
-    /// the per-lane residual sum ρ Σ(‖Δθ‖² + ‖Δβ‖² + ‖Δλ‖² + ‖Δz‖² + ‖Δv‖² + ‖Δz − Δv‖²).
-    fn iterate(&mut self, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
+    /// One ADMM iteration from `hat` into `prev` (which then holds the new iterate) with the
+    /// per-lane penalty `rho` and over-relaxation `relax` (`None` = α = 1); returns the
+    /// per-lane sums of the squared iterate changes (see [`Sums`]).
+    fn iterate(&mut self, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
         #[cfg(target_arch = "x86_64")]
         if self.fma {
             #[allow(unsafe_code)]
             // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
-            return unsafe { iterate_avx2_fma(self, rho, groups, cone_kind) };
+            return unsafe { iterate_avx2_fma(self, rho, relax, groups, cone_kind) };
         }
-        self.iterate_impl::<Plain>(rho, groups, cone_kind)
+        self.iterate_impl::<Plain>(rho, relax, groups, cone_kind)
     }
 
     #[inline(always)]
-    fn iterate_impl<M: Madd>(&mut self, rho: T, groups: &[usize], cone_kind: Option<ConeKind>) -> Lane<T> {
+    fn iterate_impl<M: Madd>(&mut self, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
+        let rho = *rho;
         let third = T::ONE / T::from_f64(3.0);
         let half = T::from_f64(0.5);
         let two = T::from_f64(2.0);
@@ -1157,10 +1231,9 @@ impl<T: Real> Scratch<T> {
                 &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
                 &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb],
             );
-            for i in 0..nb {
-                for l in 0..LANES {
-                    w[i][l] = v[i][l] - be[i][l];
-                }
+            for ((wi, vi), bi) in w.iter_mut().zip(v).zip(be) {
+                let (vi, bi) = (*vi, *bi);
+                *wi = lanes(|l| vi[l] - bi[l]);
             }
             let t = &mut self.t2[..nu];
             t.copy_from_slice(&w[nx..nb]);
@@ -1171,9 +1244,8 @@ impl<T: Real> Scratch<T> {
             }
             mat_acc::<T, M>(du, &self.pminv, &self.minvp, &self.minv, s, t);
             for d in du.iter_mut() {
-                for l in 0..LANES {
-                    d[l] *= rho;
-                }
+                let di = *d;
+                *d = lanes(|l| di[l] * rho[l]);
             }
         }
         // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
@@ -1185,10 +1257,9 @@ impl<T: Real> Scratch<T> {
                 &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb],
             );
             let q = &self.qlin[s * nb..(s + 1) * nb];
-            for i in 0..nb {
-                for l in 0..LANES {
-                    xb[i][l] = q[i][l] + rho * (z[i][l] - th[i][l]);
-                }
+            for (((xi, qi), zi), ti) in xb.iter_mut().zip(q).zip(z).zip(th) {
+                let (qi, zi, ti) = (*qi, *zi, *ti);
+                *xi = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
             }
             if k < n {
                 let y = &mut self.t1[..nb];
@@ -1198,17 +1269,21 @@ impl<T: Real> Scratch<T> {
                     &hat[sl(SLOT_LA, k)..sl(SLOT_LA, k) + nb],
                 );
                 let e = &self.e[k * nx..(k + 1) * nx];
-                for i in 0..nb {
-                    let ei = if i < nx { e[i] } else { zero };
-                    for l in 0..LANES {
-                        y[i][l] = rho * (z1[i][l] - v[i][l] + la[i][l] - ei[l]);
-                    }
+                // two loops (state rows with ē, input rows without) so both vectorise; x − 0 = x
+                // exactly, so the input rows are those of the one-loop form
+                let (yx, yu) = y.split_at_mut(nx);
+                for ((((yi, zi), vi), li), ei) in yx.iter_mut().zip(z1).zip(v).zip(la).zip(e) {
+                    let (zi, vi, li, ei) = (*zi, *vi, *li, *ei);
+                    *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l] - ei[l]));
+                }
+                for (((yi, zi), vi), li) in yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&la[nx..]) {
+                    let (zi, vi, li) = (*zi, *vi, *li);
+                    *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l]));
                 }
                 let (xbx, xbu) = xb.split_at_mut(nx);
                 for (o, yi) in xbu.iter_mut().zip(&y[nx..nb]) {
-                    for l in 0..LANES {
-                        o[l] += yi[l];
-                    }
+                    let (oi, yi) = (*o, *yi);
+                    *o = lanes(|l| oi[l] + yi[l]);
                 }
                 mat_acc::<T, M>(xbx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
                 mat_acc::<T, M>(xbu, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
@@ -1220,14 +1295,16 @@ impl<T: Real> Scratch<T> {
                 mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, rhs);
             } else {
                 for (o, h) in xb.iter_mut().zip(&self.hn) {
-                    for l in 0..LANES {
-                        o[l] *= h[l];
-                    }
+                    let (oi, hi) = (*o, *h);
+                    *o = lanes(|l| oi[l] * hi[l]);
                 }
             }
         }
         // block 2 (z, v), duals, residual
         let mut res = zero;
+        let mut prim = zero;
+        let mut dual = zero;
+        let one_minus = relax.map(|al| (al, T::ONE - al));
         let slot_len = n * nb;
         let (oz_all, rest) = self.prev.split_at_mut(slot_len);
         let (ov_all, rest) = rest.split_at_mut(slot_len);
@@ -1248,10 +1325,16 @@ impl<T: Real> Scratch<T> {
             c[nx..nb].copy_from_slice(&xs[nx..nb]);
             mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
             mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
-            for (ci, li) in c.iter_mut().zip(la) {
-                for l in 0..LANES {
-                    ci[l] -= li[l];
+            let (hz, hv) = (&hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb], &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb]);
+            if let Some((al, bl)) = one_minus {
+                for ((ci, zi), vi) in c.iter_mut().zip(hz).zip(hv) {
+                    let (cv, zi, vi) = (*ci, *zi, *vi);
+                    *ci = lanes(|l| al * cv[l] + bl * (zi[l] - vi[l]));
                 }
+            }
+            for (ci, li) in c.iter_mut().zip(la) {
+                let (cv, li) = (*ci, *li);
+                *ci = lanes(|l| cv[l] - li[l]);
             }
             // b = B̄_s Δu_s + β̂_s
             let bv = &mut self.t2[..nb];
@@ -1262,18 +1345,32 @@ impl<T: Real> Scratch<T> {
             }
             bv[nx..nb].copy_from_slice(du);
             mat_acc::<T, M>(&mut bv[..nx], &self.pb, &self.bp, &self.b, s, du);
-            for (bi, bei) in bv.iter_mut().zip(be) {
-                for l in 0..LANES {
-                    bi[l] += bei[l];
+            if let Some((al, bl)) = one_minus {
+                for (bi, vi) in bv.iter_mut().zip(hv) {
+                    let (bw, vi) = (*bi, *vi);
+                    *bi = lanes(|l| al * bw[l] + bl * vi[l]);
                 }
+            }
+            for (bi, bei) in bv.iter_mut().zip(be) {
+                let (bw, bei) = (*bi, *bei);
+                *bi = lanes(|l| bw[l] + bei[l]);
             }
             // a = x̄_{s+1} + θ̂_{s+1}; z = Π((2a + b + c)/3)
             let th = &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb];
             let xb = &self.xbar[st.clone()];
             let av = &mut self.t3[..nb];
-            for ((a, x), t) in av.iter_mut().zip(xb).zip(th) {
-                for l in 0..LANES {
-                    a[l] = x[l] + t[l];
+            match one_minus {
+                None => {
+                    for ((a, x), t) in av.iter_mut().zip(xb).zip(th) {
+                        let (x, t) = (*x, *t);
+                        *a = lanes(|l| x[l] + t[l]);
+                    }
+                }
+                Some((al, bl)) => {
+                    for (((a, x), t), zi) in av.iter_mut().zip(xb).zip(th).zip(hz) {
+                        let (x, t, zi) = (*x, *t, *zi);
+                        *a = lanes(|l| (al * x[l] + bl * zi[l]) + t[l]);
+                    }
                 }
             }
             let (lo, hi) = (&self.lo[st.clone()], &self.hi[st.clone()]);
@@ -1307,9 +1404,7 @@ impl<T: Real> Scratch<T> {
                 &mut obe_all[st.clone()],
                 &mut ola_all[st.clone()],
             );
-            let (hz, hv, hth, hbe, hla) = (
-                &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
-                &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
+            let (hth, hbe, hla) = (
                 &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb],
                 &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb],
                 &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb],
@@ -1329,7 +1424,11 @@ impl<T: Real> Scratch<T> {
                     let dbe = be_new[l] - hbei[l];
                     let dla = la_new[l] - hlai[l];
                     let dzv = dz - dv;
-                    res[l] += dth * dth + dbe * dbe + dla * dla + dz * dz + dv * dv + dzv * dzv;
+                    let p = dth * dth + dbe * dbe + dla * dla;
+                    let d = dz * dz + dv * dv + dzv * dzv;
+                    res[l] += p + dz * dz + dv * dv + dzv * dzv;
+                    prim[l] += p;
+                    dual[l] += d;
                 }
                 ov[i] = v;
                 oth[i] = th_new;
@@ -1337,10 +1436,7 @@ impl<T: Real> Scratch<T> {
                 ola[i] = la_new;
             }
         }
-        for r in res.iter_mut() {
-            *r *= rho;
-        }
-        res
+        Sums { total: res, prim, dual }
     }
 
     /// Writes lane `l` of the current iterate as an unscaled solution: u from the copy z; x
@@ -1390,12 +1486,12 @@ impl<T: Real> Scratch<T> {
 
     /// Loads a block (≤ LANES problems), factors it and detects its sparsity patterns; lanes
     /// with non-finite data are finished at once with a numerical-error status.
-    fn start_block(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[&MpcProblem]) -> Ctl<T> {
+    /// `rho` is each lane's penalty (the settings' ρ, or a lane's adapted ρ).
+    fn start_block(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[&MpcProblem], rho: Lane<T>) -> Ctl<T> {
         debug_assert_eq!(groups.len(), self.ngroups);
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
-        let rho = T::from_f64(settings.rho);
         let ok = self.load(settings, groups, probs);
-        self.factor(rho);
+        self.factor(&rho);
         self.pack(settings.sparse_kernels);
         for f in &mut self.fin {
             *f = None;
@@ -1403,6 +1499,7 @@ impl<T: Real> Scratch<T> {
         let used = probs.len().min(LANES);
         let mut ctl = Ctl {
             used,
+            rho,
             alpha: splat(T::ONE),
             r_prev: splat(T::from_f64(f64::INFINITY)),
             it: [0; LANES],
@@ -1418,6 +1515,7 @@ impl<T: Real> Scratch<T> {
                 *f = Some(Finished {
                     sol: crate::reference::nan_solution(nx, nu, n),
                     y: None,
+                    rho: rho[l],
                 });
             }
         }
@@ -1447,8 +1545,58 @@ impl<T: Real> Scratch<T> {
                 }
             }
         }
+        // stored duals are scaled by the lane's ρ at the end of its last solve
+        if mode != WarmStart::Cold {
+            for l in 0..LANES {
+                if warm.valid[l] && ctl.ok[l] && warm.rho[l] > T::ZERO && warm.rho[l] != ctl.rho[l] {
+                    self.scale_duals(l, warm.rho[l] / ctl.rho[l]);
+                }
+            }
+        }
         self.prev.copy_from_slice(&self.cur);
         self.hat.copy_from_slice(&self.cur);
+    }
+
+    /// Multiplies lane `l`'s scaled duals θ, β, λ in `cur` by `f` (a ρ change ρ → ρ' scales
+    /// them by ρ/ρ').
+    fn scale_duals(&mut self, l: usize, f: T) {
+        let slot_len = self.d.n * self.d.nb();
+        for c in self.cur.iter_mut().skip(SLOT_TH * slot_len).take((SLOTS - SLOT_TH) * slot_len) {
+            c[l] *= f;
+        }
+    }
+
+    /// Residual balancing for lane `l` (see `PiMpcSettings::adaptive_rho`): returns true if its
+    /// ρ changed (its duals are rescaled and its acceleration restarted; the block must
+    /// refactor before the next iteration).
+    fn adapt_rho(&mut self, l: usize, sums: &Sums<T>, ctl: &mut Ctl<T>, tol: f64, (lo, hi): (f64, f64)) -> bool {
+        let rho = ctl.rho[l].to_f64();
+        // OSQP-style normalisation: the primal residual relative to the copies' size, the
+        // dual residual relative to the (unscaled) duals' size
+        let slot_len = self.d.n * self.d.nb();
+        let sq = |r: std::ops::Range<usize>| -> f64 {
+            self.cur.get(r).map_or(0.0, |c| c.iter().map(|v| v[l].to_f64() * v[l].to_f64()).sum::<f64>().sqrt())
+        };
+        let norm_primal = sq(0..SLOT_TH * slot_len).max(1e-12);
+        let norm_dual = (rho * sq(SLOT_TH * slot_len..SLOTS * slot_len)).max(1e-12);
+        let r_prim = sums.prim[l].to_f64().sqrt() / norm_primal;
+        let r_dual = rho * sums.dual[l].to_f64().sqrt() / norm_dual;
+        if !(r_prim.is_finite() && r_dual.is_finite() && r_prim > 0.0 && r_dual > 0.0) {
+            return false;
+        }
+        let cand = (rho * (r_prim / r_dual).sqrt()).clamp(lo, hi);
+        if cand <= rho * tol && cand >= rho / tol {
+            return false;
+        }
+        let new = T::from_f64(cand);
+        self.scale_duals(l, ctl.rho[l] / new);
+        for (h, c) in self.hat.iter_mut().zip(&self.cur) {
+            h[l] = c[l];
+        }
+        ctl.rho[l] = new;
+        ctl.alpha[l] = T::ONE;
+        ctl.r_prev[l] = T::from_f64(f64::INFINITY);
+        true
     }
 
     /// Initial iterate and acceleration state from saved lanes of an interrupted block.
@@ -1476,6 +1624,7 @@ impl<T: Real> Scratch<T> {
             env,
             cur: self.cur.iter().map(|c| c[l]).collect(),
             hat: self.hat.iter().map(|h| h[l]).collect(),
+            rho: ctl.rho[l],
             alpha: ctl.alpha[l],
             r_prev: ctl.r_prev[l],
             it: ctl.it[l],
@@ -1498,18 +1647,25 @@ impl<T: Real> Scratch<T> {
         exit_at: usize,
     ) {
         let (n, nb) = (self.d.n, self.d.nb());
-        let rho = T::from_f64(settings.rho);
+        let rho0 = T::from_f64(settings.rho);
         let eta = T::from_f64(settings.restart_eta);
         let eps = settings.eps;
         let denom = (n * nb) as f64;
+        let relax = (settings.relaxation != 1.0).then(|| T::from_f64(settings.relaxation));
+        let (rho_lo, rho_hi) = (settings.rho * 1e-4, settings.rho * 1e4);
         let start_active = (0..ctl.used).filter(|&l| !ctl.done[l]).count();
         if start_active == 0 {
             return;
         }
         let exit_at = exit_at.min(start_active - 1);
         loop {
-            let r = self.iterate(rho, groups, cone_kind);
+            let sums = self.iterate(&ctl.rho, relax, groups, cone_kind);
             std::mem::swap(&mut self.cur, &mut self.prev); // cur = new, prev = old
+            // the stop residual in the settings' ρ units (independent of a lane's adapted ρ)
+            let mut r = sums.total;
+            for v in r.iter_mut() {
+                *v *= rho0;
+            }
             let mut coef = splat(T::ZERO);
             for l in 0..LANES {
                 if settings.accelerate && r[l] < eta * ctl.r_prev[l] {
@@ -1525,6 +1681,7 @@ impl<T: Real> Scratch<T> {
             }
             self.extrapolate(&coef);
             let mut active = 0;
+            let mut refactor = false;
             for l in 0..ctl.used {
                 if ctl.done[l] {
                     continue;
@@ -1541,13 +1698,20 @@ impl<T: Real> Scratch<T> {
                     SolveStatus::MaxIterations
                 } else {
                     active += 1;
+                    if settings.adaptive_rho && it % settings.rho_adapt_interval == 0 {
+                        refactor |= self.adapt_rho(l, &sums, ctl, settings.rho_adapt_tolerance, (rho_lo, rho_hi));
+                    }
                     continue;
                 };
                 ctl.done[l] = true;
                 let fin = if status == SolveStatus::NumericalError {
                     let mut sol = crate::reference::nan_solution(self.d.nx, self.d.nu, n);
                     sol.iterations = it;
-                    Finished { sol, y: None }
+                    Finished {
+                        sol,
+                        y: None,
+                        rho: ctl.rho[l],
+                    }
                 } else {
                     let mut sol = EnvSolution::default();
                     self.extract(l, &mut sol, probs.get(l).copied(), settings.rollout_states);
@@ -1557,17 +1721,32 @@ impl<T: Real> Scratch<T> {
                     Finished {
                         sol,
                         y: Some(self.cur.iter().map(|c| c[l]).collect()),
+                        rho: ctl.rho[l],
                     }
                 };
                 if let Some(f) = self.fin.get_mut(l) {
                     *f = Some(fin);
                 }
             }
+            if refactor && active > exit_at {
+                self.factor(&ctl.rho);
+                self.pack_inverses(settings.sparse_kernels);
+            }
             if active == 0 || active <= exit_at {
                 break;
             }
         }
     }
+}
+
+/// Per-lane sums of squared iterate changes of one iteration (scaled units, against the
+/// extrapolated point): `total` = Σ(‖Δθ‖² + ‖Δβ‖² + ‖Δλ‖² + ‖Δz‖² + ‖Δv‖² + ‖Δz − Δv‖²) (the
+/// stop residual is settings ρ × total), `prim` = the dual-change part (= the primal
+/// residuals x̄ − z, B̄Δu − v, z − v − Āx̄ − ē), `dual` = the copy-change part.
+struct Sums<T: Real> {
+    total: Lane<T>,
+    prim: Lane<T>,
+    dual: Lane<T>,
 }
 
 /// What a later-round block returns: its stopped envs (env index, result) and its still
@@ -1577,6 +1756,8 @@ type RoundOut<T> = (Vec<(usize, Finished<T>)>, Vec<LaneState<T>>);
 /// Acceleration and stop state of a block's lanes.
 struct Ctl<T: Real> {
     used: usize,
+    /// Per-lane ADMM penalty.
+    rho: Lane<T>,
     alpha: Lane<T>,
     r_prev: Lane<T>,
     it: [u32; LANES],
@@ -1590,6 +1771,8 @@ struct Ctl<T: Real> {
 struct Finished<T: Real> {
     sol: EnvSolution,
     y: Option<Vec<T>>,
+    /// The lane's ρ at the end (its duals in `y` are scaled by it).
+    rho: T,
 }
 
 /// A running lane of an interrupted block: everything its remaining iterations depend on
@@ -1598,6 +1781,7 @@ struct LaneState<T: Real> {
     env: usize,
     cur: Vec<T>,
     hat: Vec<T>,
+    rho: T,
     alpha: T,
     r_prev: T,
     it: u32,
@@ -1605,9 +1789,12 @@ struct LaneState<T: Real> {
 }
 
 /// Writes a stopped lane's final iterate into its warm-start block (`None`: no warm start).
-fn store_lane<T: Real>(wb: &mut WarmBlock<T>, l: usize, y: Option<&[T]>) {
+fn store_lane<T: Real>(wb: &mut WarmBlock<T>, l: usize, y: Option<&[T]>, rho: T) {
     match y {
         Some(y) => {
+            if let Some(r) = wb.rho.get_mut(l) {
+                *r = rho;
+            }
             for (w, v) in wb.y.iter_mut().zip(y) {
                 if let Some(slot) = w.get_mut(l) {
                     *slot = *v;
