@@ -1,7 +1,8 @@
 //! Planner (compact biped, 256 envs, warm, its tolerance) in a closed loop with model mismatch:
-//! CPU ms per solve and iterations.
+//! CPU ms per solve and iterations, and the accuracy of the last re-plan of 32 envs against
+//! Clarabel (median relative u₀ error, median of each env's max CoM error).
 use mpcrl_mpc::bench::random_inputs;
-use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner};
+use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, solve_clarabel};
 
 fn cpu_secs() -> f64 {
     let Ok(st) = std::fs::read_to_string("/proc/self/stat") else { return f64::NAN };
@@ -11,7 +12,7 @@ fn cpu_secs() -> f64 {
     (t(11) + t(12)) / 100.0
 }
 
-/// `planner_probe [eps] [max_iter] [relaxation]` (defaults 1e-2, the planner's cap, 1.0). The
+/// `planner_probe [eps] [max_iter] [variant]` (defaults 1e-2, the planner's cap, its settings). The
 /// RL training setting is `planner_probe 3e-2 100` (biped preset: eps 3e-2, cap 100).
 fn main() {
     let arg = |i: usize| std::env::args().nth(i).and_then(|s| s.parse::<f64>().ok());
@@ -21,8 +22,18 @@ fn main() {
     if let Some(cap) = arg(2) {
         p.solver.max_iter = cap as u32;
     }
-    if let Some(alpha) = arg(3) {
-        p.solver.relaxation = alpha;
+    // arg 3: settings variant, e.g. `relax=1.6,adaptive,interval=10,tol=2,rho=4`
+    for part in std::env::args().nth(3).unwrap_or_default().split(',') {
+        let (k, v) = part.split_once('=').unwrap_or((part, ""));
+        let num = v.parse::<f64>().ok();
+        match (k, num) {
+            ("relax", Some(a)) => p.solver.relaxation = a,
+            ("adaptive", _) => p.solver.adaptive_rho = true,
+            ("interval", Some(i)) => p.solver.rho_adapt_interval = i as u32,
+            ("tol", Some(t)) => p.solver.rho_adapt_tolerance = t,
+            ("rho", Some(r)) => p.solver.rho = r,
+            _ => {}
+        }
     }
     let envs = 256;
     let solves = 40;
@@ -67,6 +78,26 @@ fn main() {
         }
     }
     let m = (solves - 5) as f64;
+    // accuracy of the last re-plan against the exact solution
+    let (mut rel, mut com) = (Vec::new(), Vec::new());
+    for (i, (prob, plan)) in planner.last_problems().iter().zip(planner.plans()).take(32).enumerate() {
+        let Ok(r) = solve_clarabel(prob, i, &ClarabelSettings::default()) else { continue };
+        let (Some(u0), Some(w0)) = (r.u.first(), plan.foot_wrenches.first()) else { continue };
+        let ua: Vec<f64> = w0.iter().flatten().map(|v| *v as f64).collect();
+        let d = ua.iter().zip(u0).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        rel.push(d / u0.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0));
+        let e = plan
+            .states
+            .iter()
+            .zip(&r.x)
+            .flat_map(|(a, b)| a.iter().zip(b).take(3).map(|(p, q)| (*p as f64 - q).abs()))
+            .fold(0.0, f64::max);
+        com.push(e);
+    }
+    rel.sort_by(f64::total_cmp);
+    com.sort_by(f64::total_cmp);
+    let med = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
+    println!("last re-plan vs Clarabel (32 envs): median rel u0 error {:.2e}, median CoM error {:.2} mm", med(&rel), med(&com) * 1e3);
     all_its.sort_unstable();
     let q = |f: f64| all_its.get(((all_its.len().max(1) - 1) as f64 * f) as usize).copied().unwrap_or(0);
     println!(

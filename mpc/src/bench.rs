@@ -27,6 +27,10 @@ pub struct BenchConfig {
     pub rho: f64,
     /// Input scaling factor (default 0.05, the centroidal planner default; 1.0 = reference).
     pub input_scale: f64,
+    /// Over-relaxation α of both solves (default 1.0 = none; `PiMpcSettings::relaxation`).
+    pub relaxation: f64,
+    /// Residual-balancing ρ in both solves (default false; `PiMpcSettings::adaptive_rho`).
+    pub adaptive_rho: bool,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
     pub clarabel_sample: usize,
@@ -44,6 +48,8 @@ impl Default for BenchConfig {
             warm_max_iter: 200,
             rho: 3.0,
             input_scale: 0.05,
+            relaxation: 1.0,
+            adaptive_rho: false,
             clarabel_sample: 64,
             seed: 0,
         }
@@ -254,6 +260,8 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
                 input_scale: cfg.input_scale,
                 eps: 0.0,
                 max_iter: cfg.cold_iters,
+                relaxation: cfg.relaxation,
+                adaptive_rho: cfg.adaptive_rho,
                 ..PiMpcSettings::default()
             };
             let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
@@ -284,6 +292,8 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
                 input_scale: cfg.input_scale,
                 eps: cfg.warm_eps,
                 max_iter: cfg.warm_max_iter,
+                relaxation: cfg.relaxation,
+                adaptive_rho: cfg.adaptive_rho,
                 ..PiMpcSettings::default()
             };
             solver.set_settings(warm)?;

@@ -474,8 +474,8 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
 /// to 256-bit FMAs).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn iterate_avx2_fma<T: Real>(s: &mut Scratch<T>, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
-    s.iterate_impl::<Fused>(rho, relax, groups, cone_kind)
+fn iterate_avx2_fma<T: Real, const SPLIT: bool>(s: &mut Scratch<T>, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+    s.iterate_impl::<Fused, SPLIT>(rho, relax, groups, cone_kind)
 }
 
 /// The setup (factors, dense inverses) compiled with AVX2 enabled; it uses no fused
@@ -770,24 +770,41 @@ fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi
 }
 
 /// Nonzero pattern of a matrix shape shared by a block's stages and lanes (an entry is kept
-/// if it is nonzero in any lane of any stage), in row-major order. Skipping an entry that is
-/// zero in every lane changes no nonzero result (a product with an exact zero adds ±0), so
-/// each env's values do not depend on its block neighbours' patterns; only the sign of an
-/// exact zero can, and outputs are written as +0.
+/// if it is nonzero in any lane of any stage). Skipping an entry that is zero in every lane
+/// changes no nonzero result (a product with an exact zero adds ±0), so each env's values do
+/// not depend on its block neighbours' patterns; only the sign of an exact zero can, and
+/// outputs are written as +0.
+///
+/// The kept rows are grouped by their number of nonzeros ([`RowGroup`]) so the product runs a
+/// fixed-width, fully unrolled kernel over four rows at a time (four independent FMA chains in
+/// flight instead of one short chain per row); each row still sums its entries in column
+/// order starting from its old value, as the dense kernel does.
 #[derive(Clone, Debug, Default)]
 struct Pattern {
     /// Use the dense kernel (the pattern is more than 3/4 full).
     dense: bool,
     ncols: usize,
-    /// Per row, the range of its entries in `cols` / in a stage's packed values.
-    rows: Vec<(usize, usize)>,
-    /// Column of each kept entry.
+    /// Kept entries per stage.
+    nnz: usize,
+    /// Rows with the same number of nonzeros (rows without any are left out).
+    groups: Vec<RowGroup>,
+}
+
+/// Rows of a [`Pattern`] with `width` nonzeros each.
+#[derive(Clone, Debug, Default)]
+struct RowGroup {
+    width: usize,
+    /// Offset of the group's values within a stage's packed values.
+    start: usize,
+    rows: Vec<usize>,
+    /// Columns, `width` per row, in increasing order.
     cols: Vec<usize>,
 }
 
 impl Pattern {
     /// Detects the pattern of `stages` row-major `nrows × ncols` matrices stored back to back
-    /// in `m` and packs their kept entries stage after stage into `packed`.
+    /// in `m` and packs their kept entries stage after stage (group by group, row by row) into
+    /// `packed`.
     fn detect<T: Real>(m: &[Lane<T>], stages: usize, nrows: usize, ncols: usize, sparse: bool, packed: &mut Vec<Lane<T>>) -> Self {
         let size = nrows * ncols;
         let mut nz = vec![false; size];
@@ -800,30 +817,83 @@ impl Pattern {
         let mut p = Pattern {
             dense: !sparse || 4 * nnz > 3 * size,
             ncols,
-            rows: Vec::with_capacity(nrows),
-            cols: Vec::with_capacity(nnz),
+            nnz,
+            groups: Vec::new(),
         };
         packed.clear();
         if p.dense {
             return p;
         }
-        for r in 0..nrows {
-            let start = p.cols.len();
-            for c in 0..ncols {
-                if nz.get(r * ncols + c).copied().unwrap_or(false) {
-                    p.cols.push(c);
-                }
+        let row_cols: Vec<Vec<usize>> = (0..nrows)
+            .map(|r| (0..ncols).filter(|&c| nz.get(r * ncols + c).copied().unwrap_or(false)).collect())
+            .collect();
+        let mut start = 0;
+        for width in 1..=ncols {
+            let rows: Vec<usize> = (0..nrows).filter(|&r| row_cols.get(r).is_some_and(|c| c.len() == width)).collect();
+            if rows.is_empty() {
+                continue;
             }
-            p.rows.push((start, p.cols.len()));
+            let cols: Vec<usize> = rows.iter().flat_map(|&r| row_cols.get(r).cloned().unwrap_or_default()).collect();
+            p.groups.push(RowGroup { width, start, rows, cols });
+            start += p.groups.last().map_or(0, |g| g.cols.len());
         }
         for st in m.chunks_exact(size.max(1)).take(stages) {
-            for (r, &(a, b)) in p.rows.iter().enumerate() {
-                for &c in p.cols.get(a..b).unwrap_or(&[]) {
-                    packed.push(st.get(r * ncols + c).copied().unwrap_or([T::ZERO; LANES]));
+            for g in &p.groups {
+                for (i, &r) in g.rows.iter().enumerate() {
+                    for &c in g.cols.get(i * g.width..(i + 1) * g.width).unwrap_or(&[]) {
+                        packed.push(st.get(r * ncols + c).copied().unwrap_or([T::ZERO; LANES]));
+                    }
                 }
             }
         }
         p
+    }
+}
+
+/// y[r] += Σ_k v[r, k] x[c[r, k]] for the rows of one group of width `W`, four rows at a time.
+#[inline(always)]
+fn group_acc<T: Real, M: Madd, const W: usize>(y: &mut [Lane<T>], rows: &[usize], cols: &[usize], vals: &[Lane<T>], x: &[Lane<T>]) {
+    let mut rch = rows.chunks_exact(4);
+    let mut cch = cols.chunks_exact(4 * W);
+    let mut vch = vals.chunks_exact(4 * W);
+    for ((r4, c4), v4) in (&mut rch).zip(&mut cch).zip(&mut vch) {
+        let mut acc = [y[r4[0]], y[r4[1]], y[r4[2]], y[r4[3]]];
+        for k in 0..W {
+            for (q, a) in acc.iter_mut().enumerate() {
+                let (xv, v) = (x[c4[q * W + k]], v4[q * W + k]);
+                for l in 0..LANES {
+                    a[l] = M::madd(v[l], xv[l], a[l]);
+                }
+            }
+        }
+        for (q, a) in acc.iter().enumerate() {
+            y[r4[q]] = *a;
+        }
+    }
+    for ((&r, c), v) in rch.remainder().iter().zip(cch.remainder().chunks_exact(W)).zip(vch.remainder().chunks_exact(W)) {
+        let mut a = y[r];
+        for k in 0..W {
+            let (xv, vk) = (x[c[k]], v[k]);
+            for l in 0..LANES {
+                a[l] = M::madd(vk[l], xv[l], a[l]);
+            }
+        }
+        y[r] = a;
+    }
+}
+
+/// [`group_acc`] for any width (groups wider than the unrolled kernels).
+#[inline(always)]
+fn group_acc_dyn<T: Real, M: Madd>(y: &mut [Lane<T>], g: &RowGroup, vals: &[Lane<T>], x: &[Lane<T>]) {
+    for ((&r, c), v) in g.rows.iter().zip(g.cols.chunks_exact(g.width)).zip(vals.chunks_exact(g.width)) {
+        let mut a = y[r];
+        for (vk, &ck) in v.iter().zip(c) {
+            let xv = x[ck];
+            for l in 0..LANES {
+                a[l] = M::madd(vk[l], xv[l], a[l]);
+            }
+        }
+        y[r] = a;
     }
 }
 
@@ -835,17 +905,18 @@ fn mat_acc<T: Real, M: Madd>(y: &mut [Lane<T>], pat: &Pattern, packed: &[Lane<T>
         let size = y.len() * pat.ncols;
         gemv_acc::<T, M>(y, &dense[stage * size..(stage + 1) * size], x, pat.ncols);
     } else {
-        let nnz = pat.cols.len();
-        let vals = &packed[stage * nnz..(stage + 1) * nnz];
-        for (yi, &(a, b)) in y.iter_mut().zip(&pat.rows) {
-            let mut acc = *yi;
-            for (v, &c) in vals[a..b].iter().zip(&pat.cols[a..b]) {
-                let xj = x[c];
-                for l in 0..LANES {
-                    acc[l] = M::madd(v[l], xj[l], acc[l]);
-                }
+        let vals = &packed[stage * pat.nnz..(stage + 1) * pat.nnz];
+        for g in &pat.groups {
+            let v = &vals[g.start..g.start + g.cols.len()];
+            match g.width {
+                1 => group_acc::<T, M, 1>(y, &g.rows, &g.cols, v, x),
+                2 => group_acc::<T, M, 2>(y, &g.rows, &g.cols, v, x),
+                3 => group_acc::<T, M, 3>(y, &g.rows, &g.cols, v, x),
+                4 => group_acc::<T, M, 4>(y, &g.rows, &g.cols, v, x),
+                5 => group_acc::<T, M, 5>(y, &g.rows, &g.cols, v, x),
+                6 => group_acc::<T, M, 6>(y, &g.rows, &g.cols, v, x),
+                _ => group_acc_dyn::<T, M>(y, g, v, x),
             }
-            *yi = acc;
         }
     }
 }
@@ -1203,19 +1274,30 @@ impl<T: Real> Scratch<T> {
 
     /// One ADMM iteration from `hat` into `prev` (which then holds the new iterate) with the
     /// per-lane penalty `rho` and over-relaxation `relax` (`None` = α = 1); returns the
-    /// per-lane sums of the squared iterate changes (see [`Sums`]).
-    fn iterate(&mut self, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+    /// per-lane sums of the squared iterate changes (see [`Sums`]; `prim` and `dual` only
+    /// with `split`, which adaptive ρ needs, else zero).
+    fn iterate(&mut self, rho: &Lane<T>, relax: Option<T>, split: bool, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
         #[cfg(target_arch = "x86_64")]
         if self.fma {
             #[allow(unsafe_code)]
             // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
-            return unsafe { iterate_avx2_fma(self, rho, relax, groups, cone_kind) };
+            return unsafe {
+                if split {
+                    iterate_avx2_fma::<T, true>(self, rho, relax, groups, cone_kind)
+                } else {
+                    iterate_avx2_fma::<T, false>(self, rho, relax, groups, cone_kind)
+                }
+            };
         }
-        self.iterate_impl::<Plain>(rho, relax, groups, cone_kind)
+        if split {
+            self.iterate_impl::<Plain, true>(rho, relax, groups, cone_kind)
+        } else {
+            self.iterate_impl::<Plain, false>(rho, relax, groups, cone_kind)
+        }
     }
 
     #[inline(always)]
-    fn iterate_impl<M: Madd>(&mut self, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+    fn iterate_impl<M: Madd, const SPLIT: bool>(&mut self, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
         let rho = *rho;
@@ -1425,10 +1507,11 @@ impl<T: Real> Scratch<T> {
                     let dla = la_new[l] - hlai[l];
                     let dzv = dz - dv;
                     let p = dth * dth + dbe * dbe + dla * dla;
-                    let d = dz * dz + dv * dv + dzv * dzv;
                     res[l] += p + dz * dz + dv * dv + dzv * dzv;
-                    prim[l] += p;
-                    dual[l] += d;
+                    if SPLIT {
+                        prim[l] += p;
+                        dual[l] += dz * dz + dv * dv + dzv * dzv;
+                    }
                 }
                 ov[i] = v;
                 oth[i] = th_new;
@@ -1659,7 +1742,7 @@ impl<T: Real> Scratch<T> {
         }
         let exit_at = exit_at.min(start_active - 1);
         loop {
-            let sums = self.iterate(&ctl.rho, relax, groups, cone_kind);
+            let sums = self.iterate(&ctl.rho, relax, settings.adaptive_rho, groups, cone_kind);
             std::mem::swap(&mut self.cur, &mut self.prev); // cur = new, prev = old
             // the stop residual in the settings' ρ units (independent of a lane's adapted ρ)
             let mut r = sums.total;

@@ -55,6 +55,12 @@ pub struct SolveArgs {
     /// Factor on the cost-based input scaling (1.0 = reference pi^n MPC).
     #[arg(long, default_value_t = 1.0)]
     input_scale: f64,
+    /// Over-relaxation alpha in (0, 2) (1.0 = none).
+    #[arg(long, default_value_t = 1.0)]
+    relaxation: f64,
+    /// Residual-balancing rho per env.
+    #[arg(long)]
+    adaptive_rho: bool,
     /// Also solve with Clarabel and print the per-env differences.
     #[arg(long)]
     check: bool,
@@ -81,6 +87,8 @@ impl SolveArgs {
             eps: self.eps,
             rho: self.rho,
             input_scale: self.input_scale,
+            relaxation: self.relaxation,
+            adaptive_rho: self.adaptive_rho,
             ..PiMpcSettings::default()
         };
         let t = std::time::Instant::now();
@@ -149,6 +157,12 @@ pub struct BenchMpcArgs {
     /// Factor on the cost-based input scaling (1.0 = reference pi^n MPC).
     #[arg(long, default_value_t = 0.05)]
     input_scale: f64,
+    /// Over-relaxation alpha in (0, 2) of both solves (1.0 = none).
+    #[arg(long, default_value_t = 1.0)]
+    relaxation: f64,
+    /// Residual-balancing rho per env in both solves.
+    #[arg(long)]
+    adaptive_rho: bool,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.
     #[arg(long, default_value_t = 64)]
     clarabel_sample: usize,
@@ -169,6 +183,8 @@ impl BenchMpcArgs {
             warm_max_iter: self.warm_max_iter,
             rho: self.rho,
             input_scale: self.input_scale,
+            relaxation: self.relaxation,
+            adaptive_rho: self.adaptive_rho,
             clarabel_sample: self.clarabel_sample,
             seed: self.seed,
         };

@@ -1,0 +1,42 @@
+//! CPU time of the batched solve alone (summed per-thread schedstat, ns resolution):
+//! `kernel_probe [envs] [repeats] [iterations]` — cold solves of the bench's centroidal family
+//! (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per solve and per iteration.
+use mpcrl_mpc::bench::random_inputs;
+use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
+use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
+
+/// CPU seconds of all threads of this process (sum of /proc/self/task/*/schedstat).
+fn cpu_secs() -> f64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return f64::NAN };
+    dir.filter_map(Result::ok)
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()))
+        .sum::<f64>()
+        / 1e9
+}
+
+fn main() {
+    let arg = |i: usize, d: usize| std::env::args().nth(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let (envs, reps, iters) = (arg(1, 1024), arg(2, 7), arg(3, 200) as u32);
+    let params = CentroidalParams::themis();
+    let problems: Vec<MpcProblem> = random_inputs(&params, envs, 0).iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
+    let s = PiMpcSettings {
+        rho: 3.0,
+        input_scale: 0.05,
+        eps: 0.0,
+        max_iter: iters,
+        ..PiMpcSettings::default()
+    };
+    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else { return };
+    let _ = solver.solve(&problems, WarmStart::Cold);
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let c = cpu_secs();
+            let _ = solver.solve(&problems, WarmStart::Cold);
+            cpu_secs() - c
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    let (min, med) = (t.first().copied().unwrap_or(f64::NAN), t.get(t.len() / 2).copied().unwrap_or(f64::NAN));
+    println!("{envs} x 10 cold {iters} it: CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)", min * 1e3, med * 1e3, min * 1e3 / iters as f64);
+}
