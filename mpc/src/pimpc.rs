@@ -810,7 +810,8 @@ impl Pattern {
         let mut nz = vec![false; size];
         for st in m.chunks_exact(size.max(1)).take(stages) {
             for (f, v) in nz.iter_mut().zip(st) {
-                *f |= v.iter().any(|x| *x != T::ZERO);
+                // no short circuit: a branch-free lane compare
+                *f |= v.iter().fold(false, |a, x| a | (*x != T::ZERO));
             }
         }
         let nnz = nz.iter().filter(|f| **f).count();
@@ -1179,8 +1180,9 @@ impl<T: Real> Scratch<T> {
         for k in 0..n {
             let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
             let m = &mut self.mat[..nu * nu];
+            // symmetric: the lower triangle, mirrored (x·y = y·x exactly, same summation order)
             for i in 0..nu {
-                for j in 0..nu {
+                for j in 0..=i {
                     let mut s = zero;
                     for r in 0..nx {
                         let (x, y) = (bk[r * nu + i], bk[r * nu + j]);
@@ -1195,6 +1197,7 @@ impl<T: Real> Scratch<T> {
                         }
                     }
                     m[i * nu + j] = s;
+                    m[j * nu + i] = s;
                 }
             }
             chol_factor(
