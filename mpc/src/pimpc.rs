@@ -1784,7 +1784,7 @@ impl<T: Real> Scratch<T> {
                     SolveStatus::MaxIterations
                 } else {
                     active += 1;
-                    if settings.adaptive_rho && it % settings.rho_adapt_interval == 0 {
+                    if settings.adaptive_rho && it.is_multiple_of(settings.rho_adapt_interval) {
                         refactor |= self.adapt_rho(l, &sums, ctl, settings.rho_adapt_tolerance, (rho_lo, rho_hi));
                     }
                     continue;
