@@ -1,5 +1,5 @@
 //! Planner (compact biped, 256 envs, warm, its tolerance) in a closed loop with model mismatch:
-//! CPU ms per solve and iterations, and the accuracy of the last re-plan of 32 envs against
+//! CPU ms per solve and iterations, and the accuracy of the last re-plan of 128 envs against
 //! Clarabel (median relative u₀ error, median of each env's max CoM error).
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, solve_clarabel};
@@ -80,7 +80,7 @@ fn main() {
     let m = (solves - 5) as f64;
     // accuracy of the last re-plan against the exact solution
     let (mut rel, mut com) = (Vec::new(), Vec::new());
-    for (i, (prob, plan)) in planner.last_problems().iter().zip(planner.plans()).take(32).enumerate() {
+    for (i, (prob, plan)) in planner.last_problems().iter().zip(planner.plans()).take(128).enumerate() {
         let Ok(r) = solve_clarabel(prob, i, &ClarabelSettings::default()) else { continue };
         let (Some(u0), Some(w0)) = (r.u.first(), plan.foot_wrenches.first()) else { continue };
         let ua: Vec<f64> = w0.iter().flatten().map(|v| *v as f64).collect();
@@ -97,7 +97,7 @@ fn main() {
     rel.sort_by(f64::total_cmp);
     com.sort_by(f64::total_cmp);
     let med = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
-    println!("last re-plan vs Clarabel (32 envs): median rel u0 error {:.2e}, median CoM error {:.2} mm", med(&rel), med(&com) * 1e3);
+    println!("last re-plan vs Clarabel (128 envs): median rel u0 error {:.2e}, median CoM error {:.2} mm", med(&rel), med(&com) * 1e3);
     all_its.sort_unstable();
     let q = |f: f64| all_its.get(((all_its.len().max(1) - 1) as f64 * f) as usize).copied().unwrap_or(0);
     println!(
