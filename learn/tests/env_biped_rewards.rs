@@ -65,6 +65,10 @@ fn frame(j: &JointInfo, lin_vel_world: [f32; 3]) -> RobotFrame {
 }
 
 fn value(term: &RewardTerm, f: &RobotFrame, j: &JointInfo, command: [f32; 3]) -> f32 {
+    value_at_phase(term, f, j, command, 0.0)
+}
+
+fn value_at_phase(term: &RewardTerm, f: &RobotFrame, j: &JointInfo, command: [f32; 3], phase_rad: f32) -> f32 {
     let landmarks = Landmarks { fractions: vec![0.0, 0.25, 0.5, 0.75, 1.0], alphas: vec![0.5, 0.25, 0.15, 0.07, 0.03] };
     let feet = [FootHistory { was_in_contact: true, ..FootHistory::default() }; 2];
     let action = [0.1f32; 12];
@@ -73,8 +77,8 @@ fn value(term: &RewardTerm, f: &RobotFrame, j: &JointInfo, command: [f32; 3]) ->
         feet: &feet,
         joints: j,
         command,
-        // φ = 0: the reward clock wants both feet in stance (sin π, sin 0 < 0.5).
-        phase_rad: 0.0,
+        // φ = 0 (the default): the reward clock wants both feet in stance (sin π, sin 0 < 0.5).
+        phase_rad,
         action: &action,
         prev_action: &action,
         prev_ang_mom: [0.0; 3],
@@ -99,7 +103,7 @@ fn perfect_tracking_in_the_default_pose_reaches_every_term_maximum() {
     // the desired stance), 0 for every penalty.
     let best = |kind: &str| match kind {
         "track_linear_velocity" | "track_angular_velocity" | "upright" | "pose" | "foot_gait"
-        | "foot_flat_orientation" => 1.0,
+        | "foot_flat_orientation" | "gait_reference" => 1.0,
         _ => 0.0,
     };
     let mut checked = 0;
@@ -109,7 +113,7 @@ fn perfect_tracking_in_the_default_pose_reaches_every_term_maximum() {
         assert!((v - want).abs() < 1e-6, "{name}: {v} at perfect tracking, best is {want} (weight {weight})");
         checked += 1;
     }
-    assert_eq!(checked, 16, "every Locomotion-Biped term checked");
+    assert_eq!(checked, 17, "every Locomotion-Biped term checked");
     // And a tracking error lowers the tracking term by exp(−e²/0.25): 0.25 m/s short in v_x.
     let slow = frame(&j, [0.25, 0.2, 0.0]);
     let track = &cfg.env.rewards.get("track_linear_velocity").unwrap().term;
@@ -152,4 +156,37 @@ fn play_mode_keeps_the_fall_terminations_that_evaluation_counts() {
         assert!(matches!(t.get("fell_over"), Some(TerminationTerm::BadOrientation { .. })), "{task}");
         assert!(matches!(t.get("illegal_contact"), Some(TerminationTerm::IllegalContact { .. })), "{task}");
     }
+}
+
+#[test]
+fn gait_reference_follows_the_swing_bump_of_each_leg_by_hand() {
+    let j = joints();
+    let cfg = tasks::resolve("MPC-Guided-Locomotion-Biped", &[]).unwrap();
+    let term = cfg.env.rewards.get("gait_reference").unwrap().term.clone();
+    let walk = [0.5, 0.0, 0.0];
+    let half_pi = std::f32::consts::FRAC_PI_2;
+    let at_default = frame(&j, [0.5, 0.0, 0.0]);
+    // φ = π/2: the right leg is mid-swing (bump sin φ = 1), the left in stance (sin(φ+π) < 0).
+    // Its reference is hip −0.3, knee +0.6, ankle −0.3 from the default, so at the default
+    // pose ‖q − q_ref‖ = √0.54 = 0.734847 and the value is exp(−0.734847/0.5) = 0.229996.
+    let v = value_at_phase(&term, &at_default, &j, walk, half_pi);
+    assert!((v - 0.229_996).abs() < 1e-5, "right mid-swing at the default pose: {v}");
+    // The same fold on the right leg (indices 2–4) is exactly the reference: value 1.
+    let mut folded = at_default.clone();
+    for (i, d) in [(2, -0.3), (3, 0.6), (4, -0.3)] {
+        folded.joint_pos_rad[i] += d;
+    }
+    let v = value_at_phase(&term, &folded, &j, walk, half_pi);
+    assert!((v - 1.0).abs() < 1e-6, "right leg on its reference: {v}");
+    // φ = 3π/2 swings the left leg instead: the right leg's fold and the left leg's missing
+    // fold both count, ‖q − q_ref‖ = √1.08 = 1.039230, exp(−1.039230/0.5) = 0.125123.
+    let v = value_at_phase(&term, &folded, &j, walk, 3.0 * half_pi);
+    assert!((v - 0.125_123).abs() < 1e-5, "right fold while the left swings: {v}");
+    // φ = π/6: bump sin(π/6) = 0.5, so the error at the default pose halves:
+    // exp(−0.367423/0.5) = 0.479579.
+    let v = value_at_phase(&term, &at_default, &j, walk, std::f32::consts::FRAC_PI_6);
+    assert!((v - 0.479_579).abs() < 1e-5, "quarter swing: {v}");
+    // A standing command references the default pose at any phase.
+    let v = value_at_phase(&term, &at_default, &j, [0.0; 3], half_pi);
+    assert!((v - 1.0).abs() < 1e-6, "standing: {v}");
 }

@@ -481,6 +481,46 @@ impl Default for FootGaitParams {
     }
 }
 
+/// `gait_reference` parameters: a phase-clock joint reference for the swing leg.
+///
+/// q_ref,j = q⁰_j + b_side(φ)·offset_j with the swing bump b = max(0, sin(φ + 2π·o_side)) (the
+/// MPC clock's swing half, peaking mid-swing), offset_j from the first pattern of
+/// `swing_offsets_rad` contained in the joint name, side from the name's suffix. The value is
+/// exp(−‖q − q_ref‖/σ) over all joints; while standing (s_cmd ≤ `command_threshold`) the
+/// reference is the default pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GaitReferenceParams {
+    /// Mid-swing offset from the default pose [rad] by joint-name pattern (case-insensitive).
+    /// Defaults, for hip/knee/ankle pitch axes along +y (the shipped models): hip_pitch −0.3,
+    /// knee +0.6, ankle_pitch −0.3 (a fold that lifts the biped's foot ≈ 8 cm, keeps it flat
+    /// and under the hip).
+    pub swing_offsets_rad: TermMap<f32>,
+    /// Name suffixes (case-insensitive) of the (left, right) leg's joints. Default ("_l", "_r").
+    pub side_suffixes: [String; 2],
+    /// Phase offsets (left, right) of the swing bump. Default (0.5, 0.0), as `foot_gait`.
+    pub offsets: [f32; 2],
+    /// Length scale σ [rad] of exp(−‖q − q_ref‖/σ). Default 0.5.
+    pub sigma_rad: f32,
+    /// Reference = default pose when s_cmd ≤ this. Default 0.1.
+    pub command_threshold: f32,
+}
+
+impl Default for GaitReferenceParams {
+    fn default() -> Self {
+        Self {
+            swing_offsets_rad: [("hip_pitch", -0.3), ("knee", 0.6), ("ankle_pitch", -0.3)]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            side_suffixes: ["_l".to_string(), "_r".to_string()],
+            offsets: [0.5, 0.0],
+            sigma_rad: 0.5,
+            command_threshold: 0.1,
+        }
+    }
+}
+
 /// `pose` parameters: σ per joint by speed regime.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -591,6 +631,8 @@ pub enum RewardTerm {
     SoftLanding(NoParams),
     /// mean_feet 1[contact = desired stance] when moving.
     FootGait(FootGaitParams),
+    /// exp(−‖q − q_ref(φ)‖/σ): the joints against a phase-clock swing-leg reference.
+    GaitReference(GaitReferenceParams),
     /// Σ_j (q_j − q⁰_j)² when s_cmd < threshold.
     StandStill(GatedParams),
     /// mean_feet exp(−2(q_x² + q_y²)/σ) of the foot orientation quaternion.
@@ -627,6 +669,7 @@ impl RewardTerm {
             Self::FootSwingHeight(_) => "foot_swing_height",
             Self::SoftLanding(_) => "soft_landing",
             Self::FootGait(_) => "foot_gait",
+            Self::GaitReference(_) => "gait_reference",
             Self::StandStill(_) => "stand_still",
             Self::FootFlatOrientation(_) => "foot_flat_orientation",
             Self::FeetTooNear(_) => "feet_too_near",
@@ -1293,6 +1336,21 @@ fn validate_reward(p: &str, term: &RewardTerm) -> Result<(), ConfigError> {
             check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)
         }
         RewardTerm::FootGait(x) => check_nonneg(&format!("{p}.command_threshold"), x.command_threshold),
+        RewardTerm::GaitReference(x) => {
+            check_pos(&format!("{p}.sigma_rad"), x.sigma_rad)?;
+            check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)?;
+            for (name, v) in x.swing_offsets_rad.iter() {
+                if !v.is_finite() {
+                    return Err(invalid(format!("{p}.swing_offsets_rad.{name}"), *v, "a finite angle"));
+                }
+            }
+            for (i, suffix) in x.side_suffixes.iter().enumerate() {
+                if suffix.is_empty() {
+                    return Err(invalid(format!("{p}.side_suffixes[{i}]"), format!("{suffix:?}"), "a non-empty suffix"));
+                }
+            }
+            Ok(())
+        }
         RewardTerm::StandStill(x) | RewardTerm::FootSlip(x) => {
             check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)
         }

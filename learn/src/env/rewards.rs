@@ -6,7 +6,7 @@
 //! steps (`RewardManager::set_weight`). A term's slot is written every step, also when its
 //! weight is 0. Episode sums of `value × weight × dt` are logged as `Episode_Reward/<term>`
 //! (mean over the episodes that ended, divided by the episode length in seconds as mjlab).
-use super::config::{LandmarkMode, RewardEntry, RewardTerm};
+use super::config::{GaitReferenceParams, LandmarkMode, RewardEntry, RewardTerm};
 use super::gait::{command_speed, desired_stance, mpc_swing};
 use super::math::{norm_sq, quat_rotate_inv};
 use super::plan::{weighted_landmark_error, Landmarks, PlanHistory, PlanQuantity};
@@ -224,6 +224,22 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             let hits = f.feet.iter().zip(desired.iter()).filter(|(ft, d)| ft.in_contact == **d).count();
             hits as f32 / 2.0
         }
+        RewardTerm::GaitReference(p) => {
+            let moving = s_cmd > p.command_threshold;
+            let two_pi = 2.0 * std::f32::consts::PI;
+            let bump = |side: usize| {
+                let o = p.offsets.get(side).copied().unwrap_or(0.0);
+                if moving { (c.phase_rad + two_pi * o).sin().max(0.0) } else { 0.0 }
+            };
+            let bumps = [bump(0), bump(1)];
+            let mut sq = 0.0;
+            for (j, q) in f.joint_pos_rad.iter().enumerate() {
+                let q0 = c.joints.default_pos_rad.get(j).copied().unwrap_or(0.0);
+                let q_ref = q0 + gait_reference_offset(p, c.joints.names.get(j).map(String::as_str), bumps);
+                sq += (q - q_ref) * (q - q_ref);
+            }
+            (-sq.sqrt() / p.sigma_rad).exp()
+        }
         RewardTerm::StandStill(p) => {
             if s_cmd >= p.command_threshold {
                 return 0.0;
@@ -270,6 +286,23 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
         }
         RewardTerm::Alive(_) => 1.0,
     }
+}
+
+/// The swing offset of one joint: the first pattern of `swing_offsets_rad` contained in its
+/// name, times the bump of the side its suffix names (0 for a joint of neither side).
+pub fn gait_reference_offset(p: &GaitReferenceParams, name: Option<&str>, bumps: [f32; 2]) -> f32 {
+    let Some(name) = name else { return 0.0 };
+    let lower = name.to_ascii_lowercase();
+    let Some(side) = p.side_suffixes.iter().position(|s| lower.ends_with(&s.to_ascii_lowercase())) else {
+        return 0.0;
+    };
+    let offset = p
+        .swing_offsets_rad
+        .iter()
+        .find(|(pat, _)| lower.contains(&pat.to_ascii_lowercase()))
+        .map(|(_, v)| *v)
+        .unwrap_or(0.0);
+    offset * bumps.get(side).copied().unwrap_or(0.0)
 }
 
 fn landmark_exp(

@@ -88,6 +88,7 @@ fn biped_regularisation(rewards: &mut TermMap<RewardEntry>) {
     if let Some(RewardEntry { term: RewardTerm::FootClearance(p), .. }) = rewards.get_mut("foot_clearance") {
         p.target_height_m = 0.08;
     }
+    rewards.insert("gait_reference", entry(1.0, RewardTerm::GaitReference(GaitReferenceParams::default())));
 }
 
 /// The MPC landmark terms (spec §4.1, the released code's weights).
