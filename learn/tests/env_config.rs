@@ -146,3 +146,15 @@ term = { kind = "mpc_comm" }
     let e = tasks::from_toml_str(text, "t.toml").unwrap_err();
     assert!(e.to_string().contains("mpc_comm"), "{e}");
 }
+
+#[test]
+fn push_stages_are_validated_with_their_path() {
+    let mut cfg = tasks::resolve("Locomotion-Biped", &[]).unwrap();
+    use mpcrl_learn::env::config::PushStage;
+    cfg.env.curriculum.push_stages = vec![PushStage { start_step: 10, scale: 0.5 }, PushStage { start_step: 5, scale: 1.0 }];
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("env.curriculum.push_stages[1].start_step"), "{e}");
+    cfg.env.curriculum.push_stages = vec![PushStage { start_step: 0, scale: -1.0 }];
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("env.curriculum.push_stages[0].scale"), "{e}");
+}

@@ -163,3 +163,49 @@ fn time_aligned_mode_runs_end_to_end_and_differs_from_plan_mode() {
     // the latest plan's fixed fractions, so at least the CoM term differs.
     assert_ne!(plan[0], aligned[0], "plan {plan:?} vs aligned {aligned:?}");
 }
+
+#[test]
+fn push_curriculum_scales_the_interval_pushes_by_stage() {
+    let build = |pushes: bool, stages: &[(u64, f32)]| {
+        let mut cfg = tasks::resolve(
+            "Locomotion-Biped",
+            &args(&["--env.scene.num-envs", "2", "--env.events.startup.enabled", "False"]),
+        )
+        .unwrap();
+        cfg.env.events.push_robot.enabled = pushes;
+        cfg.env.events.push_robot.interval_range_secs = [0.1, 0.2];
+        cfg.env.curriculum.push_stages = stages
+            .iter()
+            .map(|&(start_step, scale)| mpcrl_learn::env::config::PushStage { start_step, scale })
+            .collect();
+        ManagerEnv::new(&cfg).unwrap()
+    };
+    let base_positions = |env: &mut ManagerEnv, steps: usize| {
+        let a = vec![0.0; 2 * env.spec().action_dim];
+        let mut out = Vec::new();
+        for _ in 0..steps {
+            env.step(&a);
+            for e in 0..2 {
+                out.extend(env.frame(e).unwrap().base_pos_m.map(f32::to_bits));
+            }
+        }
+        out
+    };
+    // Scale 0 from the start: the pushes fire (same draws) but the robots move exactly as
+    // with pushes off; at full scale they move differently.
+    let zero = base_positions(&mut build(true, &[(0, 0.0)]), 25);
+    let off = base_positions(&mut build(false, &[]), 25);
+    let full = base_positions(&mut build(true, &[]), 25);
+    assert!(zero == off, "scale-0 pushes changed the motion");
+    assert!(zero != full, "full-scale pushes every 0.1–0.2 s changed nothing");
+    // The stage switches at its start step and is logged.
+    let mut env = build(true, &[(0, 0.0), (6, 0.5)]);
+    let a = vec![0.0; 2 * env.spec().action_dim];
+    for k in 0..10 {
+        env.step(&a);
+        let want = if env.global_step() >= 6 { 0.5 } else { 0.0 };
+        assert_eq!(env.sim().config().pushes.scale, want, "after step {k}");
+    }
+    let log = env.drain_log();
+    assert_eq!(log.iter().find(|(n, _)| n == "Curriculum/push_scale").map(|(_, v)| *v), Some(0.5));
+}

@@ -74,6 +74,12 @@ fn validate(config: &SimConfig) -> Result<(), SimError> {
             });
         }
     }
+    if !(config.pushes.scale.is_finite() && config.pushes.scale >= 0.0) {
+        return Err(SimError::Config {
+            field: "pushes.scale",
+            message: format!("expected a finite number >= 0, got {}", config.pushes.scale),
+        });
+    }
     if config.pushes.enabled
         && (config.pushes.interval_secs[0].is_nan() || config.pushes.interval_secs[0] <= 0.0)
     {
@@ -233,6 +239,19 @@ impl BatchSim {
                 env.world.body_poses(&mut env.poses);
                 Ok(())
             })
+    }
+
+    /// Sets the multiplier on every later random push (`PushConfig::scale`) in all envs: the
+    /// hook of a push curriculum. Errors (and changes nothing) unless `scale` is finite and ≥ 0.
+    pub fn set_push_scale(&mut self, scale: f32) -> Result<(), SimError> {
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(SimError::Config {
+                field: "pushes.scale",
+                message: format!("expected a finite number >= 0, got {scale}"),
+            });
+        }
+        self.config.pushes.scale = scale;
+        Ok(())
     }
 
     /// Starts a push on env `env` at the next control step.

@@ -125,6 +125,11 @@ pub struct PushConfig {
     pub interval_secs: [f32; 2],
     /// What a random push is. Default: velocity change per spec §3.6.
     pub mode: RandomPush,
+    /// Multiplier on every random push's velocity change or force (a push curriculum changes
+    /// it while training runs: `BatchSim::set_push_scale`). The random draws and the push
+    /// times do not depend on it, so a run's RNG streams are the same at every scale.
+    /// Default 1.
+    pub scale: f32,
 }
 
 impl Default for PushConfig {
@@ -133,6 +138,7 @@ impl Default for PushConfig {
             enabled: false,
             interval_secs: [1.0, 3.0],
             mode: RandomPush::default(),
+            scale: 1.0,
         }
     }
 }

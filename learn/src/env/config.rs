@@ -816,13 +816,29 @@ impl Default for StartupRandomisationConfig {
     }
 }
 
-/// Command-range curriculum: stages switched on by the global env-step count.
+/// Curricula: stages switched on by the global policy-step count (per env; a resumed run
+/// continues the count from its checkpoint's iteration).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct CurriculumConfig {
     /// Stages in increasing `start_step`; the last stage whose start has passed sets the
     /// command ranges. Default none (the spec uses a single stage from the first step).
     pub command_stages: Vec<CommandStage>,
+    /// Stages in increasing `start_step`; the last stage whose start has passed sets the
+    /// multiplier on the interval pushes (`env.events.push_robot`): their times and random
+    /// draws stay the same, only their size changes. Before the first stage the scale is 1.
+    /// Default none.
+    pub push_stages: Vec<PushStage>,
+}
+
+/// One push-curriculum stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushStage {
+    /// Global policy step (per env) at which the stage starts.
+    pub start_step: u64,
+    /// Multiplier on every interval push's velocity change from then on (≥ 0).
+    pub scale: f32,
 }
 
 /// One curriculum stage.
@@ -1173,6 +1189,18 @@ impl TaskConfig {
             }
             last = st.start_step;
             validate_ranges(&format!("env.curriculum.command_stages[{i}].ranges"), &st.ranges)?;
+        }
+        let mut last = 0u64;
+        for (i, st) in e.curriculum.push_stages.iter().enumerate() {
+            if st.start_step < last {
+                return Err(invalid(
+                    format!("env.curriculum.push_stages[{i}].start_step"),
+                    st.start_step,
+                    "stages in increasing start_step",
+                ));
+            }
+            last = st.start_step;
+            check_nonneg(&format!("env.curriculum.push_stages[{i}].scale"), st.scale)?;
         }
         let m = &e.mpc;
         if m.run_every_n_steps == 0 {

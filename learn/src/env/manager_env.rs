@@ -355,6 +355,12 @@ impl ManagerEnv {
     pub fn global_step(&self) -> u64 {
         self.global_step
     }
+
+    /// Sets the global policy-step count that the curricula read (a resumed run continues
+    /// its checkpoint's count); takes effect at the next step.
+    pub fn set_global_step(&mut self, step: u64) {
+        self.global_step = step;
+    }
     /// Adds a per-step hook (recordings, viewers).
     pub fn add_hook(&mut self, hook: Box<dyn StepHook>) {
         self.hooks.push(hook);
@@ -453,12 +459,26 @@ impl ManagerEnv {
             }
             self.mpc_solved_last = true;
         }
-        // Curriculum: the last stage whose start has passed sets the ranges.
+        // Curricula: the last stage whose start has passed sets the ranges / the push scale.
         let step = self.global_step;
         if let Some(stage) = self.cfg.env.curriculum.command_stages.iter().rev().find(|s| s.start_step <= step) {
             if self.commands.ranges() != &stage.ranges {
                 self.commands.set_ranges(stage.ranges.clone());
             }
+        }
+        let push_scale = self
+            .cfg
+            .env
+            .curriculum
+            .push_stages
+            .iter()
+            .rev()
+            .find(|s| s.start_step <= step)
+            .map_or(1.0, |s| s.scale);
+        if self.sim.config().pushes.scale != push_scale {
+            // The config validation checked every stage's scale (finite, ≥ 0), which is all
+            // that `set_push_scale` refuses; a refusal would leave the previous scale.
+            let _ = self.sim.set_push_scale(push_scale);
         }
     }
 
@@ -740,6 +760,9 @@ impl VecEnv for ManagerEnv {
     fn drain_log(&mut self) -> Vec<(String, f64)> {
         let mut out = Vec::new();
         self.rewards.drain_log(&mut out);
+        if !self.cfg.env.curriculum.push_stages.is_empty() {
+            out.push(("Curriculum/push_scale".to_string(), f64::from(self.sim.config().pushes.scale)));
+        }
         if self.log.episodes > 0 {
             let e = self.log.episodes as f64;
             for ((name, _), c) in self.cfg.env.terminations.iter().zip(self.log.terminations.iter_mut()) {

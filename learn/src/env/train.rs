@@ -185,6 +185,9 @@ fn metric_columns(cfg: &TaskConfig) -> Vec<String> {
             c.push(format!("Mpc/{n}"));
         }
     }
+    if !cfg.env.curriculum.push_stages.is_empty() {
+        c.push("Curriculum/push_scale".into());
+    }
     c
 }
 
@@ -428,6 +431,8 @@ impl Trainer {
                 let ck = resume_checkpoint(cfg, runs_dir)?;
                 let spec = env.spec().clone();
                 let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
+                // Curricula continue where the checkpointed run was.
+                env.set_global_step(u64::from(r.iteration()) * cfg.agent.num_steps_per_env as u64);
                 Ok((r, Some(ck)))
             } else {
                 Ok((OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None))
