@@ -5,7 +5,9 @@
 //! `cargo run --release -p mpcrl-learn --example biped_diagnostics -- <task> [steps] [checkpoint]
 //! [--dotted.overrides …]`; `MPCRL_DIAG_NOISE_STD=0.3` adds N(0, σ²) exploration noise to every
 //! action, as PPO's rollouts do; `MPCRL_DIAG_WRITE_CONFIG=path.toml` writes the resolved config.
+use mpcrl_learn::env::config::{GaitReferenceParams, RewardEntry, RewardTerm};
 use mpcrl_learn::env::manager_env::ManagerEnv;
+use mpcrl_learn::env::rewards::gait_reference_offset;
 use mpcrl_learn::env::tasks;
 use mpcrl_learn::env::train;
 use mpcrl_learn::rl::vec_env::VecEnv;
@@ -22,6 +24,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::fs::write(&path, tasks::to_toml_string(&cfg)?)?;
     }
     let mut env = ManagerEnv::new(&cfg)?;
+    // MPCRL_DIAG_GAIT_REFERENCE=1: add the `gait_reference` term's joint reference (open loop,
+    // from the phase clock of the actor observation) to every action.
+    let reference = match (std::env::var("MPCRL_DIAG_GAIT_REFERENCE").as_deref(), cfg.env.rewards.get("gait_reference")) {
+        (Ok("1"), Some(RewardEntry { term: RewardTerm::GaitReference(p), .. })) => Some(p.clone()),
+        (Ok("1"), _) => return Err(format!("{task} has no gait_reference term").into()),
+        _ => None,
+    };
     let noise_std: f32 = std::env::var("MPCRL_DIAG_NOISE_STD").ok().map(|s| s.parse()).transpose()?.unwrap_or(0.0);
     let mut rng = mpcrl_learn::rl::rng::Rng::seed_from_u64(7);
     let runner = match &checkpoint {
@@ -41,6 +50,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         for x in a.iter_mut() {
             *x += noise_std * rng.normal_f32();
+        }
+        if let Some(p) = &reference {
+            add_gait_reference(&env, p, &mut a);
         }
         let r = env.step(&a);
         falls += r.terminated.iter().filter(|t| **t).count() as u64;
@@ -89,4 +101,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("  log {k:<36} {v:.5}");
     }
     Ok(())
+}
+
+/// Adds the open-loop gait reference (offset / action scale) to each env's action.
+fn add_gait_reference(env: &ManagerEnv, p: &GaitReferenceParams, actions: &mut [f32]) {
+    let n = env.spec().num_envs;
+    let a_dim = env.spec().action_dim;
+    let scale = env.config().env.actions.joint_pos.scale;
+    let names: Vec<String> = env.model().joints.iter().map(|j| j.name.clone()).collect();
+    let Some(obs) = env.observations("actor") else { return };
+    let od = obs.len() / n.max(1);
+    let two_pi = 2.0 * std::f32::consts::PI;
+    for e in 0..n {
+        // The actor observation ends with the clock (sin φ, cos φ).
+        let (Some(s), Some(c)) = (obs.get(e * od + od - 2), obs.get(e * od + od - 1)) else { continue };
+        let phase = s.atan2(*c);
+        let moving = env.command_speed(e) > p.command_threshold;
+        let bumps = [0usize, 1].map(|side| {
+            let o = p.offsets.get(side).copied().unwrap_or(0.0);
+            if moving { (phase + two_pi * o).sin().max(0.0) } else { 0.0 }
+        });
+        for (j, name) in names.iter().enumerate().take(a_dim) {
+            if let Some(a) = actions.get_mut(e * a_dim + j) {
+                *a += gait_reference_offset(p, Some(name), bumps) / scale;
+            }
+        }
+    }
 }

@@ -103,7 +103,7 @@ fn perfect_tracking_in_the_default_pose_reaches_every_term_maximum() {
     // the desired stance), 0 for every penalty.
     let best = |kind: &str| match kind {
         "track_linear_velocity" | "track_angular_velocity" | "upright" | "pose" | "foot_gait"
-        | "foot_flat_orientation" | "gait_reference" => 1.0,
+        | "foot_flat_orientation" => 1.0,
         _ => 0.0,
     };
     let mut checked = 0;
@@ -113,7 +113,7 @@ fn perfect_tracking_in_the_default_pose_reaches_every_term_maximum() {
         assert!((v - want).abs() < 1e-6, "{name}: {v} at perfect tracking, best is {want} (weight {weight})");
         checked += 1;
     }
-    assert_eq!(checked, 17, "every Locomotion-Biped term checked");
+    assert_eq!(checked, 16, "every Locomotion-Biped term checked");
     // And a tracking error lowers the tracking term by exp(−e²/0.25): 0.25 m/s short in v_x.
     let slow = frame(&j, [0.25, 0.2, 0.0]);
     let track = &cfg.env.rewards.get("track_linear_velocity").unwrap().term;
@@ -161,8 +161,8 @@ fn play_mode_keeps_the_fall_terminations_that_evaluation_counts() {
 #[test]
 fn gait_reference_follows_the_swing_bump_of_each_leg_by_hand() {
     let j = joints();
-    let cfg = tasks::resolve("MPC-Guided-Locomotion-Biped", &[]).unwrap();
-    let term = cfg.env.rewards.get("gait_reference").unwrap().term.clone();
+    // The term with its defaults (not in the presets: README "Design decisions").
+    let term = RewardTerm::GaitReference(Default::default());
     let walk = [0.5, 0.0, 0.0];
     let half_pi = std::f32::consts::FRAC_PI_2;
     let at_default = frame(&j, [0.5, 0.0, 0.0]);

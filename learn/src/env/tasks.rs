@@ -88,7 +88,6 @@ fn biped_regularisation(rewards: &mut TermMap<RewardEntry>) {
     if let Some(RewardEntry { term: RewardTerm::FootClearance(p), .. }) = rewards.get_mut("foot_clearance") {
         p.target_height_m = 0.08;
     }
-    rewards.insert("gait_reference", entry(1.0, RewardTerm::GaitReference(GaitReferenceParams::default())));
 }
 
 /// The MPC landmark terms (spec §4.1, the released code's weights).
@@ -183,6 +182,16 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.agent.algorithm.num_mini_batches = 2;
             cfg.agent.algorithm.num_learning_epochs = 4;
             biped_regularisation(&mut cfg.env.rewards);
+            // Push curriculum: no pushes for the first 6000 policy steps per env (1.5M env
+            // steps, about 13 minutes of the default run on 2 cores), half-size pushes until
+            // 12000, then the spec's. With full pushes from the start, 95–100 % of the early
+            // episodes end in a fall and the mean episode is 7 s of 20; without pushes the
+            // episodes reach 19 s by 1.1M env steps (README "Design decisions").
+            cfg.env.curriculum.push_stages = vec![
+                PushStage { start_step: 0, scale: 0.0 },
+                PushStage { start_step: 6000, scale: 0.5 },
+                PushStage { start_step: 12_000, scale: 1.0 },
+            ];
             // 100 ADMM iterations instead of 200: the landmark rewards of the capped plans are
             // within 0.5 % (mpc_com, mpc_lin_vel, mpc_ang_vel) and 6 % (mpc_ang_mom) of fully
             // converged plans (2000 iterations, eps 1e-5), at about half the solve time (README
