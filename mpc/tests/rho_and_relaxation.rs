@@ -15,14 +15,6 @@ fn max_diff(a: &EnvSolution, b: &EnvSolution) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
-    let params = CentroidalParams::themis();
-    let mut rng = Rng(seed);
-    (0..envs)
-        .map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0)
-        .collect()
-}
-
 /// With ρ three orders of magnitude too large, fixed-ρ ADMM runs into the iteration cap; with
 /// residual balancing the same solver start converges to Clarabel's solution.
 #[test]

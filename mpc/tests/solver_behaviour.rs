@@ -4,14 +4,6 @@ use common::*;
 use mpcrl_mpc::centroidal::build_centroidal_problem;
 use mpcrl_mpc::*;
 
-fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
-    let params = CentroidalParams::themis();
-    let mut rng = Rng(seed);
-    (0..envs)
-        .map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0)
-        .collect()
-}
-
 #[test]
 fn warm_start_cuts_iterations() {
     let probs = centroidal_batch(2, 16);

@@ -1050,6 +1050,18 @@ fn check_pos(path: &str, v: f32) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 { Ok(()) } else { Err(invalid(path, v, "a finite number > 0")) }
 }
 
+/// Curriculum stages must start in increasing order; the error names the first that does not.
+fn check_increasing_starts(path: &str, starts: impl Iterator<Item = u64>) -> Result<(), ConfigError> {
+    let mut last = 0u64;
+    for (i, start) in starts.enumerate() {
+        if start < last {
+            return Err(invalid(format!("{path}[{i}].start_step"), start, "stages in increasing start_step"));
+        }
+        last = start;
+    }
+    Ok(())
+}
+
 fn check_nonneg(path: &str, v: f32) -> Result<(), ConfigError> {
     if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(invalid(path, v, "a finite number ≥ 0")) }
 }
@@ -1178,28 +1190,13 @@ impl TaskConfig {
         check_pos("env.events.startup.pd_gain_scale_range[0]", s.pd_gain_scale_range[0])?;
         check_range("env.events.startup.mass_scale_range", s.mass_scale_range)?;
         check_pos("env.events.startup.mass_scale_range[0]", s.mass_scale_range[0])?;
-        let mut last = 0u64;
-        for (i, st) in e.curriculum.command_stages.iter().enumerate() {
-            if st.start_step < last {
-                return Err(invalid(
-                    format!("env.curriculum.command_stages[{i}].start_step"),
-                    st.start_step,
-                    "stages in increasing start_step",
-                ));
-            }
-            last = st.start_step;
+        let c = &e.curriculum;
+        check_increasing_starts("env.curriculum.command_stages", c.command_stages.iter().map(|st| st.start_step))?;
+        for (i, st) in c.command_stages.iter().enumerate() {
             validate_ranges(&format!("env.curriculum.command_stages[{i}].ranges"), &st.ranges)?;
         }
-        let mut last = 0u64;
-        for (i, st) in e.curriculum.push_stages.iter().enumerate() {
-            if st.start_step < last {
-                return Err(invalid(
-                    format!("env.curriculum.push_stages[{i}].start_step"),
-                    st.start_step,
-                    "stages in increasing start_step",
-                ));
-            }
-            last = st.start_step;
+        check_increasing_starts("env.curriculum.push_stages", c.push_stages.iter().map(|st| st.start_step))?;
+        for (i, st) in c.push_stages.iter().enumerate() {
             check_nonneg(&format!("env.curriculum.push_stages[{i}].scale"), st.scale)?;
         }
         let m = &e.mpc;

@@ -100,3 +100,14 @@ pub fn max_abs_diff(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
         .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
         .fold(0.0, f64::max)
 }
+
+/// `envs` Themis centroidal problems from random inputs (zero previous input).
+pub fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
+    let params = CentroidalParams::themis();
+    let mut rng = Rng(seed);
+    (0..envs)
+        .map(|_| {
+            mpcrl_mpc::centroidal::build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0
+        })
+        .collect()
+}
