@@ -7,7 +7,7 @@
 //! 3. the RL env's planner (compact biped, 256 envs, warm, its tolerance) over a closed loop
 //!    with model mismatch, old settings (dense, no compaction) vs the current defaults.
 
-use mpcrl_mpc::bench::{advance_inputs, random_inputs};
+use mpcrl_mpc::bench::{next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart,
@@ -67,12 +67,7 @@ fn main() {
     let warm = PiMpcSettings { eps: 1e-2, ..base };
     let Ok(mut solver) = PiMpcSolver::<f32>::new(warm, envs, NX, 12, 10) else { return };
     let Ok(first) = solver.solve(&problems, WarmStart::Cold).map(|s| s.to_vec()) else { return };
-    advance_inputs(&params, &mut inputs, &first);
-    let next: Vec<MpcProblem> = inputs
-        .iter()
-        .zip(&first)
-        .map(|(i, s)| build_centroidal_problem(&params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
-        .collect();
+    let next = next_problems(&params, &mut inputs, &first);
     for (compact, below) in [(false, 4), (true, 4), (true, 6), (true, 7)] {
         let _ = solver.set_settings(PiMpcSettings {
             compact,

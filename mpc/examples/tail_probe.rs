@@ -9,7 +9,7 @@
 //!   percentile, envs not there by 300);
 //! - with the residual stop (eps 3e-2, cap 200): iterations (median, 90th percentile, share at
 //!   the cap) and the accuracy reached (median relative u₀ error, median CoM error).
-use mpcrl_mpc::bench::{advance_inputs, random_inputs};
+use mpcrl_mpc::bench::{next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{CentroidalParams, ClarabelSettings, EnvSolution, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart, solve_clarabel_batch};
 
@@ -134,12 +134,7 @@ fn main() {
     // the warm problems come from the fixed-ρ first solve, the same for every variant
     let Ok(mut s0) = PiMpcSolver::<f32>::new(base, envs, NX, 12, 10) else { return };
     let Ok(first) = s0.solve(&problems, WarmStart::Cold).map(<[EnvSolution]>::to_vec) else { return };
-    advance_inputs(&params, &mut inputs, &first);
-    let next: Vec<MpcProblem> = inputs
-        .iter()
-        .zip(&first)
-        .map(|(i, s)| build_centroidal_problem(&params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
-        .collect();
+    let next = next_problems(&params, &mut inputs, &first);
     let Ok(refs_warm) = solve_clarabel_batch(&next, &cs) else { return };
     for name in &names {
         let s = variant(name, base);

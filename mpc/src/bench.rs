@@ -153,6 +153,17 @@ pub fn random_inputs(params: &CentroidalParams, envs: usize, seed: u64) -> Vec<C
         .collect()
 }
 
+/// The closed-loop next batch: each input moved one MPC step along its plan
+/// ([`advance_inputs`]) and its problem rebuilt with the plan's first input as the previous one.
+pub fn next_problems(params: &CentroidalParams, inputs: &mut [CentroidalInput], sols: &[EnvSolution]) -> Vec<MpcProblem> {
+    advance_inputs(params, inputs, sols);
+    inputs
+        .iter()
+        .zip(sols)
+        .map(|(i, s)| build_centroidal_problem(params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
+        .collect()
+}
+
 /// Moves each input one MPC step along its plan (x̂₁ becomes the new measurement).
 pub fn advance_inputs(params: &CentroidalParams, inputs: &mut [CentroidalInput], sols: &[EnvSolution]) {
     for (inp, sol) in inputs.iter_mut().zip(sols) {
@@ -298,12 +309,7 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
             };
             solver.set_settings(warm)?;
             let first = solver.solve(&problems, WarmStart::Cold)?.to_vec();
-            advance_inputs(&params, &mut inputs, &first);
-            let next: Vec<MpcProblem> = inputs
-                .iter()
-                .zip(&first)
-                .map(|(i, s)| build_centroidal_problem(&params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
-                .collect();
+            let next = next_problems(&params, &mut inputs, &first);
             // each repeat re-solves from the same warm start: restore it by re-running the first solve
             let mut restore = |s: &mut PiMpcSolver<f32>| {
                 let _ = s.solve(&problems, WarmStart::Cold);
