@@ -1,7 +1,7 @@
 //! Planner (compact biped, 256 envs, warm, its tolerance) in a closed loop with model mismatch:
 //! CPU ms per solve and iterations, and the accuracy of the last re-plan of 128 envs against
 //! Clarabel (median relative u₀ error, median of each env's max CoM error).
-use mpcrl_mpc::bench::random_inputs;
+use mpcrl_mpc::bench::{advance_along_plans, random_inputs};
 use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, solve_clarabel};
 
 fn cpu_secs() -> f64 {
@@ -61,21 +61,7 @@ fn main() {
                 }
             }
         }
-        for (inp, pl) in inputs.iter_mut().zip(plans) {
-            let tau = 0.1f32;
-            if let Some(s) = pl.sample(tau) {
-                inp.com_world_m = s.com_world_m;
-                for i in 0..3 {
-                    inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + 0.05 * uni());
-                    inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + 0.05 * uni());
-                }
-            }
-            if let Some(f) = pl.contact.footholds_world_m.get(1) {
-                inp.foot_pos_world_m = *f;
-            }
-            inp.gait_phase_rad += (std::f64::consts::TAU * tau as f64 / p.gait_period_secs) as f32;
-            inp.base_yaw_rad += inp.command_body[2] * tau;
-        }
+        advance_along_plans(&p, &mut inputs, plans, 0.1, 0.05, &mut uni);
     }
     let m = (solves - 5) as f64;
     // accuracy of the last re-plan against the exact solution

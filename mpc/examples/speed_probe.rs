@@ -7,7 +7,7 @@
 //! 3. the RL env's planner (compact biped, 256 envs, warm, its tolerance) over a closed loop
 //!    with model mismatch, old settings (dense, no compaction) vs the current defaults.
 
-use mpcrl_mpc::bench::{next_problems, random_inputs};
+use mpcrl_mpc::bench::{advance_along_plans, next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart,
@@ -171,21 +171,7 @@ fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, 
                 n += 1.0;
             }
         }
-        for (inp, pl) in inputs.iter_mut().zip(plans) {
-            let tau = 0.1f32;
-            if let Some(s) = pl.sample(tau) {
-                inp.com_world_m = s.com_world_m;
-                for i in 0..3 {
-                    inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + 0.05 * uni());
-                    inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + 0.05 * uni());
-                }
-            }
-            if let Some(f) = pl.contact.footholds_world_m.get(1) {
-                inp.foot_pos_world_m = *f;
-            }
-            inp.gait_phase_rad += (std::f64::consts::TAU * tau as f64 / p.gait_period_secs) as f32;
-            inp.base_yaw_rad += inp.command_body[2] * tau;
-        }
+        advance_along_plans(&p, &mut inputs, plans, 0.1, 0.05, &mut uni);
     }
     let m = (solves.saturating_sub(5)).max(1) as f64;
     // accuracy of the last solve against Clarabel on 32 envs

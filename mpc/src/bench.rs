@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use crate::MpcError;
-use crate::centroidal::{CentroidalInput, CentroidalParams, NX, build_centroidal_problem};
+use crate::centroidal::{CentroidalInput, CentroidalParams, CentroidalPlan, NX, build_centroidal_problem};
 use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
 use crate::problem::MpcProblem;
 use crate::reference::{ClarabelSettings, solve_clarabel};
@@ -162,6 +162,34 @@ pub fn next_problems(params: &CentroidalParams, inputs: &mut [CentroidalInput], 
         .zip(sols)
         .map(|(i, s)| build_centroidal_problem(params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
         .collect()
+}
+
+/// A closed loop on the planner: each input moves `tau_secs` along its plan (CoM and momenta
+/// sampled there, momenta scaled by 1 + `momentum_noise`·u with u from `uniform_pm1` in [−1, 1]
+/// to mimic model mismatch, the first planned foothold as the new stance foot, the gait phase
+/// and yaw advanced).
+pub fn advance_along_plans(
+    params: &CentroidalParams,
+    inputs: &mut [CentroidalInput],
+    plans: &[CentroidalPlan],
+    tau_secs: f32,
+    momentum_noise: f32,
+    uniform_pm1: &mut impl FnMut() -> f32,
+) {
+    for (inp, pl) in inputs.iter_mut().zip(plans) {
+        if let Some(s) = pl.sample(tau_secs) {
+            inp.com_world_m = s.com_world_m;
+            for i in 0..3 {
+                inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + momentum_noise * uniform_pm1());
+                inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + momentum_noise * uniform_pm1());
+            }
+        }
+        if let Some(f) = pl.contact.footholds_world_m.get(1) {
+            inp.foot_pos_world_m = *f;
+        }
+        inp.gait_phase_rad += (std::f64::consts::TAU * f64::from(tau_secs) / params.gait_period_secs) as f32;
+        inp.base_yaw_rad += inp.command_body[2] * tau_secs;
+    }
 }
 
 /// Moves each input one MPC step along its plan (x̂₁ becomes the new measurement).
