@@ -29,7 +29,10 @@ fn mpcrl_binary() -> Option<PathBuf> {
 /// The binary and a Python with rerun, or `None` after printing why the test skips.
 fn prerequisites(test: &str) -> Option<PathBuf> {
     let Some(mpcrl) = mpcrl_binary() else {
-        assert!(!required(), "{test}: target/release/mpcrl not built, and checks are required");
+        assert!(
+            !required(),
+            "{test}: target/release/mpcrl not built, and checks are required"
+        );
         println!("{test}: SKIPPED (target/release/mpcrl not built)");
         return None;
     };
@@ -42,7 +45,9 @@ fn prerequisites(test: &str) -> Option<PathBuf> {
             !required(),
             "{test}: python3 with rerun-sdk (scripts/requirements-test.txt) missing, and checks are required"
         );
-        println!("{test}: SKIPPED (python3 -c 'import rerun' failed; pip install -r scripts/requirements-test.txt)");
+        println!(
+            "{test}: SKIPPED (python3 -c 'import rerun' failed; pip install -r scripts/requirements-test.txt)"
+        );
         return None;
     }
     Some(mpcrl)
@@ -85,15 +90,24 @@ fn verify(rrd: &Path, dir: &Path) {
         .env("XDG_DATA_HOME", dir)
         .output()
         .expect("python3 -m rerun");
-    let text = String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "rerun rrd verify {}: {text}", rrd.display());
+    let text =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "rerun rrd verify {}: {text}",
+        rrd.display()
+    );
     assert!(text.contains("verified without error"), "{text}");
 }
 
 /// The rerun package's view of the file.
 fn dump(rrd: &Path) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/rerun_rrd_dump.py");
-    let out = Command::new("python3").arg(script).arg(rrd).output().expect("python3 dump");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(rrd)
+        .output()
+        .expect("python3 dump");
     assert!(
         out.status.success(),
         "rerun_rrd_dump.py {}: {}",
@@ -110,7 +124,9 @@ fn entity<'a>(d: &'a Value, path: &str) -> &'a Value {
 }
 
 fn keys(v: &Value) -> Vec<String> {
-    v.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
+    v.as_object()
+        .map(|o| o.keys().cloned().collect())
+        .unwrap_or_default()
 }
 
 fn rows<'a>(d: &'a Value, path: &str) -> &'a Vec<Value> {
@@ -167,8 +183,10 @@ fn read_mcap(path: &Path) -> Mcap {
             Payload::BodyNames(b) => m.body_names = b.names,
             Payload::TermNames(n) => m.term_names = n.names,
             Payload::Bodies(b) => {
-                m.bodies
-                    .insert(t, (b.position_m, b.orientation_xyzw, b.bodies_per_env as usize));
+                m.bodies.insert(
+                    t,
+                    (b.position_m, b.orientation_xyzw, b.bodies_per_env as usize),
+                );
             }
             Payload::RewardTerms(r) => {
                 m.terms.insert(t, r.raw);
@@ -193,7 +211,15 @@ fn record_rrd_holds_the_mcap_runs_bodies_rewards_and_plans() {
     let (mcap, rrd) = (dir.0.join("run.mcap"), dir.0.join("run.rrd"));
     let steps = 12u64;
     run(Command::new(&mpcrl)
-        .args(["record", TASK, "--seed", "5", "--steps", &steps.to_string(), "-o"])
+        .args([
+            "record",
+            TASK,
+            "--seed",
+            "5",
+            "--steps",
+            &steps.to_string(),
+            "-o",
+        ])
         .arg(&mcap)
         .arg("--rerun-save")
         .arg(&rrd)
@@ -203,27 +229,53 @@ fn record_rrd_holds_the_mcap_runs_bodies_rewards_and_plans() {
     assert_eq!(d["recordings"][0]["application_id"], "mpcrl");
     let m = read_mcap(&mcap);
     assert!(!m.body_names.is_empty() && !m.term_names.is_empty());
-    assert_eq!(m.bodies.len(), steps as usize, "one MCAP body message per step");
+    assert_eq!(
+        m.bodies.len(),
+        steps as usize,
+        "one MCAP body message per step"
+    );
 
     // Only the first two of three envs are logged.
-    assert!(keys(&d["entities"]).iter().all(|e| !e.starts_with("/envs/2/")));
+    assert!(
+        keys(&d["entities"])
+            .iter()
+            .all(|e| !e.starts_with("/envs/2/"))
+    );
     let times: Vec<u64> = m.bodies.keys().copied().collect();
     for env in 0..2usize {
         for (b, name) in m.body_names.iter().enumerate() {
             let path = format!("/envs/{env}/bodies/{name}");
             let tl = timelines(&d, &path);
-            assert!(tl.contains(&"step".into()) && tl.contains(&"sim_time".into()), "{path}: {tl:?}");
+            assert!(
+                tl.contains(&"step".into()) && tl.contains(&"sim_time".into()),
+                "{path}: {tl:?}"
+            );
             let rs = rows(&d, &path);
             assert_eq!(rs.len(), steps as usize, "{path}: one transform per step");
             for (k, row) in rs.iter().enumerate() {
                 // Step s (1-based) is at sim time s·dt, the MCAP log time of that step.
                 assert_eq!(row["step"].as_u64(), Some(k as u64 + 1), "{path}");
                 let t = row["sim_time"].as_u64().expect("sim_time");
-                assert_eq!(t, times[k], "{path}: sim_time = the MCAP log time of step {}", k + 1);
+                assert_eq!(
+                    t,
+                    times[k],
+                    "{path}: sim_time = the MCAP log time of step {}",
+                    k + 1
+                );
                 let (pos, quat, per_env) = &m.bodies[&t];
                 let i = env * per_env + b;
-                assert_eq!(vec_f32(&row["translation"]), pos[3 * i..3 * i + 3].to_vec(), "{path} step {}", k + 1);
-                assert_eq!(vec_f32(&row["quaternion"]), quat[4 * i..4 * i + 4].to_vec(), "{path} step {}", k + 1);
+                assert_eq!(
+                    vec_f32(&row["translation"]),
+                    pos[3 * i..3 * i + 3].to_vec(),
+                    "{path} step {}",
+                    k + 1
+                );
+                assert_eq!(
+                    vec_f32(&row["quaternion"]),
+                    quat[4 * i..4 * i + 4].to_vec(),
+                    "{path} step {}",
+                    k + 1
+                );
             }
         }
         // The visual shapes are static children of the bodies.
@@ -237,7 +289,9 @@ fn record_rrd_holds_the_mcap_runs_bodies_rewards_and_plans() {
             assert_eq!(e["static"], true, "{s}");
             let comps = e["components"].to_string();
             assert!(
-                ["Boxes3D", "Ellipsoids3D", "Capsules3D", "Cylinders3D"].iter().any(|k| comps.contains(k)),
+                ["Boxes3D", "Ellipsoids3D", "Capsules3D", "Cylinders3D"]
+                    .iter()
+                    .any(|k| comps.contains(k)),
                 "{s}: {comps}"
             );
         }
@@ -252,8 +306,14 @@ fn record_rrd_holds_the_mcap_runs_bodies_rewards_and_plans() {
                 assert_eq!(scalar(row) as f32, raw, "{path} step {}", k + 1);
             }
         }
-        assert_eq!(rows(&d, &format!("/envs/{env}/reward/total")).len(), steps as usize);
-        assert_eq!(rows(&d, &format!("/envs/{env}/contact_forces")).len(), steps as usize);
+        assert_eq!(
+            rows(&d, &format!("/envs/{env}/reward/total")).len(),
+            steps as usize
+        );
+        assert_eq!(
+            rows(&d, &format!("/envs/{env}/contact_forces")).len(),
+            steps as usize
+        );
         assert!(!rows(&d, &format!("/envs/{env}/mpc/planned_forces")).is_empty());
         // CoM path = [measured CoM, planned CoM of stages 1…N] = the c part of the MCAP plan.
         let com = rows(&d, &format!("/envs/{env}/mpc/com_path"));
@@ -261,12 +321,19 @@ fn record_rrd_holds_the_mcap_runs_bodies_rewards_and_plans() {
         for row in com {
             let t = row["sim_time"].as_u64().expect("sim_time");
             let (ids, states, horizon) = &m.plans[&t];
-            let slot = ids.iter().position(|i| *i as usize == env).expect("env in plan");
+            let slot = ids
+                .iter()
+                .position(|i| *i as usize == env)
+                .expect("env in plan");
             let strip = row["strips"][0].as_array().expect("strip");
             assert_eq!(strip.len(), horizon + 1);
             for (k, p) in strip.iter().enumerate() {
                 let base = (slot * (horizon + 1) + k) * 9;
-                assert_eq!(vec_f32(p), states[base..base + 3].to_vec(), "env {env} stage {k}");
+                assert_eq!(
+                    vec_f32(p),
+                    states[base..base + 3].to_vec(),
+                    "env {env} stage {k}"
+                );
             }
         }
     }
@@ -289,7 +356,10 @@ fn rerun_failures_are_reported_once_and_the_run_goes_on() {
         .args(["--env.scene.num-envs", "2"]));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.matches("warning: rerun:").count(), 1, "{err}");
-    assert!(err.contains("no-such-dir"), "the message names the file: {err}");
+    assert!(
+        err.contains("no-such-dir"),
+        "the message names the file: {err}"
+    );
     assert!(mcap.is_file() && !unwritable.exists());
 
     // No viewer listens on a just-freed port, and no `rerun` is on PATH to spawn.
@@ -305,7 +375,10 @@ fn rerun_failures_are_reported_once_and_the_run_goes_on() {
         .env("PATH", "/usr/bin:/bin"));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.matches("warning: rerun:").count(), 1, "{err}");
-    assert!(err.contains("no rerun viewer") && err.contains(&url), "{err}");
+    assert!(
+        err.contains("no rerun viewer") && err.contains(&url),
+        "{err}"
+    );
 
     // Exclusive flags and bad addresses are refused up front (exit 2, flag named).
     let out = Command::new(&mpcrl)
@@ -327,8 +400,21 @@ fn train_rrd_holds_the_training_curves_and_play_is_unchanged_by_the_sink() {
     let runs = dir.0.join("runs");
     let rrd = dir.0.join("train.rrd");
     run(Command::new(&mpcrl)
-        .args(["train", TASK, "--env.scene.num-envs", "2", "--agent.max-iterations", "2"])
-        .args(["--agent.num-steps-per-env", "8", "--agent.save-interval", "1", "--no-progress"])
+        .args([
+            "train",
+            TASK,
+            "--env.scene.num-envs",
+            "2",
+            "--agent.max-iterations",
+            "2",
+        ])
+        .args([
+            "--agent.num-steps-per-env",
+            "8",
+            "--agent.save-interval",
+            "1",
+            "--no-progress",
+        ])
         .arg("--runs-dir")
         .arg(&runs)
         .arg("--rerun-save")
@@ -355,7 +441,10 @@ fn train_rrd_holds_the_training_curves_and_play_is_unchanged_by_the_sink() {
     for (name, get) in curves {
         let path = format!("/train/{name}");
         let tl = timelines(&d, &path);
-        assert!(tl.contains(&"iteration".into()) && tl.contains(&"step".into()), "{path}: {tl:?}");
+        assert!(
+            tl.contains(&"iteration".into()) && tl.contains(&"step".into()),
+            "{path}: {tl:?}"
+        );
         let rs = rows(&d, &path);
         assert_eq!(rs.len(), 2, "{path}");
         for (row, it) in rs.iter().zip(&m.iterations) {
@@ -369,7 +458,10 @@ fn train_rrd_holds_the_training_curves_and_play_is_unchanged_by_the_sink() {
         .iter()
         .map(|r| r["text"].to_string())
         .collect();
-    assert!(events.iter().any(|e| e.contains("model_1.pt")), "{events:?}");
+    assert!(
+        events.iter().any(|e| e.contains("model_1.pt")),
+        "{events:?}"
+    );
     let body = format!("/envs/1/bodies/{}", m.body_names[0]);
     assert_eq!(rows(&d, &body).len(), 16, "2 iterations × 8 steps");
 
@@ -403,12 +495,26 @@ fn gui_train_rrd_holds_the_sessions_curves_and_bodies() {
     let runs = dir.0.join("runs");
     let rrd = dir.0.join("gui.rrd");
     run(Command::new(&mpcrl)
-        .args(["gui", TASK, "--train", "--no-window", "--exit-after-iterations", "2", "--envs", "2"])
+        .args([
+            "gui",
+            TASK,
+            "--train",
+            "--no-window",
+            "--exit-after-iterations",
+            "2",
+            "--envs",
+            "2",
+        ])
         .arg("--runs-dir")
         .arg(&runs)
         .arg("--rerun-save")
         .arg(&rrd)
-        .args(["--agent.num-steps-per-env", "8", "--agent.save-interval", "1"]));
+        .args([
+            "--agent.num-steps-per-env",
+            "8",
+            "--agent.save-interval",
+            "1",
+        ]));
     verify(&rrd, &dir.0);
     let run_dir = std::fs::read_dir(runs.join(TASK))
         .expect("experiment dir")
@@ -459,7 +565,11 @@ fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
     };
     let dir = TempDir::new("rerun-connect");
     let viewer = rerun_native_binary();
-    assert!(viewer.is_file(), "rerun-sdk ships its native binary: {}", viewer.display());
+    assert!(
+        viewer.is_file(),
+        "rerun-sdk ships its native binary: {}",
+        viewer.display()
+    );
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .expect("free port")
@@ -499,8 +609,15 @@ fn rerun_flag_streams_the_run_to_a_live_grpc_server() {
             rows_seen = d["rows"][&pelvis].as_array().map_or(0, Vec::len);
             if rows_seen == 8 {
                 assert_eq!(d["recordings"][0]["application_id"], "mpcrl");
-                for (k, (row, (pos, _, _))) in rows(&d, &pelvis).iter().zip(m.bodies.values()).enumerate() {
-                    assert_eq!(vec_f32(&row["translation"]), pos[..3].to_vec(), "step {}", k + 1);
+                for (k, (row, (pos, _, _))) in
+                    rows(&d, &pelvis).iter().zip(m.bodies.values()).enumerate()
+                {
+                    assert_eq!(
+                        vec_f32(&row["translation"]),
+                        pos[..3].to_vec(),
+                        "step {}",
+                        k + 1
+                    );
                 }
                 return;
             }
@@ -567,7 +684,11 @@ fn rerun_spawns_the_viewer_on_path_bound_to_loopback_when_none_listens() {
     // A `rerun` on PATH that records its arguments and runs the real binary as a saving server.
     let bin = dir.0.join("bin");
     std::fs::create_dir_all(&bin).expect("bin dir");
-    let (args, pid, got) = (dir.0.join("args.txt"), dir.0.join("pid.txt"), dir.0.join("got.rrd"));
+    let (args, pid, got) = (
+        dir.0.join("args.txt"),
+        dir.0.join("pid.txt"),
+        dir.0.join("got.rrd"),
+    );
     let script = format!(
         "#!/bin/sh\necho \"$@\" > '{}'\necho $$ > '{}'\nexec '{viewer}' \"$@\" --save '{}'\n",
         args.display(),
@@ -593,10 +714,14 @@ fn rerun_spawns_the_viewer_on_path_bound_to_loopback_when_none_listens() {
     assert!(!String::from_utf8_lossy(&out.stderr).contains("warning: rerun"));
     let spawned_with = std::fs::read_to_string(&args).expect("the viewer was spawned");
     assert!(
-        spawned_with.contains("--bind 127.0.0.1") && spawned_with.contains(&format!("--port {port}")),
+        spawned_with.contains("--bind 127.0.0.1")
+            && spawned_with.contains(&format!("--port {port}")),
         "{spawned_with}"
     );
-    let root = format!("/envs/0/bodies/{}", read_mcap(&dir.0.join("run.mcap")).body_names[0]);
+    let root = format!(
+        "/envs/0/bodies/{}",
+        read_mcap(&dir.0.join("run.mcap")).body_names[0]
+    );
     for _ in 0..50 {
         if got.is_file() {
             let d = dump(&got);

@@ -3,6 +3,6 @@
 //! this and over the other workspace crates.
 pub mod gui;
 pub mod render;
-pub mod rerun_sink;
 pub mod replay;
+pub mod rerun_sink;
 pub mod session;

@@ -99,5 +99,8 @@ fn quiet_broken_pipe() {
 fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_env("MPCRL_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
 }

@@ -143,7 +143,9 @@ pub enum RerunSinkError {
         reason: String,
     },
     /// This binary was built without the `rerun` cargo feature of `mpcrl-app`.
-    #[error("rerun {target}: this mpcrl was built without the `rerun` feature (cargo build --release -p mpcrl-app --features rerun)")]
+    #[error(
+        "rerun {target}: this mpcrl was built without the `rerun` feature (cargo build --release -p mpcrl-app --features rerun)"
+    )]
     NotBuilt {
         /// The target asked for.
         target: String,
@@ -245,8 +247,14 @@ mod tests {
     fn options_have_documented_defaults_and_reject_unknown_fields() {
         let o: RerunOptions =
             toml::from_str("[target.save]\npath = \"x.rrd\"\n").expect("minimal options");
-        assert_eq!(o, RerunOptions::new(RerunTarget::Save { path: "x.rrd".into() }));
-        assert!(toml::from_str::<RerunOptions>("max_env = 2\n[target.save]\npath = \"x\"\n").is_err());
+        assert_eq!(
+            o,
+            RerunOptions::new(RerunTarget::Save {
+                path: "x.rrd".into()
+            })
+        );
+        assert!(
+            toml::from_str::<RerunOptions>("max_env = 2\n[target.save]\npath = \"x\"\n").is_err()
+        );
     }
 }
-

@@ -5,24 +5,44 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn mpcrl(args: &[&str], cwd: &Path) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_mpcrl")).args(args).current_dir(cwd).output().unwrap();
-    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_mpcrl"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 const TINY: &[&str] = &[
-    "--env.scene.num-envs", "4",
-    "--agent.num-steps-per-env", "8",
-    "--agent.max-iterations", "2",
-    "--agent.save-interval", "1",
-    "--agent.algorithm.num-mini-batches", "2",
-    "--agent.algorithm.num-learning-epochs", "1",
-    "--agent.policy.actor-hidden-dims", "16",
-    "--agent.policy.critic-hidden-dims", "16",
+    "--env.scene.num-envs",
+    "4",
+    "--agent.num-steps-per-env",
+    "8",
+    "--agent.max-iterations",
+    "2",
+    "--agent.save-interval",
+    "1",
+    "--agent.algorithm.num-mini-batches",
+    "2",
+    "--agent.algorithm.num-learning-epochs",
+    "1",
+    "--agent.policy.actor-hidden-dims",
+    "16",
+    "--agent.policy.critic-hidden-dims",
+    "16",
     "--no-progress",
 ];
 
 fn line_value(stdout: &str, key: &str) -> String {
-    stdout.lines().find_map(|l| l.strip_prefix(key)).map(|s| s.trim().to_string()).unwrap_or_default()
+    stdout
+        .lines()
+        .find_map(|l| l.strip_prefix(key))
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
 }
 
 #[test]
@@ -36,55 +56,128 @@ fn train_resume_play_eval_export() {
     let (ok, out, err) = mpcrl(&a, &tmp);
     assert!(ok, "{out}\n{err}");
     let run = PathBuf::from(line_value(&out, "run directory:"));
-    let run = if run.is_absolute() { run } else { tmp.join(run) };
-    assert!(run.starts_with(tmp.join("runs").join("MPC-Guided-Locomotion-Biped")), "{}", run.display());
-    for f in ["config.toml", "metrics.csv", "model_1.pt", "model_2.pt", "curves/mean_step_reward.png"] {
+    let run = if run.is_absolute() {
+        run
+    } else {
+        tmp.join(run)
+    };
+    assert!(
+        run.starts_with(tmp.join("runs").join("MPC-Guided-Locomotion-Biped")),
+        "{}",
+        run.display()
+    );
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "model_1.pt",
+        "model_2.pt",
+        "curves/mean_step_reward.png",
+    ] {
         assert!(run.join(f).is_file(), "{f}");
     }
     assert_eq!(line_value(&out, "iterations:"), "2");
     let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
-    assert!(cfg.contains("seed = 3") && cfg.contains("num_envs = 4"), "{cfg}");
+    assert!(
+        cfg.contains("seed = 3") && cfg.contains("num_envs = 4"),
+        "{cfg}"
+    );
 
     // Resume with the seed's flags.
     let name = run.file_name().unwrap().to_str().unwrap().to_string();
     let mut a = vec![
-        "train", "MPC-Guided-Locomotion-Biped", "--agent.resume", "True", "--agent.load-run", &name,
-        "--agent.load-checkpoint", "model_2.pt",
+        "train",
+        "MPC-Guided-Locomotion-Biped",
+        "--agent.resume",
+        "True",
+        "--agent.load-run",
+        &name,
+        "--agent.load-checkpoint",
+        "model_2.pt",
     ];
     a.extend_from_slice(TINY);
     a.extend_from_slice(&["--agent.max-iterations", "3"]);
     let (ok, out, err) = mpcrl(&a, &tmp);
     assert!(ok, "{out}\n{err}");
     assert_eq!(line_value(&out, "iterations:"), "3");
-    assert!(line_value(&out, "resumed from:").ends_with("model_2.pt"), "{out}");
+    assert!(
+        line_value(&out, "resumed from:").ends_with("model_2.pt"),
+        "{out}"
+    );
 
     let ck = run.join("model_2.pt");
     let ck_s = ck.to_str().unwrap();
-    let (ok, out, err) = mpcrl(&["play", "MPC-Guided-Locomotion-Biped", "--checkpoint", ck_s, "--steps", "10"], &tmp);
-    assert!(ok, "{out}\n{err}");
-    assert!(out.contains("| RMSE vx [m/s] |") && out.contains("| envs × steps | 4 × 10 |"), "{out}");
-
     let (ok, out, err) = mpcrl(
-        &["eval", "MPC-Guided-Locomotion-Biped", "--checkpoint", ck_s, "--protocol", "velocity-rmse", "--steps", "10"],
+        &[
+            "play",
+            "MPC-Guided-Locomotion-Biped",
+            "--checkpoint",
+            ck_s,
+            "--steps",
+            "10",
+        ],
         &tmp,
     );
     assert!(ok, "{out}\n{err}");
-    assert!(out.contains("| in-distribution |") && out.contains("| ood +50 % |"), "{out}");
+    assert!(
+        out.contains("| RMSE vx [m/s] |") && out.contains("| envs × steps | 4 × 10 |"),
+        "{out}"
+    );
+
     let (ok, out, err) = mpcrl(
         &[
-            "eval", "MPC-Guided-Locomotion-Biped", "--checkpoint", ck_s, "--protocol", "push-recovery", "--format", "csv",
-            "--max-force", "50", "--force-step", "25",
+            "eval",
+            "MPC-Guided-Locomotion-Biped",
+            "--checkpoint",
+            ck_s,
+            "--protocol",
+            "velocity-rmse",
+            "--steps",
+            "10",
+        ],
+        &tmp,
+    );
+    assert!(ok, "{out}\n{err}");
+    assert!(
+        out.contains("| in-distribution |") && out.contains("| ood +50 % |"),
+        "{out}"
+    );
+    let (ok, out, err) = mpcrl(
+        &[
+            "eval",
+            "MPC-Guided-Locomotion-Biped",
+            "--checkpoint",
+            ck_s,
+            "--protocol",
+            "push-recovery",
+            "--format",
+            "csv",
+            "--max-force",
+            "50",
+            "--force-step",
+            "25",
         ],
         &tmp,
     );
     assert!(ok, "{out}\n{err}");
     let rows: Vec<&str> = out.lines().collect();
     assert_eq!(rows[0], "direction_deg,largest_survived_n");
-    let dirs: Vec<&str> = rows[1..].iter().map(|r| r.split(',').next().unwrap()).collect();
+    let dirs: Vec<&str> = rows[1..]
+        .iter()
+        .map(|r| r.split(',').next().unwrap())
+        .collect();
     assert_eq!(dirs, vec!["0", "90", "180", "270"]);
 
     let onnx = tmp.join("policy.onnx");
-    let (ok, out, err) = mpcrl(&["export", "--checkpoint", ck_s, "--onnx", onnx.to_str().unwrap()], &tmp);
+    let (ok, out, err) = mpcrl(
+        &[
+            "export",
+            "--checkpoint",
+            ck_s,
+            "--onnx",
+            onnx.to_str().unwrap(),
+        ],
+        &tmp,
+    );
     assert!(ok, "{out}\n{err}");
     assert!(std::fs::metadata(&onnx).unwrap().len() > 100);
     let _ = std::fs::remove_dir_all(&tmp);
@@ -93,13 +186,25 @@ fn train_resume_play_eval_export() {
 #[test]
 fn unknown_paths_and_tasks_fail_with_their_names() {
     let tmp = std::env::temp_dir();
-    let (ok, _, err) = mpcrl(&["train", "Locomotion-Biped", "--env.scene.num-env", "4"], &tmp);
+    let (ok, _, err) = mpcrl(
+        &["train", "Locomotion-Biped", "--env.scene.num-env", "4"],
+        &tmp,
+    );
     assert!(!ok);
-    assert!(err.contains("env.scene.num_env") && err.contains("env.scene"), "{err}");
+    assert!(
+        err.contains("env.scene.num_env") && err.contains("env.scene"),
+        "{err}"
+    );
     let (ok, _, err) = mpcrl(&["train", "Walk-Fast", "--agent.max-iterations", "1"], &tmp);
     assert!(!ok);
-    assert!(err.contains("Walk-Fast") && err.contains("MPC-Guided-Locomotion-Biped"), "{err}");
-    let (ok, _, err) = mpcrl(&["train", "Locomotion-Biped", "--agent.resume", "perhaps"], &tmp);
+    assert!(
+        err.contains("Walk-Fast") && err.contains("MPC-Guided-Locomotion-Biped"),
+        "{err}"
+    );
+    let (ok, _, err) = mpcrl(
+        &["train", "Locomotion-Biped", "--agent.resume", "perhaps"],
+        &tmp,
+    );
     assert!(!ok);
     assert!(err.contains("agent.resume"), "{err}");
 }

@@ -14,7 +14,15 @@ fn repo_root() -> PathBuf {
 
 fn record(seed: u64, out: &Path) {
     let status = Command::new(env!("CARGO_BIN_EXE_mpcrl"))
-        .args(["record", "MPC-Guided-Locomotion-Biped", "--seed", &seed.to_string(), "--steps", "100", "-o"])
+        .args([
+            "record",
+            "MPC-Guided-Locomotion-Biped",
+            "--seed",
+            &seed.to_string(),
+            "--steps",
+            "100",
+            "-o",
+        ])
         .arg(out)
         .args(["--env.scene.num-envs", "2"])
         .status()
@@ -32,7 +40,11 @@ fn compare(a: &Path, b: &Path) -> (i32, String) {
         .arg(&tol)
         .output()
         .expect("run mpcrl compare");
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     (out.status.code().unwrap_or(-1), text)
 }
 
@@ -44,14 +56,26 @@ fn seeded_biped_run_matches_the_golden_recording() {
     record(7, &new);
     let golden = repo_root().join("tests/golden/biped_mpc_seed7.mcap");
     let (code, text) = compare(&golden, &new);
-    assert_eq!(code, 0, "the seeded run moved away from the golden recording:\n{text}");
+    assert_eq!(
+        code, 0,
+        "the seeded run moved away from the golden recording:\n{text}"
+    );
 
     // Another seed gives other commands and resets: compare must notice and say where.
     let other = dir.join("seed8.mcap");
     record(8, &other);
     let (code, text) = compare(&golden, &other);
-    assert_eq!(code, 1, "a different seed must be reported as diverging:\n{text}");
-    assert!(text.contains("DIFFERS"), "the report names the diverging fields:\n{text}");
-    assert!(text.contains("/sim/bodies"), "body poses differ too:\n{text}");
+    assert_eq!(
+        code, 1,
+        "a different seed must be reported as diverging:\n{text}"
+    );
+    assert!(
+        text.contains("DIFFERS"),
+        "the report names the diverging fields:\n{text}"
+    );
+    assert!(
+        text.contains("/sim/bodies"),
+        "body poses differ too:\n{text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -42,7 +42,10 @@ fn process_cpu_secs() -> Option<f64> {
 }
 
 fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn main() {
@@ -124,13 +127,21 @@ fn main() {
         };
         let torch = Command::new("python3")
             .arg(&torch_script)
-            .args(["--threads", &threads.to_string(), "--steps", &timed_steps.to_string()])
+            .args([
+                "--threads",
+                &threads.to_string(),
+                "--steps",
+                &timed_steps.to_string(),
+            ])
             .args(["--minibatch", &(n / MINI_BATCHES).to_string()])
             .output()
             .ok()
             .filter(|o| {
                 if !o.status.success() {
-                    eprintln!("torch baseline failed: {}", String::from_utf8_lossy(&o.stderr));
+                    eprintln!(
+                        "torch baseline failed: {}",
+                        String::from_utf8_lossy(&o.stderr)
+                    );
                 }
                 o.status.success()
             })
@@ -139,15 +150,24 @@ fn main() {
             .as_ref()
             .map(|j| {
                 (
-                    j.get("wall_secs_per_step").and_then(|v| v.as_f64()).unwrap_or(f64::NAN),
-                    j.get("cpu_secs_per_step").and_then(|v| v.as_f64()).unwrap_or(f64::NAN),
+                    j.get("wall_secs_per_step")
+                        .and_then(|v| v.as_f64())
+                        .unwrap_or(f64::NAN),
+                    j.get("cpu_secs_per_step")
+                        .and_then(|v| v.as_f64())
+                        .unwrap_or(f64::NAN),
                 )
             })
             .unwrap_or((f64::NAN, f64::NAN));
         println!(
             "round {round}: rust {:.3} s/step wall, {:.3} s/step cpu | torch {:.3} wall, {:.3} cpu | \
              ratio wall {:.2}×, cpu {:.2}×",
-            wall, cpu, tw, tc, wall / tw, cpu / tc
+            wall,
+            cpu,
+            tw,
+            tc,
+            wall / tw,
+            cpu / tc
         );
         rows.push((wall, cpu, tw, tc));
     }
@@ -163,7 +183,17 @@ fn main() {
     let ratio_cpu = median(rows.iter().map(|r| r.1 / r.3).collect());
     println!("| per 1M samples (5 epochs × 4 mini-batches) | wall s | cpu s |");
     println!("|---|---|---|");
-    println!("| Rust (matrixmultiply) | {:.1} | {:.1} |", rw * steps_per_million, rc * steps_per_million);
-    println!("| PyTorch CPU | {:.1} | {:.1} |", tw * steps_per_million, tc * steps_per_million);
-    println!("| ratio Rust / PyTorch (median of per-round ratios) | {ratio_wall:.2}× | {ratio_cpu:.2}× |");
+    println!(
+        "| Rust (matrixmultiply) | {:.1} | {:.1} |",
+        rw * steps_per_million,
+        rc * steps_per_million
+    );
+    println!(
+        "| PyTorch CPU | {:.1} | {:.1} |",
+        tw * steps_per_million,
+        tc * steps_per_million
+    );
+    println!(
+        "| ratio Rust / PyTorch (median of per-round ratios) | {ratio_wall:.2}× | {ratio_cpu:.2}× |"
+    );
 }

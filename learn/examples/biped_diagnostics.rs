@@ -14,9 +14,20 @@ use mpcrl_learn::rl::vec_env::VecEnv;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let task = args.first().cloned().unwrap_or_else(|| "Locomotion-Biped".to_string());
-    let positional: Vec<&String> = args.iter().skip(1).take_while(|a| !a.starts_with("--")).collect();
-    let steps: usize = positional.first().map(|s| s.parse()).transpose()?.unwrap_or(200);
+    let task = args
+        .first()
+        .cloned()
+        .unwrap_or_else(|| "Locomotion-Biped".to_string());
+    let positional: Vec<&String> = args
+        .iter()
+        .skip(1)
+        .take_while(|a| !a.starts_with("--"))
+        .collect();
+    let steps: usize = positional
+        .first()
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(200);
     let checkpoint = positional.get(1).map(std::path::PathBuf::from);
     let overrides: Vec<String> = args.iter().skip(1 + positional.len()).cloned().collect();
     let cfg = tasks::resolve(&task, &overrides)?;
@@ -26,12 +37,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut env = ManagerEnv::new(&cfg)?;
     // MPCRL_DIAG_GAIT_REFERENCE=1: add the `gait_reference` term's joint reference (open loop,
     // from the phase clock of the actor observation) to every action.
-    let reference = match (std::env::var("MPCRL_DIAG_GAIT_REFERENCE").as_deref(), cfg.env.rewards.get("gait_reference")) {
-        (Ok("1"), Some(RewardEntry { term: RewardTerm::GaitReference(p), .. })) => Some(p.clone()),
+    let reference = match (
+        std::env::var("MPCRL_DIAG_GAIT_REFERENCE").as_deref(),
+        cfg.env.rewards.get("gait_reference"),
+    ) {
+        (
+            Ok("1"),
+            Some(RewardEntry {
+                term: RewardTerm::GaitReference(p),
+                ..
+            }),
+        ) => Some(p.clone()),
         (Ok("1"), _) => return Err(format!("{task} has no gait_reference term").into()),
         _ => None,
     };
-    let noise_std: f32 = std::env::var("MPCRL_DIAG_NOISE_STD").ok().map(|s| s.parse()).transpose()?.unwrap_or(0.0);
+    let noise_std: f32 = std::env::var("MPCRL_DIAG_NOISE_STD")
+        .ok()
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(0.0);
     let mut rng = mpcrl_learn::rl::rng::Rng::seed_from_u64(7);
     let runner = match &checkpoint {
         Some(p) => Some(train::load_policy(p)?),
@@ -41,7 +65,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let a_dim = env.spec().action_dim;
     let names = env.reward_terms().names.clone();
     let mut raw_sum = vec![0.0f64; names.len()];
-    let (mut w_xy_sq, mut w_z_sq, mut tilt, mut base_h, mut foot_h_max, mut count) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0u64);
+    let (mut w_xy_sq, mut w_z_sq, mut tilt, mut base_h, mut foot_h_max, mut count) =
+        (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0u64);
     let (mut falls, mut timeouts, mut reward) = (0u64, 0u64, 0.0f64);
     for _ in 0..steps {
         let mut a = match &runner {
@@ -74,18 +99,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
     }
-    if let (Some(f), Some(plan)) = (env.frame(0), env.mpc().and_then(|m| m.history(0)).and_then(|h| h.latest())) {
+    if let (Some(f), Some(plan)) = (
+        env.frame(0),
+        env.mpc()
+            .and_then(|m| m.history(0))
+            .and_then(|h| h.latest()),
+    ) {
         println!(
             "env 0: measured foot forces {:?} / {:?} N, planned u0 {:?}, planned mass·g check Σf_z = {:.1} N",
             f.feet[0].force_n,
             f.feet[1].force_n,
             plan.foot_forces_n.first(),
-            plan.foot_forces_n.first().map(|u| u[0][2] + u[1][2]).unwrap_or(0.0)
+            plan.foot_forces_n
+                .first()
+                .map(|u| u[0][2] + u[1][2])
+                .unwrap_or(0.0)
         );
     }
     let c = count.max(1) as f64;
-    println!("task {task}, {n} envs × {steps} steps, policy {:?}, action noise σ {noise_std}", checkpoint);
-    println!("falls {falls}, time-outs {timeouts}, mean step reward {:.4}", reward / c);
+    println!(
+        "task {task}, {n} envs × {steps} steps, policy {:?}, action noise σ {noise_std}",
+        checkpoint
+    );
+    println!(
+        "falls {falls}, time-outs {timeouts}, mean step reward {:.4}",
+        reward / c
+    );
     println!(
         "rms |ω_xy| {:.3} rad/s, rms ω_z {:.3} rad/s, mean tilt {:.3} rad, base z {:.3} m, higher foot z {:.3} m",
         (w_xy_sq / c).sqrt(),
@@ -109,17 +148,25 @@ fn add_gait_reference(env: &ManagerEnv, p: &GaitReferenceParams, actions: &mut [
     let a_dim = env.spec().action_dim;
     let scale = env.config().env.actions.joint_pos.scale;
     let names: Vec<String> = env.model().joints.iter().map(|j| j.name.clone()).collect();
-    let Some(obs) = env.observations("actor") else { return };
+    let Some(obs) = env.observations("actor") else {
+        return;
+    };
     let od = obs.len() / n.max(1);
     let two_pi = 2.0 * std::f32::consts::PI;
     for e in 0..n {
         // The actor observation ends with the clock (sin φ, cos φ).
-        let (Some(s), Some(c)) = (obs.get(e * od + od - 2), obs.get(e * od + od - 1)) else { continue };
+        let (Some(s), Some(c)) = (obs.get(e * od + od - 2), obs.get(e * od + od - 1)) else {
+            continue;
+        };
         let phase = s.atan2(*c);
         let moving = env.command_speed(e) > p.command_threshold;
         let bumps = [0usize, 1].map(|side| {
             let o = p.offsets.get(side).copied().unwrap_or(0.0);
-            if moving { (phase + two_pi * o).sin().max(0.0) } else { 0.0 }
+            if moving {
+                (phase + two_pi * o).sin().max(0.0)
+            } else {
+                0.0
+            }
         });
         for (j, name) in names.iter().enumerate().take(a_dim) {
             if let Some(a) = actions.get_mut(e * a_dim + j) {

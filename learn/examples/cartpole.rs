@@ -46,6 +46,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     runner.export_onnx(&onnx)?;
     let obs = env.observations("actor").unwrap_or(&[]).to_vec();
     let actions = runner.act_inference(&obs, env.spec().num_envs)?;
-    println!("wrote {} and {}; first actions {:?}", ckpt.display(), onnx.display(), &actions[..4]);
+    println!(
+        "wrote {} and {}; first actions {:?}",
+        ckpt.display(),
+        onnx.display(),
+        &actions[..4]
+    );
     Ok(())
 }

@@ -17,7 +17,10 @@ use mpcrl_learn::rl::rng::Rng;
 use mpcrl_learn::rl::storage::RolloutStorage;
 
 fn write(dir: &Path, name: &str, v: &[f32]) -> std::io::Result<()> {
-    std::fs::write(dir.join(format!("{name}.f32")), v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>())
+    std::fs::write(
+        dir.join(format!("{name}.f32")),
+        v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>(),
+    )
 }
 
 fn read(dir: &Path, name: &str) -> std::io::Result<Vec<f32>> {
@@ -28,7 +31,11 @@ fn read(dir: &Path, name: &str) -> std::io::Result<Vec<f32>> {
 }
 
 fn max_diff(a: &[f32], b: &[f32]) -> (f32, f32) {
-    let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let d = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
     let s = b.iter().map(|y| y.abs()).fold(0.0f32, f32::max);
     (d, s)
 }
@@ -47,7 +54,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     ac.actor.forward(&ao, b, &mut mu)?;
     let mut v = Vec::new();
     ac.critic.forward(&co, b, &mut v)?;
-    let act: Vec<f32> = (0..b * a_dim).map(|j| mu[j] + ac.std[j % a_dim] * rng.normal_f32()).collect();
+    let act: Vec<f32> = (0..b * a_dim)
+        .map(|j| mu[j] + ac.std[j % a_dim] * rng.normal_f32())
+        .collect();
     let old_lp: Vec<f32> = (0..b)
         .map(|i| {
             let lp: f32 = (0..a_dim)
@@ -61,7 +70,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let old_mu: Vec<f32> = mu.iter().map(|m| m + 0.05 * rng.normal_f32()).collect();
     let old_sigma: Vec<f32> = (0..b * a_dim).map(|j| ac.std[j % a_dim] * 1.1).collect();
-    let v_old: Vec<f32> = v.iter().map(|x| x + rng.uniform_range_f32(-0.4, 0.4)).collect();
+    let v_old: Vec<f32> = v
+        .iter()
+        .map(|x| x + rng.uniform_range_f32(-0.4, 0.4))
+        .collect();
     let ret: Vec<f32> = v.iter().map(|x| x + rng.normal_f32()).collect();
     let adv: Vec<f32> = (0..b).map(|_| rng.normal_f32()).collect();
     for (n, d) in [
@@ -106,9 +118,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut g_all: Vec<f32> = grads.actor.clone();
     g_all.extend(&grads.critic);
     g_all.extend(&grads.std);
-    let norm = clip_grad_norm(&mut [&mut grads.actor, &mut grads.critic, &mut grads.std], algo.max_grad_norm);
+    let norm = clip_grad_norm(
+        &mut [&mut grads.actor, &mut grads.critic, &mut grads.std],
+        algo.max_grad_norm,
+    );
     let mut adam = Adam::new(ac.num_params(), algo.learning_rate);
-    let ActorCritic { actor, critic, std, .. } = &mut ac;
+    let ActorCritic {
+        actor, critic, std, ..
+    } = &mut ac;
     adam.step(&mut [
         (actor.params_mut(), &grads.actor),
         (critic.params_mut(), &grads.critic),
@@ -121,11 +138,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let script = std::env::var("PPO_BENCH_TORCH_SCRIPT").unwrap_or_else(|_| {
         concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/bench/ppo_torch.py").to_string()
     });
-    let out = Command::new("python3").arg(&script).arg("--parity").arg(&dir).output()?;
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg("--parity")
+        .arg(&dir)
+        .output()?;
     if !out.status.success() {
         return Err(format!("torch failed: {}", String::from_utf8_lossy(&out.stderr)).into());
     }
-    let tl: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("torch_loss.json"))?)?;
+    let tl: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("torch_loss.json"))?)?;
     let get = |k: &str| tl.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     println!("| quantity | Rust | PyTorch | abs diff |");
     println!("|---|---|---|---|");
@@ -137,14 +159,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("kl", terms.kl),
         ("grad_norm", norm),
     ] {
-        println!("| {k} | {r:.7} | {:.7} | {:.2e} |", get(k), (r as f64 - get(k)).abs());
+        println!(
+            "| {k} | {r:.7} | {:.7} | {:.2e} |",
+            get(k),
+            (r as f64 - get(k)).abs()
+        );
     }
     let tg = read(&dir, "torch_grads")?;
     let (dg, sg) = max_diff(&g_all, &tg);
-    println!("| gradient (all {} params) | | max |g| {sg:.3e} | {dg:.2e} ({:.1e} of max) |", tg.len(), dg / sg);
+    println!(
+        "| gradient (all {} params) | | max |g| {sg:.3e} | {dg:.2e} ({:.1e} of max) |",
+        tg.len(),
+        dg / sg
+    );
     let tp = read(&dir, "torch_params_after")?;
     let (dp, _) = max_diff(&p_all, &tp);
-    let within = p_all.iter().zip(&tp).filter(|(a, b)| (*a - *b).abs() <= 1e-6).count();
+    let within = p_all
+        .iter()
+        .zip(&tp)
+        .filter(|(a, b)| (*a - *b).abs() <= 1e-6)
+        .count();
     println!(
         "| params after clip + Adam (lr {}) | | | max {dp:.2e}; {within}/{} within 1e-6 |",
         algo.learning_rate,
@@ -164,7 +198,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     ac.actor.forward(&st.actor_obs, n, &mut mu)?;
     let mut v = Vec::new();
     ac.critic.forward(&st.critic_obs, n, &mut v)?;
-    st.actions = (0..n * a_dim).map(|j| mu[j] + ac.std[j % a_dim] * rng2.normal_f32()).collect();
+    st.actions = (0..n * a_dim)
+        .map(|j| mu[j] + ac.std[j % a_dim] * rng2.normal_f32())
+        .collect();
     st.log_probs = (0..n)
         .map(|i| {
             (0..a_dim)
@@ -178,7 +214,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     st.mu = mu.iter().map(|m| m + 0.02 * rng2.normal_f32()).collect();
     st.sigma = (0..n * a_dim).map(|j| ac.std[j % a_dim]).collect();
-    st.values = v.iter().map(|x| x + rng2.uniform_range_f32(-0.3, 0.3)).collect();
+    st.values = v
+        .iter()
+        .map(|x| x + rng2.uniform_range_f32(-0.3, 0.3))
+        .collect();
     st.returns = v.iter().map(|x| x + rng2.normal_f32()).collect();
     st.advantages = (0..n).map(|_| rng2.normal_f32()).collect();
     st.step = 1;
@@ -205,7 +244,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let perm = update_rng.clone().permutation(n);
     std::fs::write(
         dir.join("perm.u64"),
-        perm.iter().flat_map(|&i| (i as u64).to_le_bytes()).collect::<Vec<u8>>(),
+        perm.iter()
+            .flat_map(|&i| (i as u64).to_le_bytes())
+            .collect::<Vec<u8>>(),
     )?;
     let meta = serde_json::json!({
         "batch": n, "actor_obs": da, "critic_obs": dc, "actions": a_dim,
@@ -218,11 +259,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(dir.join("meta.json"), meta.to_string())?;
     let mut ppo = Ppo::new(ac, algo);
     let stats = ppo.update(&st, &mut update_rng)?;
-    let out = Command::new("python3").arg(&script).arg("--parity-update").arg(&dir).output()?;
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg("--parity-update")
+        .arg(&dir)
+        .output()?;
     if !out.status.success() {
         return Err(format!("torch failed: {}", String::from_utf8_lossy(&out.stderr)).into());
     }
-    let tu: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("torch_update.json"))?)?;
+    let tu: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("torch_update.json"))?)?;
     let get = |k: &str| tu.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     let torch_lr = tu
         .get("lrs")
@@ -239,7 +285,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("entropy", stats.entropy),
         ("kl", stats.kl),
     ] {
-        println!("| mean {k} | {r:.7} | {:.7} | {:.2e} |", get(k), (r as f64 - get(k)).abs());
+        println!(
+            "| mean {k} | {r:.7} | {:.7} | {:.2e} |",
+            get(k),
+            (r as f64 - get(k)).abs()
+        );
     }
     println!(
         "| learning rate after | {:.6e} | {torch_lr:.6e} | {:.1e} | (torch per step: {:?})",
@@ -254,10 +304,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (dp, _) = max_diff(&p_all, &tp);
     let moved = p_all
         .iter()
-        .zip(read(&dir, "actor_params")?.iter().chain(read(&dir, "critic_params")?.iter()).chain(read(&dir, "std")?.iter()))
+        .zip(
+            read(&dir, "actor_params")?
+                .iter()
+                .chain(read(&dir, "critic_params")?.iter())
+                .chain(read(&dir, "std")?.iter()),
+        )
         .map(|(a, b)| (a - b).abs())
         .fold(0.0f32, f32::max);
-    let within = p_all.iter().zip(&tp).filter(|(a, b)| (*a - *b).abs() <= 1e-5).count();
+    let within = p_all
+        .iter()
+        .zip(&tp)
+        .filter(|(a, b)| (*a - *b).abs() <= 1e-5)
+        .count();
     println!(
         "| params after the update | | | max {dp:.2e} (largest move {moved:.2e}); {within}/{} within 1e-5 |",
         tp.len()

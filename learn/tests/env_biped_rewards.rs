@@ -4,7 +4,7 @@
 //! that the evaluation protocols count.
 use mpcrl_learn::env::config::{LandmarkMode, RewardEntry, RewardTerm, TerminationTerm};
 use mpcrl_learn::env::plan::Landmarks;
-use mpcrl_learn::env::rewards::{term_value, RewardContext};
+use mpcrl_learn::env::rewards::{RewardContext, term_value};
 use mpcrl_learn::env::state::{FootHistory, FootState, JointInfo, RobotFrame};
 use mpcrl_learn::env::tasks;
 
@@ -27,12 +27,21 @@ const JOINTS: [&str; 12] = [
 fn joints() -> JointInfo {
     JointInfo {
         names: JOINTS.iter().map(|s| s.to_string()).collect(),
-        default_pos_rad: vec![0.0, 0.0, -0.3, 0.6, -0.3, 0.0, 0.0, 0.0, -0.3, 0.6, -0.3, 0.0],
-        limits_rad: [[-0.8, 0.8], [-0.6, 0.6], [-1.8, 1.2], [0.0, 2.4], [-1.0, 1.0], [-0.6, 0.6]]
-            .repeat(2)
-            .into_iter()
-            .map(Some)
-            .collect(),
+        default_pos_rad: vec![
+            0.0, 0.0, -0.3, 0.6, -0.3, 0.0, 0.0, 0.0, -0.3, 0.6, -0.3, 0.0,
+        ],
+        limits_rad: [
+            [-0.8, 0.8],
+            [-0.6, 0.6],
+            [-1.8, 1.2],
+            [0.0, 2.4],
+            [-1.0, 1.0],
+            [-0.6, 0.6],
+        ]
+        .repeat(2)
+        .into_iter()
+        .map(Some)
+        .collect(),
     }
 }
 
@@ -68,9 +77,21 @@ fn value(term: &RewardTerm, f: &RobotFrame, j: &JointInfo, command: [f32; 3]) ->
     value_at_phase(term, f, j, command, 0.0)
 }
 
-fn value_at_phase(term: &RewardTerm, f: &RobotFrame, j: &JointInfo, command: [f32; 3], phase_rad: f32) -> f32 {
-    let landmarks = Landmarks { fractions: vec![0.0, 0.25, 0.5, 0.75, 1.0], alphas: vec![0.5, 0.25, 0.15, 0.07, 0.03] };
-    let feet = [FootHistory { was_in_contact: true, ..FootHistory::default() }; 2];
+fn value_at_phase(
+    term: &RewardTerm,
+    f: &RobotFrame,
+    j: &JointInfo,
+    command: [f32; 3],
+    phase_rad: f32,
+) -> f32 {
+    let landmarks = Landmarks {
+        fractions: vec![0.0, 0.25, 0.5, 0.75, 1.0],
+        alphas: vec![0.5, 0.25, 0.15, 0.07, 0.03],
+    };
+    let feet = [FootHistory {
+        was_in_contact: true,
+        ..FootHistory::default()
+    }; 2];
     let action = [0.1f32; 12];
     let c = RewardContext {
         frame: f,
@@ -102,7 +123,11 @@ fn perfect_tracking_in_the_default_pose_reaches_every_term_maximum() {
     // The best value of each term: 1 for the exp kernels and the gait match (both feet in
     // the desired stance), 0 for every penalty.
     let best = |kind: &str| match kind {
-        "track_linear_velocity" | "track_angular_velocity" | "upright" | "pose" | "foot_gait"
+        "track_linear_velocity"
+        | "track_angular_velocity"
+        | "upright"
+        | "pose"
+        | "foot_gait"
         | "foot_flat_orientation" => 1.0,
         _ => 0.0,
     };
@@ -110,7 +135,10 @@ fn perfect_tracking_in_the_default_pose_reaches_every_term_maximum() {
     for (name, RewardEntry { term, weight }) in cfg.env.rewards.iter() {
         let v = value(term, &f, &j, command);
         let want = best(name);
-        assert!((v - want).abs() < 1e-6, "{name}: {v} at perfect tracking, best is {want} (weight {weight})");
+        assert!(
+            (v - want).abs() < 1e-6,
+            "{name}: {v} at perfect tracking, best is {want} (weight {weight})"
+        );
         checked += 1;
     }
     assert_eq!(checked, 16, "every Locomotion-Biped term checked");
@@ -127,7 +155,9 @@ fn biped_pose_sigma_scores_a_walking_posture_by_hand() {
     // from the default, at a walking command (regime 1).
     let j = joints();
     let mut f = frame(&j, [0.5, 0.0, 0.0]);
-    for (q, d) in f.joint_pos_rad.iter_mut().zip([0.0, 0.0, 0.25, 0.3, -0.1, 0.0, 0.0, 0.0, -0.25, 0.3, -0.1, 0.0]) {
+    for (q, d) in f.joint_pos_rad.iter_mut().zip([
+        0.0, 0.0, 0.25, 0.3, -0.1, 0.0, 0.0, 0.0, -0.25, 0.3, -0.1, 0.0,
+    ]) {
         *q += d;
     }
     let pose = |task: &str| {
@@ -153,8 +183,20 @@ fn play_mode_keeps_the_fall_terminations_that_evaluation_counts() {
         tasks::to_play_mode(&mut cfg);
         assert!(!cfg.env.events.push_robot.enabled);
         let t = &cfg.env.terminations;
-        assert!(matches!(t.get("fell_over"), Some(TerminationTerm::BadOrientation { .. })), "{task}");
-        assert!(matches!(t.get("illegal_contact"), Some(TerminationTerm::IllegalContact { .. })), "{task}");
+        assert!(
+            matches!(
+                t.get("fell_over"),
+                Some(TerminationTerm::BadOrientation { .. })
+            ),
+            "{task}"
+        );
+        assert!(
+            matches!(
+                t.get("illegal_contact"),
+                Some(TerminationTerm::IllegalContact { .. })
+            ),
+            "{task}"
+        );
     }
 }
 
@@ -170,7 +212,10 @@ fn gait_reference_follows_the_swing_bump_of_each_leg_by_hand() {
     // Its reference is hip −0.3, knee +0.6, ankle −0.3 from the default, so at the default
     // pose ‖q − q_ref‖ = √0.54 = 0.734847 and the value is exp(−0.734847/0.5) = 0.229996.
     let v = value_at_phase(&term, &at_default, &j, walk, half_pi);
-    assert!((v - 0.229_996).abs() < 1e-5, "right mid-swing at the default pose: {v}");
+    assert!(
+        (v - 0.229_996).abs() < 1e-5,
+        "right mid-swing at the default pose: {v}"
+    );
     // The same fold on the right leg (indices 2–4) is exactly the reference: value 1.
     let mut folded = at_default.clone();
     for (i, d) in [(2, -0.3), (3, 0.6), (4, -0.3)] {
@@ -181,7 +226,10 @@ fn gait_reference_follows_the_swing_bump_of_each_leg_by_hand() {
     // φ = 3π/2 swings the left leg instead: the right leg's fold and the left leg's missing
     // fold both count, ‖q − q_ref‖ = √1.08 = 1.039230, exp(−1.039230/0.5) = 0.125123.
     let v = value_at_phase(&term, &folded, &j, walk, 3.0 * half_pi);
-    assert!((v - 0.125_123).abs() < 1e-5, "right fold while the left swings: {v}");
+    assert!(
+        (v - 0.125_123).abs() < 1e-5,
+        "right fold while the left swings: {v}"
+    );
     // φ = π/6: bump sin(π/6) = 0.5, so the error at the default pose halves:
     // exp(−0.367423/0.5) = 0.479579.
     let v = value_at_phase(&term, &at_default, &j, walk, std::f32::consts::FRAC_PI_6);

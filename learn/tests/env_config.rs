@@ -2,7 +2,7 @@
 //! values with the dotted path.
 use mpcrl_learn::env::config::{LandmarkMode, RewardTerm, RobotKind, TaskConfig};
 use mpcrl_learn::env::error::ConfigError;
-use mpcrl_learn::env::tasks::{self, canonical_task_name, TASKS};
+use mpcrl_learn::env::tasks::{self, TASKS, canonical_task_name};
 
 fn args(s: &[&str]) -> Vec<String> {
     s.iter().map(|x| x.to_string()).collect()
@@ -33,7 +33,10 @@ fn presets_have_the_spec_reward_stacks() {
     assert_eq!(w(&mpc, "mpc_foot"), Some(1.0));
     assert_eq!(w(&mpc, "mpc_grf"), Some(0.002));
     assert_eq!(w(&mpc, "track_linear_velocity"), None);
-    assert_eq!(mpc.env.mpc.landmark_alphas, vec![0.5, 0.25, 0.15, 0.07, 0.03]);
+    assert_eq!(
+        mpc.env.mpc.landmark_alphas,
+        vec![0.5, 0.25, 0.15, 0.07, 0.03]
+    );
     assert_eq!(mpc.env.mpc.run_every_n_steps, 5);
     assert_eq!(mpc.env.scene.robot, RobotKind::Biped);
     let rl = tasks::preset("Locomotion-Biped").unwrap();
@@ -41,16 +44,39 @@ fn presets_have_the_spec_reward_stacks() {
     assert_eq!(w(&rl, "mpc_com"), None);
     assert!(!rl.env.mpc.enabled);
     // The shared regularisation is identical in both.
-    for name in ["upright", "pose", "action_rate_l2", "foot_gait", "stand_still"] {
-        assert_eq!(mpc.env.rewards.get(name), rl.env.rewards.get(name), "{name}");
+    for name in [
+        "upright",
+        "pose",
+        "action_rate_l2",
+        "foot_gait",
+        "stand_still",
+    ] {
+        assert_eq!(
+            mpc.env.rewards.get(name),
+            rl.env.rewards.get(name),
+            "{name}"
+        );
     }
-    assert_eq!(tasks::preset("MPC-Guided-Locomotion-Themis").unwrap().env.scene.robot, RobotKind::Themis);
+    assert_eq!(
+        tasks::preset("MPC-Guided-Locomotion-Themis")
+            .unwrap()
+            .env
+            .scene
+            .robot,
+        RobotKind::Themis
+    );
 }
 
 #[test]
 fn seed_task_names_are_aliases() {
-    assert_eq!(canonical_task_name("Mjlab-MPC-Guided-Locomotion-Themis"), Some("MPC-Guided-Locomotion-Themis"));
-    assert_eq!(canonical_task_name("Mjlab-Locomotion-Themis"), Some("Locomotion-Themis"));
+    assert_eq!(
+        canonical_task_name("Mjlab-MPC-Guided-Locomotion-Themis"),
+        Some("MPC-Guided-Locomotion-Themis")
+    );
+    assert_eq!(
+        canonical_task_name("Mjlab-Locomotion-Themis"),
+        Some("Locomotion-Themis")
+    );
     let e = tasks::preset("Mjlab-Velocity-Flat-G1").unwrap_err();
     assert!(matches!(e, ConfigError::UnknownTask { .. }));
     assert!(e.to_string().contains("MPC-Guided-Locomotion-Biped"), "{e}");
@@ -61,16 +87,26 @@ fn seed_command_lines_apply() {
     let cfg = tasks::resolve(
         "Mjlab-MPC-Guided-Locomotion-Themis",
         &args(&[
-            "--env.scene.num-envs", "8",
-            "--agent.max-iterations", "10",
-            "--seed", "7",
-            "--agent.resume", "True",
-            "--agent.load-run", "2026-12-12_20-00-00",
-            "--agent.load-checkpoint", "model_5.pt",
-            "--env.rewards.mpc_com.weight", "3.5",
-            "--env.rewards.mpc-com.term.w", "2",
-            "--env.mpc.landmark-mode", "time_aligned",
-            "--agent.policy.actor_hidden_dims", "64,32",
+            "--env.scene.num-envs",
+            "8",
+            "--agent.max-iterations",
+            "10",
+            "--seed",
+            "7",
+            "--agent.resume",
+            "True",
+            "--agent.load-run",
+            "2026-12-12_20-00-00",
+            "--agent.load-checkpoint",
+            "model_5.pt",
+            "--env.rewards.mpc_com.weight",
+            "3.5",
+            "--env.rewards.mpc-com.term.w",
+            "2",
+            "--env.mpc.landmark-mode",
+            "time_aligned",
+            "--agent.policy.actor_hidden_dims",
+            "64,32",
             "--agent.algorithm.num_mini_batches=2",
         ]),
     )
@@ -83,7 +119,10 @@ fn seed_command_lines_apply() {
     assert_eq!(cfg.agent.load_checkpoint, "model_5.pt");
     let e = cfg.env.rewards.get("mpc_com").unwrap();
     assert_eq!(e.weight, 3.5);
-    assert_eq!(e.term, RewardTerm::MpcCom(mpcrl_learn::env::config::LandmarkExpParams { w: 2.0 }));
+    assert_eq!(
+        e.term,
+        RewardTerm::MpcCom(mpcrl_learn::env::config::LandmarkExpParams { w: 2.0 })
+    );
     assert_eq!(cfg.env.mpc.landmark_mode, LandmarkMode::TimeAligned);
     assert_eq!(cfg.agent.policy.actor_hidden_dims, vec![64, 32]);
     assert_eq!(cfg.agent.algorithm.num_mini_batches, 2);
@@ -106,21 +145,46 @@ fn unknown_override_path_is_named() {
 fn bad_values_are_rejected_with_the_dotted_path() {
     let cases: &[(&[&str], &str)] = &[
         (&["--env.scene.num-envs", "0"], "env.scene.num_envs"),
-        (&["--env.mpc.run-every-n-steps", "0"], "env.mpc.run_every_n_steps"),
-        (&["--env.commands.twist.rel-standing-envs", "1.5"], "env.commands.twist.rel_standing_envs"),
-        (&["--env.rewards.pose.term.sigma_rad.knee", "[0.1, -1, 0.2]"], "env.rewards.pose.term.sigma_rad.knee[1]"),
-        (&["--agent.load-checkpoint", "model_5"], "agent.load_checkpoint"),
-        (&["--env.mpc.landmark-alphas", "[0.5, 0.5]"], "env.mpc.landmark_alphas"),
+        (
+            &["--env.mpc.run-every-n-steps", "0"],
+            "env.mpc.run_every_n_steps",
+        ),
+        (
+            &["--env.commands.twist.rel-standing-envs", "1.5"],
+            "env.commands.twist.rel_standing_envs",
+        ),
+        (
+            &["--env.rewards.pose.term.sigma_rad.knee", "[0.1, -1, 0.2]"],
+            "env.rewards.pose.term.sigma_rad.knee[1]",
+        ),
+        (
+            &["--agent.load-checkpoint", "model_5"],
+            "agent.load_checkpoint",
+        ),
+        (
+            &["--env.mpc.landmark-alphas", "[0.5, 0.5]"],
+            "env.mpc.landmark_alphas",
+        ),
         (&["--agent.resume", "maybe"], "agent.resume"),
-        (&["--agent.algorithm.num-mini-batches", "100000"], "agent.algorithm.num_mini_batches"),
+        (
+            &["--agent.algorithm.num-mini-batches", "100000"],
+            "agent.algorithm.num_mini_batches",
+        ),
     ];
     for (a, path) in cases {
         let e = tasks::resolve("MPC-Guided-Locomotion-Biped", &args(a)).unwrap_err();
         assert!(e.to_string().contains(&format!("`{path}`")), "{a:?}: {e}");
     }
     // MPC terms without an MPC.
-    let e = tasks::resolve("MPC-Guided-Locomotion-Biped", &args(&["--env.mpc.enabled", "False"])).unwrap_err();
-    assert!(e.to_string().contains("env.mpc.enabled") && e.to_string().contains("mpc_com"), "{e}");
+    let e = tasks::resolve(
+        "MPC-Guided-Locomotion-Biped",
+        &args(&["--env.mpc.enabled", "False"]),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("env.mpc.enabled") && e.to_string().contains("mpc_com"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -129,7 +193,10 @@ fn toml_files_reject_unknown_keys_with_their_path() {
     text = text.replace("decimation = 4", "decimation = 4\ndecimations = 4");
     let e = tasks::from_toml_str(&text, "bad.toml").unwrap_err();
     let msg = e.to_string();
-    assert!(msg.contains("bad.toml") && msg.contains("decimations"), "{msg}");
+    assert!(
+        msg.contains("bad.toml") && msg.contains("decimations"),
+        "{msg}"
+    );
     // Unknown field inside a reward term's parameters.
     let text = r#"
 [env.rewards.mpc_com]
@@ -151,10 +218,25 @@ term = { kind = "mpc_comm" }
 fn push_stages_are_validated_with_their_path() {
     let mut cfg = tasks::resolve("Locomotion-Biped", &[]).unwrap();
     use mpcrl_learn::env::config::PushStage;
-    cfg.env.curriculum.push_stages = vec![PushStage { start_step: 10, scale: 0.5 }, PushStage { start_step: 5, scale: 1.0 }];
+    cfg.env.curriculum.push_stages = vec![
+        PushStage {
+            start_step: 10,
+            scale: 0.5,
+        },
+        PushStage {
+            start_step: 5,
+            scale: 1.0,
+        },
+    ];
     let e = cfg.validate().unwrap_err().to_string();
-    assert!(e.contains("env.curriculum.push_stages[1].start_step"), "{e}");
-    cfg.env.curriculum.push_stages = vec![PushStage { start_step: 0, scale: -1.0 }];
+    assert!(
+        e.contains("env.curriculum.push_stages[1].start_step"),
+        "{e}"
+    );
+    cfg.env.curriculum.push_stages = vec![PushStage {
+        start_step: 0,
+        scale: -1.0,
+    }];
     let e = cfg.validate().unwrap_err().to_string();
     assert!(e.contains("env.curriculum.push_stages[0].scale"), "{e}");
 }

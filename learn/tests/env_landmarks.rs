@@ -2,7 +2,7 @@
 //! weights, plan mode and time-aligned mode, against values computed by hand in the comments.
 use mpcrl_learn::env::config::*;
 use mpcrl_learn::env::plan::{Landmarks, PlanHistory, PlanQuantity, PlanRecord};
-use mpcrl_learn::env::rewards::{term_value, RewardContext, RewardManager};
+use mpcrl_learn::env::rewards::{RewardContext, RewardManager, term_value};
 use mpcrl_learn::env::state::{FootHistory, JointInfo, RobotFrame};
 use mpcrl_learn::env::term_map::TermMap;
 
@@ -11,12 +11,17 @@ const N: usize = 10;
 
 fn landmarks() -> Landmarks {
     let m = MpcTermConfig::default();
-    Landmarks { fractions: m.landmark_fractions, alphas: m.landmark_alphas }
+    Landmarks {
+        fractions: m.landmark_fractions,
+        alphas: m.landmark_alphas,
+    }
 }
 
 /// A plan whose stage j predicts `f(stage time)` for every quantity.
 fn plan(solved_at: f64, f: impl Fn(f64) -> [f32; 3]) -> PlanRecord {
-    let xs: Vec<[f32; 3]> = (0..N).map(|j| f(solved_at + (j as f64 + 1.0) * DT as f64)).collect();
+    let xs: Vec<[f32; 3]> = (0..N)
+        .map(|j| f(solved_at + (j as f64 + 1.0) * DT as f64))
+        .collect();
     PlanRecord {
         solved_at_secs: solved_at,
         dt_secs: DT,
@@ -24,7 +29,9 @@ fn plan(solved_at: f64, f: impl Fn(f64) -> [f32; 3]) -> PlanRecord {
         vel_m_s: xs.clone(),
         ang_mom: xs.clone(),
         ang_mom_rate: PlanRecord::rates_from(&xs, DT),
-        foot_forces_n: (0..N).map(|j| [[j as f32, 0.0, 100.0], [0.0, j as f32, 200.0]]).collect(),
+        foot_forces_n: (0..N)
+            .map(|j| [[j as f32, 0.0, 100.0], [0.0, j as f32, 200.0]])
+            .collect(),
         landing_targets_m: [Some([0.3, 0.1, 0.0]), None],
     }
 }
@@ -40,7 +47,12 @@ impl Fixture {
     fn new() -> Self {
         let mut frame = RobotFrame::default();
         frame.base_quat_xyzw = [0.0, 0.0, 0.0, 1.0];
-        Self { frame, feet: [FootHistory::default(); 2], joints: JointInfo::default(), lm: landmarks() }
+        Self {
+            frame,
+            feet: [FootHistory::default(); 2],
+            joints: JointInfo::default(),
+            lm: landmarks(),
+        }
     }
     fn ctx<'a>(&'a self, plans: &'a PlanHistory, mode: LandmarkMode, t: f64) -> RewardContext<'a> {
         RewardContext {
@@ -125,18 +137,33 @@ fn time_aligned_mode_uses_the_plan_solved_one_lead_earlier() {
         h.push(plan(ts, move |t| [(1000.0 * ts + t) as f32, 0.0, 0.0]));
     }
     let mut out = Vec::new();
-    h.landmark_targets(LandmarkMode::TimeAligned, &landmarks(), PlanQuantity::Com, 0.75, &mut out);
+    h.landmark_targets(
+        LandmarkMode::TimeAligned,
+        &landmarks(),
+        PlanQuantity::Com,
+        0.75,
+        &mut out,
+    );
     // t − τ_ℓ = 0.68, 0.5225, 0.365, 0.2075, 0.05 → plans 0.6, 0.5, 0.3, 0.2, 0.0, each
     // evaluated at t = 0.75 except the oldest, whose horizon ends at 0.70 (clamped).
     let want = [600.75, 500.75, 300.75, 200.75, 0.70];
     assert_eq!(out.len(), 5);
-    for ((a, t), (w, alpha)) in out.iter().zip(want.iter().zip([0.5, 0.25, 0.15, 0.07, 0.03])) {
+    for ((a, t), (w, alpha)) in out
+        .iter()
+        .zip(want.iter().zip([0.5, 0.25, 0.15, 0.07, 0.03]))
+    {
         close(t[0], *w, 1e-6);
         close(*a, alpha, 1e-7);
     }
     // Plan mode at the same time reads only the latest plan (t_s = 0.7) at fixed fractions:
     // 700 + 0.7 + (s_ℓ + 1)·0.07.
-    h.landmark_targets(LandmarkMode::Plan, &landmarks(), PlanQuantity::Com, 0.75, &mut out);
+    h.landmark_targets(
+        LandmarkMode::Plan,
+        &landmarks(),
+        PlanQuantity::Com,
+        0.75,
+        &mut out,
+    );
     for ((_, t), s) in out.iter().zip([0.0f32, 2.25, 4.5, 6.75, 9.0]) {
         close(t[0], 700.7 + (s + 1.0) * 0.07, 1e-6);
     }
@@ -167,7 +194,13 @@ fn time_aligned_falls_back_to_the_oldest_plan_while_filling() {
     let mut h = PlanHistory::new(8);
     h.push(plan(0.5, |t| [t as f32, 0.0, 0.0]));
     let mut out = Vec::new();
-    h.landmark_targets(LandmarkMode::TimeAligned, &landmarks(), PlanQuantity::Com, 0.52, &mut out);
+    h.landmark_targets(
+        LandmarkMode::TimeAligned,
+        &landmarks(),
+        PlanQuantity::Com,
+        0.52,
+        &mut out,
+    );
     // Only one plan: every landmark reads it at t = 0.52, before its first knot → x̂₁ = 0.57.
     assert_eq!(out.len(), 5);
     for (_, t) in &out {
@@ -175,10 +208,20 @@ fn time_aligned_falls_back_to_the_oldest_plan_while_filling() {
     }
     // Empty history: no targets and a zero reward (no plan yet after a reset).
     let empty = PlanHistory::new(8);
-    empty.landmark_targets(LandmarkMode::TimeAligned, &landmarks(), PlanQuantity::Com, 0.5, &mut out);
+    empty.landmark_targets(
+        LandmarkMode::TimeAligned,
+        &landmarks(),
+        PlanQuantity::Com,
+        0.5,
+        &mut out,
+    );
     assert!(out.is_empty());
     let fx = Fixture::new();
-    let v = term_value(&RewardTerm::MpcCom(LandmarkExpParams::default()), &fx.ctx(&empty, LandmarkMode::Plan, 0.5), &mut out);
+    let v = term_value(
+        &RewardTerm::MpcCom(LandmarkExpParams::default()),
+        &fx.ctx(&empty, LandmarkMode::Plan, 0.5),
+        &mut out,
+    );
     assert_eq!(v, 0.0);
 }
 
@@ -204,11 +247,19 @@ fn mpc_grf_and_ang_mom_by_hand() {
     fx.frame.feet[0].force_n = [3.0, 0.0, 104.0];
     fx.frame.feet[1].force_n = [0.0, 0.0, 200.0];
     let mut s = Vec::new();
-    let v = term_value(&RewardTerm::MpcGrf(NoParams {}), &fx.ctx(&h, LandmarkMode::Plan, 0.05), &mut s);
+    let v = term_value(
+        &RewardTerm::MpcGrf(NoParams {}),
+        &fx.ctx(&h, LandmarkMode::Plan, 0.05),
+        &mut s,
+    );
     close(v, -(25.0f32 / 6.0).sqrt(), 1e-6);
     // Time-aligned at t = 0.15 reads stage ⌊0.15/0.07⌋ = 2: left (2, 0, 100), right (0, 2, 200)
     // → (1² + 4²) + 2² = 21.
-    let v = term_value(&RewardTerm::MpcGrf(NoParams {}), &fx.ctx(&h, LandmarkMode::TimeAligned, 0.15), &mut s);
+    let v = term_value(
+        &RewardTerm::MpcGrf(NoParams {}),
+        &fx.ctx(&h, LandmarkMode::TimeAligned, 0.15),
+        &mut s,
+    );
     close(v, -(21.0f32 / 6.0).sqrt(), 1e-6);
 
     // mpc_ang_mom: k̂_z(stage time) = t, k̂̇ = (0, 0, 1). Realised k = (0, 0, 0.1) with
@@ -219,7 +270,11 @@ fn mpc_grf_and_ang_mom_by_hand() {
     // Landmark k̂_z = (s+1)·0.07 = 0.07, 0.2275, 0.385, 0.5425, 0.70.
     let kz = [0.07f32, 0.2275, 0.385, 0.5425, 0.70];
     let alpha = [0.5f32, 0.25, 0.15, 0.07, 0.03];
-    let e_k: f32 = kz.iter().zip(alpha).map(|(k, a)| a * (0.1 - k).powi(2)).sum();
+    let e_k: f32 = kz
+        .iter()
+        .zip(alpha)
+        .map(|(k, a)| a * (0.1 - k).powi(2))
+        .sum();
     // k̇ error: q_z = 0.05, (5 − 1)² = 16 on every landmark (Σα = 1).
     let e_kd = 0.05 * 16.0;
     close(v, -(1.0 * e_k + 0.01 * e_kd), 1e-5);
@@ -234,21 +289,40 @@ fn mpc_foot_scores_swinging_feet_against_landing_targets() {
     // no landing target in this plan → no active foot → 1.
     let mut s = Vec::new();
     let term = RewardTerm::MpcFoot(SigmaParams { sigma: 0.2 });
-    assert_eq!(term_value(&term, &fx.ctx(&h, LandmarkMode::Plan, 0.0), &mut s), 1.0);
+    assert_eq!(
+        term_value(&term, &fx.ctx(&h, LandmarkMode::Plan, 0.0), &mut s),
+        1.0
+    );
     // Give the right foot a target 0.1 m away: exp(−0.01/0.04).
     h = PlanHistory::new(8);
     let mut p = plan(0.0, |_| [0.0; 3]);
     p.landing_targets_m = [None, Some([0.1, 0.0, 0.0])];
     h.push(p);
     fx.frame.feet[1].pos_m = [0.0, 0.0, 0.05];
-    close(term_value(&term, &fx.ctx(&h, LandmarkMode::Plan, 0.0), &mut s), (-0.25f32).exp(), 1e-6);
+    close(
+        term_value(&term, &fx.ctx(&h, LandmarkMode::Plan, 0.0), &mut s),
+        (-0.25f32).exp(),
+        1e-6,
+    );
 }
 
 #[test]
 fn manager_scales_by_weight_and_dt_keeps_raw_values_and_logs_episode_sums() {
     let mut rewards = TermMap::new();
-    rewards.insert("alive", RewardEntry { weight: 2.0, term: RewardTerm::Alive(NoParams {}) });
-    rewards.insert("off", RewardEntry { weight: 0.0, term: RewardTerm::Alive(NoParams {}) });
+    rewards.insert(
+        "alive",
+        RewardEntry {
+            weight: 2.0,
+            term: RewardTerm::Alive(NoParams {}),
+        },
+    );
+    rewards.insert(
+        "off",
+        RewardEntry {
+            weight: 0.0,
+            term: RewardTerm::Alive(NoParams {}),
+        },
+    );
     let mut m = RewardManager::new(&rewards, 2);
     let fx = Fixture::new();
     let h = PlanHistory::new(1);

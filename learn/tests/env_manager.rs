@@ -10,7 +10,12 @@ fn args(s: &[&str]) -> Vec<String> {
 }
 
 fn small(task: &str, extra: &[&str]) -> ManagerEnv {
-    let mut a = args(&["--env.scene.num-envs", "4", "--agent.algorithm.num-mini-batches", "1"]);
+    let mut a = args(&[
+        "--env.scene.num-envs",
+        "4",
+        "--agent.algorithm.num-mini-batches",
+        "1",
+    ]);
     a.extend(args(extra));
     let cfg = tasks::resolve(task, &a).unwrap();
     ManagerEnv::new(&cfg).unwrap()
@@ -25,8 +30,14 @@ fn observation_layout_matches_the_spec_groups() {
     // Actor: gyro 3 + gravity 3 + q 12 + q̇ 12 + action 12 + command 3 + clock 2 = 47.
     assert_eq!(s.group("actor").unwrap().dim, 3 + 3 + 3 * j + 3 + 2);
     // Critic: + lin vel 3, foot heights 2, air 2, contact 2, forces 6, MPC refs 6, no noise.
-    assert_eq!(s.group("critic").unwrap().dim, 3 + 3 + 3 + 3 * j + 3 + 2 + 2 + 2 + 6 + 2 + 3 + 3);
-    assert_eq!(env.observations("actor").unwrap().len(), 4 * s.group("actor").unwrap().dim);
+    assert_eq!(
+        s.group("critic").unwrap().dim,
+        3 + 3 + 3 + 3 * j + 3 + 2 + 2 + 2 + 6 + 2 + 3 + 3
+    );
+    assert_eq!(
+        env.observations("actor").unwrap().len(),
+        4 * s.group("actor").unwrap().dim
+    );
     assert_eq!(s.max_episode_steps, 1000);
     // Gravity at rest points down in the base frame (critic has no noise).
     let c = env.observations("critic").unwrap();
@@ -35,7 +46,10 @@ fn observation_layout_matches_the_spec_groups() {
 
 #[test]
 fn mpc_solves_every_five_steps_and_keeps_plans() {
-    let mut env = small("MPC-Guided-Locomotion-Biped", &["--env.events.push-robot.enabled", "False"]);
+    let mut env = small(
+        "MPC-Guided-Locomotion-Biped",
+        &["--env.events.push-robot.enabled", "False"],
+    );
     let a = vec![0.0; 4 * env.spec().action_dim];
     // Construction solved once (step 0); steps 1…11 solve at 5 and 10.
     for _ in 0..11 {
@@ -48,7 +62,10 @@ fn mpc_solves_every_five_steps_and_keeps_plans() {
         if env.episode_step(e) == 11 {
             assert_eq!(h.len(), 3, "env {e}: solves at steps 0, 5, 10");
             let times: Vec<f64> = h.iter().map(|p| p.solved_at_secs).collect();
-            assert!((times[1] - 0.1).abs() < 1e-6 && (times[2] - 0.2).abs() < 1e-6, "{times:?}");
+            assert!(
+                (times[1] - 0.1).abs() < 1e-6 && (times[2] - 0.2).abs() < 1e-6,
+                "{times:?}"
+            );
             assert_eq!(h.latest().unwrap().horizon(), 10);
         }
     }
@@ -64,22 +81,44 @@ fn mpc_solves_every_five_steps_and_keeps_plans() {
 
 #[test]
 fn episodes_time_out_as_truncations_and_weights_change_live() {
-    let mut env = small("Locomotion-Biped", &["--env.episode-length-secs", "0.1", "--env.events.push-robot.enabled", "False"]);
+    let mut env = small(
+        "Locomotion-Biped",
+        &[
+            "--env.episode-length-secs",
+            "0.1",
+            "--env.events.push-robot.enabled",
+            "False",
+        ],
+    );
     let a = vec![0.0; 4 * env.spec().action_dim];
     let mut truncated = 0;
     for _ in 0..5 {
         let r = env.step(&a);
         truncated += r.truncated.iter().filter(|t| **t).count();
-        assert!(r.terminated.iter().zip(r.truncated).all(|(a, b)| !(*a && *b)));
+        assert!(
+            r.terminated
+                .iter()
+                .zip(r.truncated)
+                .all(|(a, b)| !(*a && *b))
+        );
     }
     // 0.1 s = 5 policy steps → every standing env times out at step 5 (none fell).
     assert_eq!(truncated, 4);
     assert_eq!(env.episode_step(0), 0, "auto-reset");
     let log = env.drain_log();
-    assert!(log.iter().any(|(n, v)| n == "Episode_Termination/time_out" && (*v - 1.0).abs() < 1e-9), "{log:?}");
+    assert!(
+        log.iter()
+            .any(|(n, v)| n == "Episode_Termination/time_out" && (*v - 1.0).abs() < 1e-9),
+        "{log:?}"
+    );
     assert!(log.iter().any(|(n, _)| n == "Episode_Reward/upright"));
     assert!(env.set_reward_weight("upright", 0.0));
-    let i = env.reward_terms().names.iter().position(|n| n == "upright").unwrap();
+    let i = env
+        .reward_terms()
+        .names
+        .iter()
+        .position(|n| n == "upright")
+        .unwrap();
     assert_eq!(env.reward_terms().weights[i], 0.0);
 }
 
@@ -94,7 +133,12 @@ fn same_seed_is_bit_identical() {
             let r = env.step(&a);
             out.extend(r.rewards.iter().map(|x| x.to_bits()));
         }
-        out.extend(env.observations("critic").unwrap().iter().map(|x| x.to_bits()));
+        out.extend(
+            env.observations("critic")
+                .unwrap()
+                .iter()
+                .map(|x| x.to_bits()),
+        );
         out
     };
     assert_eq!(run(), run());
@@ -103,35 +147,76 @@ fn same_seed_is_bit_identical() {
 #[test]
 fn live_and_rebuild_edits_apply_and_restart_edits_are_refused() {
     use mpcrl_learn::env::config::LandmarkMode;
-    use mpcrl_learn::env::params::{param_class, param_specs, ParamClass};
+    use mpcrl_learn::env::params::{ParamClass, param_class, param_specs};
     let mut env = small("MPC-Guided-Locomotion-Biped", &[]);
-    assert_eq!(env.apply_edit("env.rewards.mpc_com.weight", "0.5").unwrap(), ParamClass::Live);
+    assert_eq!(
+        env.apply_edit("env.rewards.mpc_com.weight", "0.5").unwrap(),
+        ParamClass::Live
+    );
     assert_eq!(env.reward_terms().weights[0], 0.5);
-    assert_eq!(env.apply_edit("--env.mpc.landmark-mode", "time_aligned").unwrap(), ParamClass::Live);
-    assert_eq!(env.config().env.mpc.landmark_mode, LandmarkMode::TimeAligned);
-    assert_eq!(env.apply_edit("env.commands.twist.ranges.lin_vel_x_m_s", "[0.0, 0.5]").unwrap(), ParamClass::Live);
-    assert_eq!(env.config().env.commands.twist.ranges.lin_vel_x_m_s, [0.0, 0.5]);
-    assert_eq!(env.apply_edit("env.mpc.params.horizon_steps", "12").unwrap(), ParamClass::Rebuild);
+    assert_eq!(
+        env.apply_edit("--env.mpc.landmark-mode", "time_aligned")
+            .unwrap(),
+        ParamClass::Live
+    );
+    assert_eq!(
+        env.config().env.mpc.landmark_mode,
+        LandmarkMode::TimeAligned
+    );
+    assert_eq!(
+        env.apply_edit("env.commands.twist.ranges.lin_vel_x_m_s", "[0.0, 0.5]")
+            .unwrap(),
+        ParamClass::Live
+    );
+    assert_eq!(
+        env.config().env.commands.twist.ranges.lin_vel_x_m_s,
+        [0.0, 0.5]
+    );
+    assert_eq!(
+        env.apply_edit("env.mpc.params.horizon_steps", "12")
+            .unwrap(),
+        ParamClass::Rebuild
+    );
     let a = vec![0.0; 4 * env.spec().action_dim];
     for _ in 0..6 {
         env.step(&a);
     }
     let h = env.mpc().unwrap().history(0).unwrap();
-    assert_eq!(h.latest().unwrap().horizon(), 12, "the rebuilt planner plans 12 stages");
+    assert_eq!(
+        h.latest().unwrap().horizon(),
+        12,
+        "the rebuilt planner plans 12 stages"
+    );
     let e = env.apply_edit("env.scene.num_envs", "8").unwrap_err();
-    assert!(e.to_string().contains("env.scene.num_envs") && e.to_string().contains("restart"), "{e}");
-    let e = env.apply_edit("env.rewards.mpc_com.weight", "heavy").unwrap_err();
+    assert!(
+        e.to_string().contains("env.scene.num_envs") && e.to_string().contains("restart"),
+        "{e}"
+    );
+    let e = env
+        .apply_edit("env.rewards.mpc_com.weight", "heavy")
+        .unwrap_err();
     assert!(e.to_string().contains("a number"), "{e}");
     assert_eq!(param_class("env.decimation"), ParamClass::Restart);
     let specs = param_specs(env.config());
-    assert!(specs.iter().any(|s| s.path == "env.mpc.params.horizon_steps" && s.class == ParamClass::Rebuild));
-    assert!(specs.iter().any(|s| s.path == "env.rewards.pose.weight" && s.class == ParamClass::Live));
+    assert!(
+        specs
+            .iter()
+            .any(|s| s.path == "env.mpc.params.horizon_steps" && s.class == ParamClass::Rebuild)
+    );
+    assert!(
+        specs
+            .iter()
+            .any(|s| s.path == "env.rewards.pose.weight" && s.class == ParamClass::Live)
+    );
 }
 
 #[test]
 fn themis_task_has_the_spec_dimensions() {
     // Spec §3.5: actor 95 dims, critic 116 dims for the 28-joint robot.
-    let mut env = small("Mjlab-MPC-Guided-Locomotion-Themis", &["--env.scene.num-envs", "2"]);
+    let mut env = small(
+        "Mjlab-MPC-Guided-Locomotion-Themis",
+        &["--env.scene.num-envs", "2"],
+    );
     assert_eq!(env.spec().action_dim, 28);
     assert_eq!(env.spec().group("actor").unwrap().dim, 95);
     assert_eq!(env.spec().group("critic").unwrap().dim, 116);
@@ -146,14 +231,20 @@ fn themis_task_has_the_spec_dimensions() {
 #[test]
 fn time_aligned_mode_runs_end_to_end_and_differs_from_plan_mode() {
     let raw = |mode: &str| {
-        let mut env = small("MPC-Guided-Locomotion-Biped", &["--env.mpc.landmark-mode", mode, "--seed", "5"]);
+        let mut env = small(
+            "MPC-Guided-Locomotion-Biped",
+            &["--env.mpc.landmark-mode", mode, "--seed", "5"],
+        );
         let a = vec![0.0; 4 * env.spec().action_dim];
         for _ in 0..12 {
             let r = env.step(&a);
             assert!(r.rewards.iter().all(|x| x.is_finite()));
         }
         let t = env.reward_terms();
-        (0..t.num_terms()).filter(|&i| t.kinds[i].starts_with("mpc_")).map(|i| t.raw_value(0, i).unwrap()).collect::<Vec<f32>>()
+        (0..t.num_terms())
+            .filter(|&i| t.kinds[i].starts_with("mpc_"))
+            .map(|i| t.raw_value(0, i).unwrap())
+            .collect::<Vec<f32>>()
     };
     let plan = raw("plan");
     let aligned = raw("time_aligned");
@@ -169,7 +260,12 @@ fn push_curriculum_scales_the_interval_pushes_by_stage() {
     let build = |pushes: bool, stages: &[(u64, f32)]| {
         let mut cfg = tasks::resolve(
             "Locomotion-Biped",
-            &args(&["--env.scene.num-envs", "2", "--env.events.startup.enabled", "False"]),
+            &args(&[
+                "--env.scene.num-envs",
+                "2",
+                "--env.events.startup.enabled",
+                "False",
+            ]),
         )
         .unwrap();
         cfg.env.events.push_robot.enabled = pushes;
@@ -197,7 +293,10 @@ fn push_curriculum_scales_the_interval_pushes_by_stage() {
     let off = base_positions(&mut build(false, &[]), 25);
     let full = base_positions(&mut build(true, &[]), 25);
     assert!(zero == off, "scale-0 pushes changed the motion");
-    assert!(zero != full, "full-scale pushes every 0.1–0.2 s changed nothing");
+    assert!(
+        zero != full,
+        "full-scale pushes every 0.1–0.2 s changed nothing"
+    );
     // The stage switches at its start step and is logged.
     let mut env = build(true, &[(0, 0.0), (6, 0.5)]);
     let a = vec![0.0; 2 * env.spec().action_dim];
@@ -207,5 +306,10 @@ fn push_curriculum_scales_the_interval_pushes_by_stage() {
         assert_eq!(env.sim().config().pushes.scale, want, "after step {k}");
     }
     let log = env.drain_log();
-    assert_eq!(log.iter().find(|(n, _)| n == "Curriculum/push_scale").map(|(_, v)| *v), Some(0.5));
+    assert_eq!(
+        log.iter()
+            .find(|(n, _)| n == "Curriculum/push_scale")
+            .map(|(_, v)| *v),
+        Some(0.5)
+    );
 }

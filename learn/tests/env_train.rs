@@ -12,15 +12,24 @@ fn args(s: &[&str]) -> Vec<String> {
 
 fn tiny(task: &str, extra: &[&str]) -> mpcrl_learn::env::config::TaskConfig {
     let mut a = args(&[
-        "--env.scene.num-envs", "4",
-        "--agent.num-steps-per-env", "8",
-        "--agent.max-iterations", "2",
-        "--agent.save-interval", "1",
-        "--agent.algorithm.num-mini-batches", "2",
-        "--agent.algorithm.num-learning-epochs", "1",
-        "--agent.policy.actor-hidden-dims", "16",
-        "--agent.policy.critic-hidden-dims", "16",
-        "--agent.num-threads", "1",
+        "--env.scene.num-envs",
+        "4",
+        "--agent.num-steps-per-env",
+        "8",
+        "--agent.max-iterations",
+        "2",
+        "--agent.save-interval",
+        "1",
+        "--agent.algorithm.num-mini-batches",
+        "2",
+        "--agent.algorithm.num-learning-epochs",
+        "1",
+        "--agent.policy.actor-hidden-dims",
+        "16",
+        "--agent.policy.critic-hidden-dims",
+        "16",
+        "--agent.num-threads",
+        "1",
     ]);
     a.extend(args(extra));
     tasks::resolve(task, &a).unwrap()
@@ -44,8 +53,17 @@ raw = zlib.decompress(idat)
 assert len(raw) == h * (3 * w + 1), (len(raw), w, h)
 print(w, h)
 "#;
-    match std::process::Command::new("python3").arg("-c").arg(script).arg(path).output() {
-        Ok(out) => assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr)),
+    match std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(path)
+        .output()
+    {
+        Ok(out) => assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        ),
         Err(e) => {
             if std::env::var("MPCRL_REQUIRE_PYTHON_CHECKS").as_deref() == Ok("1") {
                 panic!("python3 needed: {e}");
@@ -59,7 +77,10 @@ print(w, h)
 fn utc_stamp_matches_hand_dates() {
     assert_eq!(train::utc_stamp(0), "1970-01-01_00-00-00");
     // 2000-03-01 is day 11017 (leap year 2000 has Feb 29).
-    assert_eq!(train::utc_stamp(11_017 * 86_400 + 3661), "2000-03-01_01-01-01");
+    assert_eq!(
+        train::utc_stamp(11_017 * 86_400 + 3661),
+        "2000-03-01_01-01-01"
+    );
     assert_eq!(train::utc_stamp(1_765_569_600), "2025-12-12_20-00-00");
 }
 
@@ -73,14 +94,22 @@ fn tiny_run_writes_a_complete_run_directory_and_resumes() {
         seen.push(r.iteration);
         // A live weight edit between iterations reaches the env's term table.
         env.apply_edit("env.rewards.pose.weight", "0.25").unwrap();
-        let i = env.reward_terms().names.iter().position(|n| n == "pose").unwrap();
+        let i = env
+            .reward_terms()
+            .names
+            .iter()
+            .position(|n| n == "pose")
+            .unwrap();
         assert_eq!(env.reward_terms().weights[i], 0.25);
     })
     .unwrap();
     assert_eq!(seen, vec![1, 2]);
     assert_eq!(s.iterations, 2);
     assert_eq!(s.total_env_steps, 2 * 4 * 8);
-    assert!(s.run_dir.starts_with(tmp.join("MPC-Guided-Locomotion-Biped")));
+    assert!(
+        s.run_dir
+            .starts_with(tmp.join("MPC-Guided-Locomotion-Biped"))
+    );
     for f in ["config.toml", "metrics.csv", "model_1.pt", "model_2.pt"] {
         assert!(s.run_dir.join(f).is_file(), "{f}");
     }
@@ -97,20 +126,41 @@ fn tiny_run_writes_a_complete_run_directory_and_resumes() {
     python_png_check(&png);
 
     // Resume from the latest checkpoint of the latest run and train one more iteration.
-    let resumed = tiny("MPC-Guided-Locomotion-Biped", &["--agent.resume", "True", "--agent.max-iterations", "3"]);
+    let resumed = tiny(
+        "MPC-Guided-Locomotion-Biped",
+        &["--agent.resume", "True", "--agent.max-iterations", "3"],
+    );
     let r = train::train(&resumed, &tmp, &mut |_, _| {}).unwrap();
-    assert_eq!(r.resumed_from.as_deref(), Some(s.run_dir.join("model_2.pt").as_path()));
+    assert_eq!(
+        r.resumed_from.as_deref(),
+        Some(s.run_dir.join("model_2.pt").as_path())
+    );
     assert_eq!(r.iterations, 3);
     assert_eq!(r.total_env_steps, 3 * 4 * 8);
     // An explicit run and checkpoint.
     let name = s.run_dir.file_name().unwrap().to_str().unwrap().to_string();
     let explicit = tiny(
         "MPC-Guided-Locomotion-Biped",
-        &["--agent.resume", "True", "--agent.load-run", &name, "--agent.load-checkpoint", "model_1.pt"],
+        &[
+            "--agent.resume",
+            "True",
+            "--agent.load-run",
+            &name,
+            "--agent.load-checkpoint",
+            "model_1.pt",
+        ],
     );
     let e = train::train(&explicit, &tmp, &mut |_, _| {}).unwrap();
     assert_eq!(e.iterations, 2);
-    let missing = tiny("MPC-Guided-Locomotion-Biped", &["--agent.resume", "True", "--agent.load-checkpoint", "model_9.pt"]);
+    let missing = tiny(
+        "MPC-Guided-Locomotion-Biped",
+        &[
+            "--agent.resume",
+            "True",
+            "--agent.load-checkpoint",
+            "model_9.pt",
+        ],
+    );
     let err = train::train(&missing, &tmp, &mut |_, _| {}).unwrap_err();
     assert!(err.to_string().contains("model_9.pt"), "{err}");
 

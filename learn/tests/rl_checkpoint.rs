@@ -27,7 +27,10 @@ fn fingerprint(r: &OnPolicyRunner) -> Vec<u32> {
     v.extend(p.std.iter().map(|x| x.to_bits()));
     v.extend(r.ppo().optimizer.m.iter().map(|x| x.to_bits()));
     v.extend(r.ppo().optimizer.v.iter().map(|x| x.to_bits()));
-    for n in [&p.actor_normalizer, &p.critic_normalizer].into_iter().flatten() {
+    for n in [&p.actor_normalizer, &p.critic_normalizer]
+        .into_iter()
+        .flatten()
+    {
         v.extend(n.mean.iter().map(|x| x.to_bits()));
         v.extend(n.var.iter().map(|x| x.to_bits()));
     }
@@ -54,7 +57,9 @@ fn resume_continues_bit_identically() {
     let mut a = OnPolicyRunner::new(env_a.spec(), config(), 9).expect("runner");
     let mut metrics_a = Vec::new();
     for _ in 0..6 {
-        metrics_a.push(comparable(&a.learn_iteration(&mut env_a).expect("iteration")));
+        metrics_a.push(comparable(
+            &a.learn_iteration(&mut env_a).expect("iteration"),
+        ));
     }
 
     let mut env_b = CartPole::new(16, 60);
@@ -76,7 +81,9 @@ fn resume_continues_bit_identically() {
     assert_eq!(c.iteration(), 3);
     let mut metrics_c = Vec::new();
     for _ in 0..3 {
-        metrics_c.push(comparable(&c.learn_iteration(&mut env_c).expect("iteration")));
+        metrics_c.push(comparable(
+            &c.learn_iteration(&mut env_c).expect("iteration"),
+        ));
     }
     assert_eq!(metrics_c, metrics_a[3..].to_vec());
     assert_eq!(fingerprint(&c), fingerprint(&a), "resumed run diverged");

@@ -35,9 +35,15 @@ fn unknown_keys_name_their_dotted_path() {
     }
     assert!(e.to_string().contains("algorithm.clip_parm"));
     let e = PpoConfig::from_toml_str("seed = 3\n").expect_err("unknown top-level key");
-    assert!(matches!(e, RlError::UnknownKey { ref path, .. } if path == "seed"), "{e}");
+    assert!(
+        matches!(e, RlError::UnknownKey { ref path, .. } if path == "seed"),
+        "{e}"
+    );
     let e = PpoConfig::from_json_str(r#"{"critic": {"hidden": [3]}}"#).expect_err("json");
-    assert!(matches!(e, RlError::UnknownKey { ref path, .. } if path == "critic.hidden"), "{e}");
+    assert!(
+        matches!(e, RlError::UnknownKey { ref path, .. } if path == "critic.hidden"),
+        "{e}"
+    );
 }
 
 fn config_path(e: RlError) -> String {
@@ -51,15 +57,33 @@ fn config_path(e: RlError) -> String {
 fn bad_values_name_their_dotted_path() {
     let cases = [
         ("[algorithm]\ngamma = 1.5\n", "algorithm.gamma"),
-        ("[algorithm]\nlearning_rate = -1.0\n", "algorithm.learning_rate"),
-        ("[algorithm]\nnum_mini_batches = 0\n", "algorithm.num_mini_batches"),
-        ("[algorithm]\nmin_learning_rate = 0.1\n", "algorithm.min_learning_rate"),
-        ("[algorithm]\nclip_param = \"big\"\n", "algorithm.clip_param"),
+        (
+            "[algorithm]\nlearning_rate = -1.0\n",
+            "algorithm.learning_rate",
+        ),
+        (
+            "[algorithm]\nnum_mini_batches = 0\n",
+            "algorithm.num_mini_batches",
+        ),
+        (
+            "[algorithm]\nmin_learning_rate = 0.1\n",
+            "algorithm.min_learning_rate",
+        ),
+        (
+            "[algorithm]\nclip_param = \"big\"\n",
+            "algorithm.clip_param",
+        ),
         ("[actor]\nhidden_dims = [64, 0]\n", "actor.hidden_dims[1]"),
-        ("[actor]\nhidden_dims = [64, \"x\"]\n", "actor.hidden_dims[1]"),
+        (
+            "[actor]\nhidden_dims = [64, \"x\"]\n",
+            "actor.hidden_dims[1]",
+        ),
         ("[actor]\ninit_noise_std = 0.0\n", "actor.init_noise_std"),
         ("num_steps_per_env = -3\n", "num_steps_per_env"),
-        ("[critic]\nobs_normalization = 1\n", "critic.obs_normalization"),
+        (
+            "[critic]\nobs_normalization = 1\n",
+            "critic.obs_normalization",
+        ),
     ];
     for (text, path) in cases {
         let e = PpoConfig::from_toml_str(text).expect_err(text);
@@ -74,16 +98,25 @@ fn bad_values_name_their_dotted_path() {
 #[test]
 fn dotted_overrides_and_round_trips() {
     let mut c = PpoConfig::default();
-    c.set_dotted("algorithm.entropy_coef", "0.005").expect("set");
-    c.set_dotted("critic.hidden_dims", "[256, 128]").expect("set list");
-    c.set_dotted("actor_obs_group", "policy").expect("bare string");
+    c.set_dotted("algorithm.entropy_coef", "0.005")
+        .expect("set");
+    c.set_dotted("critic.hidden_dims", "[256, 128]")
+        .expect("set list");
+    c.set_dotted("actor_obs_group", "policy")
+        .expect("bare string");
     assert_eq!(c.algorithm.entropy_coef, 0.005);
     assert_eq!(c.critic.hidden_dims, vec![256, 128]);
     assert_eq!(c.actor_obs_group, "policy");
     let e = c.set_dotted("algorithm.lam", "2").expect_err("range");
     assert_eq!(config_path(e), "algorithm.lam");
-    assert_eq!(c.algorithm.lam, 0.95, "a rejected override leaves the config unchanged");
-    assert!(matches!(c.set_dotted("algorithm.foo", "1"), Err(RlError::UnknownKey { .. })));
+    assert_eq!(
+        c.algorithm.lam, 0.95,
+        "a rejected override leaves the config unchanged"
+    );
+    assert!(matches!(
+        c.set_dotted("algorithm.foo", "1"),
+        Err(RlError::UnknownKey { .. })
+    ));
     let back = PpoConfig::from_toml_str(&c.to_toml_string().expect("toml")).expect("parse");
     assert_eq!(back, c);
     let back = PpoConfig::from_json_str(&c.to_json_string().expect("json")).expect("parse");

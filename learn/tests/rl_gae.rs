@@ -24,8 +24,18 @@ fn gae_matches_hand_computed_example() {
     let exp_ret = [1.75, 0.0625, 2.0, 0.25, 4.0, 1.0];
     let exp_adv = [1.25, 0.0625, 1.0, 0.25, 2.5, 1.0];
     for i in 0..6 {
-        assert!((ret[i] - exp_ret[i]).abs() < 1e-6, "return[{i}] {} vs {}", ret[i], exp_ret[i]);
-        assert!((adv[i] - exp_adv[i]).abs() < 1e-6, "advantage[{i}] {} vs {}", adv[i], exp_adv[i]);
+        assert!(
+            (ret[i] - exp_ret[i]).abs() < 1e-6,
+            "return[{i}] {} vs {}",
+            ret[i],
+            exp_ret[i]
+        );
+        assert!(
+            (adv[i] - exp_adv[i]).abs() < 1e-6,
+            "advantage[{i}] {} vs {}",
+            adv[i],
+            exp_adv[i]
+        );
     }
 }
 

@@ -46,7 +46,11 @@ fn mlp64(shape: &MlpShape, p: &[f64], x: &[f64], batch: usize) -> Vec<f64> {
                 for i in 0..i_d {
                     s += cur[r * i_d + i] * w[i * o_d + o];
                 }
-                next[r * o_d + o] = if l + 1 < nl { act64(shape.activation, s) } else { s };
+                next[r * o_d + o] = if l + 1 < nl {
+                    act64(shape.activation, s)
+                } else {
+                    s
+                };
             }
         }
         cur = next;
@@ -65,7 +69,10 @@ fn assert_close(what: &str, analytic: &[f32], fd: &[f64]) {
             "{what}[{j}]: analytic {a} vs finite difference {f} (scale {scale})"
         );
     }
-    println!("{what}: {} params, max |grad| {scale:.3e}, worst error / max {worst:.2e}", fd.len());
+    println!(
+        "{what}: {} params, max |grad| {scale:.3e}, worst error / max {worst:.2e}",
+        fd.len()
+    );
 }
 
 fn randn(rng: &mut Rng, n: usize, s: f32) -> Vec<f32> {
@@ -75,7 +82,12 @@ fn randn(rng: &mut Rng, n: usize, s: f32) -> Vec<f32> {
 #[test]
 fn mlp_every_layer_matches_finite_differences() {
     let batch = 7;
-    for act in [Activation::Elu, Activation::Tanh, Activation::Relu, Activation::Identity] {
+    for act in [
+        Activation::Elu,
+        Activation::Tanh,
+        Activation::Relu,
+        Activation::Identity,
+    ] {
         let mut rng = Rng::seed_from_u64(3);
         let shape = MlpShape {
             input_dim: 5,
@@ -118,7 +130,11 @@ fn mlp_every_layer_matches_finite_differences() {
                     let lm = loss(&pp);
                     fd.push((lp - lm) / (2.0 * h));
                 }
-                assert_close(&format!("{act:?} layer {l} {part}"), &grads[start..start + len], &fd);
+                assert_close(
+                    &format!("{act:?} layer {l} {part}"),
+                    &grads[start..start + len],
+                    &fd,
+                );
             }
         }
     }
@@ -207,7 +223,10 @@ fn ppo_loss_gradient_end_to_end_matches_finite_differences() {
         })
         .collect();
     // Old values off by U(−0.5, 0.5) so that the value clip (ε = 0.2) is active for some.
-    let v_old: Vec<f32> = v.iter().map(|&x| x + rng.uniform_range_f32(-0.5, 0.5)).collect();
+    let v_old: Vec<f32> = v
+        .iter()
+        .map(|&x| x + rng.uniform_range_f32(-0.5, 0.5))
+        .collect();
     let b = Batch {
         ao,
         co,
@@ -232,8 +251,14 @@ fn ppo_loss_gradient_end_to_end_matches_finite_differences() {
         })
         .count();
     let clipped_values = (0..n).filter(|&i| (v[i] - b.v_old[i]).abs() > eps).count();
-    assert!(clipped_ratios > 0 && clipped_ratios < n, "ratios outside the clip: {clipped_ratios}/{n}");
-    assert!(clipped_values > 0 && clipped_values < n, "values outside the clip: {clipped_values}/{n}");
+    assert!(
+        clipped_ratios > 0 && clipped_ratios < n,
+        "ratios outside the clip: {clipped_ratios}/{n}"
+    );
+    assert!(
+        clipped_values > 0 && clipped_values < n,
+        "values outside the clip: {clipped_values}/{n}"
+    );
     let mb = MiniBatch {
         size: n,
         actor_obs: &b.ao,
@@ -247,7 +272,9 @@ fn ppo_loss_gradient_end_to_end_matches_finite_differences() {
         advantages: &b.adv,
     };
     let mut grads = ac.zero_grads();
-    let terms = ac.loss_and_grad(&mb, &cfg.algorithm, &mut grads).expect("loss");
+    let terms = ac
+        .loss_and_grad(&mb, &cfg.algorithm, &mut grads)
+        .expect("loss");
     let ap: Vec<f64> = ac.actor.params().iter().map(|&x| x as f64).collect();
     let cp: Vec<f64> = ac.critic.params().iter().map(|&x| x as f64).collect();
     let sp: Vec<f64> = ac.std.iter().map(|&x| x as f64).collect();
@@ -277,11 +304,21 @@ fn ppo_loss_gradient_end_to_end_matches_finite_differences() {
         (lp - lm) / (2.0 * h)
     };
     for (name, which, net) in [("actor", 0usize, &ac.actor), ("critic", 1, &ac.critic)] {
-        let g = if which == 0 { &grads.actor } else { &grads.critic };
+        let g = if which == 0 {
+            &grads.actor
+        } else {
+            &grads.critic
+        };
         for (l, lay) in net.layers().iter().enumerate() {
             let len = lay.in_dim * lay.out_dim + lay.out_dim;
-            let fdv: Vec<f64> = (lay.w_offset..lay.w_offset + len).map(|j| fd(which, j)).collect();
-            assert_close(&format!("ppo {name} layer {l}"), &g[lay.w_offset..lay.w_offset + len], &fdv);
+            let fdv: Vec<f64> = (lay.w_offset..lay.w_offset + len)
+                .map(|j| fd(which, j))
+                .collect();
+            assert_close(
+                &format!("ppo {name} layer {l}"),
+                &g[lay.w_offset..lay.w_offset + len],
+                &fdv,
+            );
         }
     }
     let fds: Vec<f64> = (0..a_dim).map(|j| fd(2, j)).collect();

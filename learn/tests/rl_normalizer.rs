@@ -26,8 +26,10 @@ impl VecEnv for Recording {
     }
     fn step(&mut self, actions: &[f32]) -> StepResult<'_> {
         let _ = self.inner.step(actions);
-        self.actor.extend_from_slice(self.inner.observations("actor").unwrap_or(&[]));
-        self.critic.extend_from_slice(self.inner.observations("critic").unwrap_or(&[]));
+        self.actor
+            .extend_from_slice(self.inner.observations("actor").unwrap_or(&[]));
+        self.critic
+            .extend_from_slice(self.inner.observations("critic").unwrap_or(&[]));
         self.inner.step_result()
     }
 }
@@ -73,7 +75,10 @@ fn normalisers_track_the_observations_after_each_step() {
         assert_eq!(norm.count, 320, "{name}: 10 steps × 32 envs");
         let (mean, var) = moments(data, dim);
         for d in 0..dim {
-            assert!((norm.mean[d] as f64 - mean[d]).abs() < 1e-5, "{name} mean[{d}]");
+            assert!(
+                (norm.mean[d] as f64 - mean[d]).abs() < 1e-5,
+                "{name} mean[{d}]"
+            );
             assert!(
                 (norm.var[d] as f64 - var[d]).abs() < 1e-5 * var[d].max(1e-3),
                 "{name} var[{d}]: {} vs {}",
@@ -85,5 +90,7 @@ fn normalisers_track_the_observations_after_each_step() {
     cfg.actor.obs_normalization = false;
     cfg.critic.obs_normalization = false;
     let plain = OnPolicyRunner::new(env.spec(), cfg, 4).expect("runner");
-    assert!(plain.policy().actor_normalizer.is_none() && plain.policy().critic_normalizer.is_none());
+    assert!(
+        plain.policy().actor_normalizer.is_none() && plain.policy().critic_normalizer.is_none()
+    );
 }

@@ -33,7 +33,9 @@ fn python_available() -> bool {
         .unwrap_or(false);
     if !ok {
         if std::env::var("MPCRL_REQUIRE_PYTHON_CHECKS").as_deref() == Ok("1") {
-            panic!("python3 with onnx, onnxruntime and numpy is required (MPCRL_REQUIRE_PYTHON_CHECKS=1)");
+            panic!(
+                "python3 with onnx, onnxruntime and numpy is required (MPCRL_REQUIRE_PYTHON_CHECKS=1)"
+            );
         }
         println!("SKIPPED: python3 modules onnx/onnxruntime/numpy not available");
     }
@@ -43,10 +45,18 @@ fn python_available() -> bool {
 fn check(policy: &ActorCritic, obs_dim: usize, batch: usize, dir: &Path, tag: &str, rng: &mut Rng) {
     let model = dir.join(format!("{tag}.onnx"));
     export_actor_onnx(policy, &model).expect("export");
-    let obs: Vec<f32> = (0..batch * obs_dim).map(|_| rng.normal_f32() * 2.0 + 0.5).collect();
+    let obs: Vec<f32> = (0..batch * obs_dim)
+        .map(|_| rng.normal_f32() * 2.0 + 0.5)
+        .collect();
     let obs_path = dir.join(format!("{tag}.obs.f32"));
     let out_path = dir.join(format!("{tag}.out.f32"));
-    std::fs::write(&obs_path, obs.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).expect("write obs");
+    std::fs::write(
+        &obs_path,
+        obs.iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
+    .expect("write obs");
     let out = Command::new("python3")
         .args(["-c", CHECKER])
         .arg(&model)
@@ -69,7 +79,11 @@ fn check(policy: &ActorCritic, obs_dim: usize, batch: usize, dir: &Path, tag: &s
         .collect();
     let rust = policy.act_inference(&obs, batch).expect("rust actor");
     assert_eq!(ort.len(), rust.len(), "{tag}: output size");
-    let max_diff = ort.iter().zip(&rust).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let max_diff = ort
+        .iter()
+        .zip(&rust)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
     let max_abs = rust.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
     println!("{tag}: max |onnxruntime − rust| = {max_diff:.3e} (max |action| {max_abs:.3})");
     assert!(max_diff <= 1e-5, "{tag}: max difference {max_diff}");
@@ -88,7 +102,9 @@ fn onnx_actor_matches_rust_in_onnxruntime() {
     let mut cfg = PpoConfig::default();
     cfg.actor.obs_normalization = true;
     let mut policy = ActorCritic::new(&cfg, 95, 116, 12, &mut rng);
-    let data: Vec<f32> = (0..64 * 95).map(|i| rng.normal_f32() * (1.0 + (i % 95) as f32 * 0.1) + 0.3).collect();
+    let data: Vec<f32> = (0..64 * 95)
+        .map(|i| rng.normal_f32() * (1.0 + (i % 95) as f32 * 0.1) + 0.3)
+        .collect();
     if let Some(n) = policy.actor_normalizer.as_mut() {
         n.update(&data);
     }

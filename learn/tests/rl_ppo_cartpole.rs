@@ -31,7 +31,11 @@ fn ppo_solves_cartpole() {
         if it % 10 == 0 {
             println!(
                 "it {it} reward {r:.1} len {:?} lr {:.2e} kl {:.4} std {:.3} vloss {:.3}",
-                m.mean_episode_length, m.update.learning_rate, m.update.kl, m.mean_action_std, m.update.value_loss
+                m.mean_episode_length,
+                m.update.learning_rate,
+                m.update.kl,
+                m.mean_action_std,
+                m.update.value_loss
             );
         }
         best = best.max(r);
@@ -41,7 +45,10 @@ fn ppo_solves_cartpole() {
         }
     }
     println!("best mean return {best:.1}, solved at {solved_at:?}");
-    assert!(solved_at.is_some(), "mean return stayed below 195 (best {best:.1})");
+    assert!(
+        solved_at.is_some(),
+        "mean return stayed below 195 (best {best:.1})"
+    );
 
     // Deterministic evaluation on fresh episodes.
     let mut eval = CartPole::new(64, 200);
@@ -59,5 +66,8 @@ fn ppo_solves_cartpole() {
     }
     let survived = alive.iter().filter(|&&a| a).count();
     println!("deterministic policy balanced {survived}/64 episodes for 200 steps");
-    assert!(survived >= 58, "only {survived}/64 episodes survived 200 steps");
+    assert!(
+        survived >= 58,
+        "only {survived}/64 episodes survived 200 steps"
+    );
 }

@@ -34,6 +34,9 @@ fn main() {
         }
         times.sort_by(f64::total_cmp);
         let med = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-        println!("pimpc f32 cold 200 it: envs {envs:5} N {n:3}: median {:8.2} ms", med * 1e3);
+        println!(
+            "pimpc f32 cold 200 it: envs {envs:5} N {n:3}: median {:8.2} ms",
+            med * 1e3
+        );
     }
 }

@@ -7,19 +7,33 @@ use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmSt
 
 /// CPU seconds of all threads of this process (sum of /proc/self/task/*/schedstat).
 fn cpu_secs() -> f64 {
-    let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return f64::NAN };
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
     dir.filter_map(Result::ok)
         .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()))
+        .filter_map(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<f64>().ok())
+        })
         .sum::<f64>()
         / 1e9
 }
 
 fn main() {
-    let arg = |i: usize, d: usize| std::env::args().nth(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let arg = |i: usize, d: usize| {
+        std::env::args()
+            .nth(i)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(d)
+    };
     let (envs, reps, iters) = (arg(1, 1024), arg(2, 7), arg(3, 200) as u32);
     let params = CentroidalParams::themis();
-    let problems: Vec<MpcProblem> = random_inputs(&params, envs, 0).iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
+    let problems: Vec<MpcProblem> = random_inputs(&params, envs, 0)
+        .iter()
+        .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
     let s = PiMpcSettings {
         rho: 3.0,
         input_scale: 0.05,
@@ -27,7 +41,9 @@ fn main() {
         max_iter: iters,
         ..PiMpcSettings::default()
     };
-    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else { return };
+    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else {
+        return;
+    };
     let _ = solver.solve(&problems, WarmStart::Cold);
     let mut t: Vec<f64> = (0..reps)
         .map(|_| {
@@ -37,6 +53,14 @@ fn main() {
         })
         .collect();
     t.sort_by(f64::total_cmp);
-    let (min, med) = (t.first().copied().unwrap_or(f64::NAN), t.get(t.len() / 2).copied().unwrap_or(f64::NAN));
-    println!("{envs} x 10 cold {iters} it: CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)", min * 1e3, med * 1e3, min * 1e3 / iters as f64);
+    let (min, med) = (
+        t.first().copied().unwrap_or(f64::NAN),
+        t.get(t.len() / 2).copied().unwrap_or(f64::NAN),
+    );
+    println!(
+        "{envs} x 10 cold {iters} it: CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)",
+        min * 1e3,
+        med * 1e3,
+        min * 1e3 / iters as f64
+    );
 }

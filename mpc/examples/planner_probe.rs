@@ -2,13 +2,23 @@
 //! CPU ms per solve and iterations, and the accuracy of the last re-plan of 128 envs against
 //! Clarabel (median relative u₀ error, median of each env's max CoM error).
 use mpcrl_mpc::bench::{advance_along_plans, random_inputs};
-use mpcrl_mpc::{CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, solve_clarabel};
+use mpcrl_mpc::{
+    CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, solve_clarabel,
+};
 
 fn cpu_secs() -> f64 {
-    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else { return f64::NAN };
-    let Some(rest) = st.rsplit(')').next() else { return f64::NAN };
+    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    let Some(rest) = st.rsplit(')').next() else {
+        return f64::NAN;
+    };
     let f: Vec<&str> = rest.split_whitespace().collect();
-    let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    let t = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
     (t(11) + t(12)) / 100.0
 }
 
@@ -37,18 +47,24 @@ fn main() {
     }
     let envs = 256;
     let solves = 40;
-    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return };
+    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else {
+        return;
+    };
     let mut inputs: Vec<CentroidalInput> = random_inputs(&p, envs, 3);
     let mut rng = 12345u64;
     let mut uni = move || {
-        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((rng >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
     };
     let (mut secs, mut wall, mut its, mut n, mut capped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut all_its = Vec::new();
     for k in 0..solves {
         let (t, w) = (cpu_secs(), std::time::Instant::now());
-        let Ok(plans) = planner.plan(&inputs) else { break };
+        let Ok(plans) = planner.plan(&inputs) else {
+            break;
+        };
         if k >= 5 {
             secs += cpu_secs() - t;
             wall += w.elapsed().as_secs_f64();
@@ -66,11 +82,26 @@ fn main() {
     let m = (solves - 5) as f64;
     // accuracy of the last re-plan against the exact solution
     let (mut rel, mut com) = (Vec::new(), Vec::new());
-    for (i, (prob, plan)) in planner.last_problems().iter().zip(planner.plans()).take(128).enumerate() {
-        let Ok(r) = solve_clarabel(prob, i, &ClarabelSettings::default()) else { continue };
-        let (Some(u0), Some(w0)) = (r.u.first(), plan.foot_wrenches.first()) else { continue };
+    for (i, (prob, plan)) in planner
+        .last_problems()
+        .iter()
+        .zip(planner.plans())
+        .take(128)
+        .enumerate()
+    {
+        let Ok(r) = solve_clarabel(prob, i, &ClarabelSettings::default()) else {
+            continue;
+        };
+        let (Some(u0), Some(w0)) = (r.u.first(), plan.foot_wrenches.first()) else {
+            continue;
+        };
         let ua: Vec<f64> = w0.iter().flatten().map(|v| *v as f64).collect();
-        let d = ua.iter().zip(u0).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        let d = ua
+            .iter()
+            .zip(u0)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
         rel.push(d / u0.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0));
         let e = plan
             .states
@@ -83,9 +114,18 @@ fn main() {
     rel.sort_by(f64::total_cmp);
     com.sort_by(f64::total_cmp);
     let med = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
-    println!("last re-plan vs Clarabel (128 envs): median rel u0 error {:.2e}, median CoM error {:.2} mm", med(&rel), med(&com) * 1e3);
+    println!(
+        "last re-plan vs Clarabel (128 envs): median rel u0 error {:.2e}, median CoM error {:.2} mm",
+        med(&rel),
+        med(&com) * 1e3
+    );
     all_its.sort_unstable();
-    let q = |f: f64| all_its.get(((all_its.len().max(1) - 1) as f64 * f) as usize).copied().unwrap_or(0);
+    let q = |f: f64| {
+        all_its
+            .get(((all_its.len().max(1) - 1) as f64 * f) as usize)
+            .copied()
+            .unwrap_or(0)
+    };
     println!(
         "planner 256 envs eps {eps} cap {}: {:.2} ms CPU, {:.2} ms wall per solve, {:.1} mean iterations (median {}, p90 {}, {:.1} % at the cap)",
         p.solver.max_iter,

@@ -2,7 +2,10 @@
 //! `cargo run --release -p mpcrl-mpc --example rho_probe`.
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::centroidal::build_centroidal_problem;
-use mpcrl_mpc::{CentroidalParams, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart, solve_clarabel_batch};
+use mpcrl_mpc::{
+    CentroidalParams, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart,
+    solve_clarabel_batch,
+};
 
 fn main() {
     let params = CentroidalParams::themis();
@@ -37,7 +40,12 @@ fn main() {
                     .zip(&refs)
                     .map(|(a, r)| {
                         let n: f64 = r.u[0].iter().map(|v| v * v).sum::<f64>().sqrt();
-                        let d: f64 = a.u[0].iter().zip(&r.u[0]).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+                        let d: f64 = a.u[0]
+                            .iter()
+                            .zip(&r.u[0])
+                            .map(|(p, q)| (p - q) * (p - q))
+                            .sum::<f64>()
+                            .sqrt();
                         d / n.max(1.0)
                     })
                     .collect();

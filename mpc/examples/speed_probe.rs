@@ -10,16 +10,24 @@
 use mpcrl_mpc::bench::{advance_along_plans, next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
-    CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart,
-    solve_clarabel_batch,
+    CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem,
+    PiMpcSettings, PiMpcSolver, WarmStart, solve_clarabel_batch,
 };
 
 /// CPU seconds of this process so far (user + system, from /proc/self/stat; NaN elsewhere).
 fn cpu_secs() -> f64 {
-    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else { return f64::NAN };
-    let Some(rest) = st.rsplit(')').next() else { return f64::NAN };
+    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    let Some(rest) = st.rsplit(')').next() else {
+        return f64::NAN;
+    };
     let f: Vec<&str> = rest.split_whitespace().collect();
-    let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    let t = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
     (t(11) + t(12)) / 100.0
 }
 
@@ -34,7 +42,10 @@ fn main() {
     let only_planner = args.next().is_some_and(|a| a == "p");
     let params = CentroidalParams::themis();
     let mut inputs = random_inputs(&params, envs, 0);
-    let problems: Vec<MpcProblem> = inputs.iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
+    let problems: Vec<MpcProblem> = inputs
+        .iter()
+        .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
     let base = PiMpcSettings {
         rho: 3.0,
         input_scale: 0.05,
@@ -51,22 +62,31 @@ fn main() {
             sparse_kernels: sparse,
             ..base
         };
-        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else { return };
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else {
+            return;
+        };
         let t = best(reps, || {
             let t = cpu_secs();
             let _ = solver.solve(&problems, WarmStart::Cold);
             cpu_secs() - t
         });
         let rel = accuracy(&problems[..32.min(envs)], solver.solutions());
-        println!("cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms CPU; u0 rel err median {rel:.2e}", t * 1e3);
+        println!(
+            "cold 200 it, {envs} x 10, sparse {sparse}: {:.1} ms CPU; u0 rel err median {rel:.2e}",
+            t * 1e3
+        );
     }
     if std::env::args().nth(3).is_some_and(|a| a == "cold") {
         return;
     }
     // 2. warm closed loop
     let warm = PiMpcSettings { eps: 1e-2, ..base };
-    let Ok(mut solver) = PiMpcSolver::<f32>::new(warm, envs, NX, 12, 10) else { return };
-    let Ok(first) = solver.solve(&problems, WarmStart::Cold).map(|s| s.to_vec()) else { return };
+    let Ok(mut solver) = PiMpcSolver::<f32>::new(warm, envs, NX, 12, 10) else {
+        return;
+    };
+    let Ok(first) = solver.solve(&problems, WarmStart::Cold).map(|s| s.to_vec()) else {
+        return;
+    };
     let next = next_problems(&params, &mut inputs, &first);
     for (compact, below) in [(false, 4), (true, 4), (true, 6), (true, 7)] {
         let _ = solver.set_settings(PiMpcSettings {
@@ -78,7 +98,9 @@ fn main() {
         let t = best(reps, || {
             let _ = solver.solve(&problems, WarmStart::Cold);
             let t = cpu_secs();
-            let r = solver.solve(&next, WarmStart::Shifted).map(|s| s.iter().map(|x| x.iterations).collect::<Vec<_>>());
+            let r = solver
+                .solve(&next, WarmStart::Shifted)
+                .map(|s| s.iter().map(|x| x.iterations).collect::<Vec<_>>());
             let el = cpu_secs() - t;
             its = r.unwrap_or_default();
             el
@@ -90,7 +112,9 @@ fn main() {
             its.get(its.len() / 2).copied().unwrap_or(0),
             its.last().copied().unwrap_or(0)
         );
-        let dec: Vec<u32> = (1..10).map(|d| its.get(its.len() * d / 10).copied().unwrap_or(0)).collect();
+        let dec: Vec<u32> = (1..10)
+            .map(|d| its.get(its.len() * d / 10).copied().unwrap_or(0))
+            .collect();
         println!("  iteration deciles {dec:?}");
     }
     // 3. planner in the training setting
@@ -103,7 +127,10 @@ fn main() {
     };
     let mut cases = vec![("before (dense, no compaction, eps 1e-2)".to_string(), old)];
     for eps in [1e-2, 3e-2] {
-        cases.push((format!("now, eps {eps}"), PiMpcSettings { eps, ..bip.solver }));
+        cases.push((
+            format!("now, eps {eps}"),
+            PiMpcSettings { eps, ..bip.solver },
+        ));
     }
     for (rho, scale) in [(2.0, 0.05), (5.0, 0.05), (3.0, 0.03), (3.0, 0.08)] {
         cases.push((
@@ -117,7 +144,10 @@ fn main() {
         ));
     }
     for (name, solver) in cases.into_iter().take(if only_planner { 7 } else { 3 }) {
-        let p = CentroidalParams { solver, ..bip.clone() };
+        let p = CentroidalParams {
+            solver,
+            ..bip.clone()
+        };
         let (secs, its, capped, rel, com) = planner_loop(&p, 256, 40);
         println!(
             "planner 256 envs, {name}: {:.2} ms CPU per solve, {its:.0} mean iterations, {:.0} % at the cap; last solve vs Clarabel (32 envs): u0 rel err median {rel:.1e}, CoM median {:.2} mm",
@@ -130,13 +160,20 @@ fn main() {
 
 /// Median relative u0 error of the first envs against Clarabel.
 fn accuracy(problems: &[MpcProblem], sols: &[mpcrl_mpc::EnvSolution]) -> f64 {
-    let Ok(exact) = solve_clarabel_batch(problems, &ClarabelSettings::default()) else { return f64::NAN };
+    let Ok(exact) = solve_clarabel_batch(problems, &ClarabelSettings::default()) else {
+        return f64::NAN;
+    };
     let rel = sols
         .iter()
         .zip(&exact)
         .filter_map(|(a, r)| {
             let (ua, ur) = (a.u.first()?, r.u.first()?);
-            let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+            let d = ua
+                .iter()
+                .zip(ur)
+                .map(|(p, q)| (p - q) * (p - q))
+                .sum::<f64>()
+                .sqrt();
             Some(d / ur.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0))
         })
         .collect();
@@ -151,17 +188,23 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Closed loop of the planner: every solve, each env moves along its plan by 0.1 s (5 policy
 /// steps of 0.02 s) with a 5 % momentum mismatch (the simulated robot never follows its plan exactly).
 fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, f64, f64, f64) {
-    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else { return (f64::NAN, 0.0, 0.0, 0.0, 0.0) };
+    let Ok(mut planner) = CentroidalPlanner::new(p.clone(), envs) else {
+        return (f64::NAN, 0.0, 0.0, 0.0, 0.0);
+    };
     let mut inputs: Vec<CentroidalInput> = random_inputs(p, envs, 3);
     let mut rng = 12345u64;
     let mut uni = move || {
-        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((rng >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
     };
     let (mut secs, mut its, mut capped, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for k in 0..solves {
         let t = cpu_secs();
-        let Ok(plans) = planner.plan(&inputs) else { break };
+        let Ok(plans) = planner.plan(&inputs) else {
+            break;
+        };
         let el = cpu_secs() - t;
         if k >= 5 {
             secs += el;
@@ -180,9 +223,16 @@ fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, 
     let (mut rel, mut com) = (Vec::new(), Vec::new());
     if let Ok(exact) = solve_clarabel_batch(&probs, &ClarabelSettings::default()) {
         for (pl, ex) in planner.plans().iter().zip(&exact) {
-            let (Some(w), Some(u)) = (pl.foot_wrenches.first(), ex.u.first()) else { continue };
+            let (Some(w), Some(u)) = (pl.foot_wrenches.first(), ex.u.first()) else {
+                continue;
+            };
             let ua: Vec<f64> = w.iter().flatten().map(|v| *v as f64).collect();
-            let d = ua.iter().zip(u).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+            let d = ua
+                .iter()
+                .zip(u)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
             let nr = u.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
             rel.push(d / nr);
             let e = pl
@@ -194,5 +244,11 @@ fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, 
             com.push(e);
         }
     }
-    (secs / m, its / n.max(1.0), capped / n.max(1.0), median(rel), median(com))
+    (
+        secs / m,
+        its / n.max(1.0),
+        capped / n.max(1.0),
+        median(rel),
+        median(com),
+    )
 }

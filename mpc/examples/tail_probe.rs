@@ -11,7 +11,10 @@
 //!   the cap) and the accuracy reached (median relative u₀ error, median CoM error).
 use mpcrl_mpc::bench::{next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
-use mpcrl_mpc::{CentroidalParams, ClarabelSettings, EnvSolution, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart, solve_clarabel_batch};
+use mpcrl_mpc::{
+    CentroidalParams, ClarabelSettings, EnvSolution, MpcProblem, PiMpcSettings, PiMpcSolver,
+    WarmStart, solve_clarabel_batch,
+};
 
 const GRID_MAX: u32 = 300;
 
@@ -20,7 +23,12 @@ fn errors(sol: &EnvSolution, r: &EnvSolution) -> (f64, f64) {
         return (f64::NAN, f64::NAN);
     };
     let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+    let d = ua
+        .iter()
+        .zip(ur)
+        .map(|(p, q)| (p - q) * (p - q))
+        .sum::<f64>()
+        .sqrt();
     let mut e: f64 = 0.0;
     for (xa, xr) in sol.x.iter().zip(&r.x) {
         for (p, q) in xa.iter().zip(xr).take(3) {
@@ -71,13 +79,25 @@ fn grid(
     let mut first = vec![f64::NAN; envs];
     let mut k = 10;
     while k <= GRID_MAX {
-        let st = PiMpcSettings { eps: 0.0, max_iter: k, ..s };
-        let Ok(mut solver) = PiMpcSolver::<f32>::new(st, envs, NX, 12, problems.first().map_or(10, |p| p.horizon_steps)) else {
+        let st = PiMpcSettings {
+            eps: 0.0,
+            max_iter: k,
+            ..s
+        };
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(
+            st,
+            envs,
+            NX,
+            12,
+            problems.first().map_or(10, |p| p.horizon_steps),
+        ) else {
             return first;
         };
         prepare(&mut solver);
         let _ = solver.set_settings(st);
-        let Ok(sols) = solver.solve(problems, mode) else { return first };
+        let Ok(sols) = solver.solve(problems, mode) else {
+            return first;
+        };
         for ((f, sol), r) in first.iter_mut().zip(sols).zip(refs) {
             let (u, c) = errors(sol, r);
             if f.is_nan() && u <= 5e-3 && c <= 1e-3 {
@@ -91,7 +111,10 @@ fn grid(
 
 fn report(tag: &str, first: &[f64], stop: &[EnvSolution], refs: &[EnvSolution], cap: u32) {
     let missing = first.iter().filter(|f| f.is_nan()).count();
-    let filled: Vec<f64> = first.iter().map(|f| if f.is_nan() { f64::INFINITY } else { *f }).collect();
+    let filled: Vec<f64> = first
+        .iter()
+        .map(|f| if f.is_nan() { f64::INFINITY } else { *f })
+        .collect();
     let its: Vec<f64> = stop.iter().map(|s| s.iterations as f64).collect();
     let at_cap = stop.iter().filter(|s| s.iterations >= cap).count();
     let (mut ue, mut ce) = (Vec::new(), Vec::new());
@@ -121,9 +144,14 @@ fn main() {
     }
     let params = CentroidalParams::themis();
     let mut inputs = random_inputs(&params, envs, 0);
-    let problems: Vec<MpcProblem> = inputs.iter().map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0).collect();
+    let problems: Vec<MpcProblem> = inputs
+        .iter()
+        .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
     let cs = ClarabelSettings::default();
-    let Ok(refs_cold) = solve_clarabel_batch(&problems, &cs) else { return };
+    let Ok(refs_cold) = solve_clarabel_batch(&problems, &cs) else {
+        return;
+    };
     let base = PiMpcSettings {
         rho: 3.0,
         input_scale: 0.05,
@@ -132,23 +160,56 @@ fn main() {
         ..PiMpcSettings::default()
     };
     // the warm problems come from the fixed-ρ first solve, the same for every variant
-    let Ok(mut s0) = PiMpcSolver::<f32>::new(base, envs, NX, 12, 10) else { return };
-    let Ok(first) = s0.solve(&problems, WarmStart::Cold).map(<[EnvSolution]>::to_vec) else { return };
+    let Ok(mut s0) = PiMpcSolver::<f32>::new(base, envs, NX, 12, 10) else {
+        return;
+    };
+    let Ok(first) = s0
+        .solve(&problems, WarmStart::Cold)
+        .map(<[EnvSolution]>::to_vec)
+    else {
+        return;
+    };
     let next = next_problems(&params, &mut inputs, &first);
-    let Ok(refs_warm) = solve_clarabel_batch(&next, &cs) else { return };
+    let Ok(refs_warm) = solve_clarabel_batch(&next, &cs) else {
+        return;
+    };
     for name in &names {
         let s = variant(name, base);
         let cold_first = grid(s, &problems, &refs_cold, WarmStart::Cold, &mut |_| {});
-        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else { return };
-        let Ok(stop) = solver.solve(&problems, WarmStart::Cold).map(<[EnvSolution]>::to_vec) else { return };
-        report(&format!("{name} cold"), &cold_first, &stop, &refs_cold, s.max_iter);
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else {
+            return;
+        };
+        let Ok(stop) = solver
+            .solve(&problems, WarmStart::Cold)
+            .map(<[EnvSolution]>::to_vec)
+        else {
+            return;
+        };
+        report(
+            &format!("{name} cold"),
+            &cold_first,
+            &stop,
+            &refs_cold,
+            s.max_iter,
+        );
         // warm: each solver first solves the cold problems with this variant's stop settings
         let mut prep = |sv: &mut PiMpcSolver<f32>| {
             let _ = sv.set_settings(s);
             let _ = sv.solve(&problems, WarmStart::Cold);
         };
         let warm_first = grid(s, &next, &refs_warm, WarmStart::Shifted, &mut prep);
-        let Ok(stop) = solver.solve(&next, WarmStart::Shifted).map(<[EnvSolution]>::to_vec) else { return };
-        report(&format!("{name} warm"), &warm_first, &stop, &refs_warm, s.max_iter);
+        let Ok(stop) = solver
+            .solve(&next, WarmStart::Shifted)
+            .map(<[EnvSolution]>::to_vec)
+        else {
+            return;
+        };
+        report(
+            &format!("{name} warm"),
+            &warm_first,
+            &stop,
+            &refs_warm,
+            s.max_iter,
+        );
     }
 }

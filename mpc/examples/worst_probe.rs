@@ -1,7 +1,10 @@
 //! Worst-env CoM error breakdown (diagnostic): `cargo run --release -p mpcrl-mpc --example worst_probe`.
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::centroidal::build_centroidal_problem;
-use mpcrl_mpc::{CentroidalParams, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart, solve_clarabel_batch};
+use mpcrl_mpc::{
+    CentroidalParams, ClarabelSettings, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart,
+    solve_clarabel_batch,
+};
 
 fn rollout(p: &MpcProblem, u: &[Vec<f64>]) -> Vec<Vec<f64>> {
     let nx = p.nx;
@@ -84,8 +87,14 @@ fn main() {
     for kk in 0..10 {
         println!(
             "stage {kk}: admm u {:?}\n         clar u {:?}",
-            sols[e].u[kk].iter().map(|v| (v * 10.0).round() / 10.0).collect::<Vec<_>>(),
-            refs[e].u[kk].iter().map(|v| (v * 10.0).round() / 10.0).collect::<Vec<_>>()
+            sols[e].u[kk]
+                .iter()
+                .map(|v| (v * 10.0).round() / 10.0)
+                .collect::<Vec<_>>(),
+            refs[e].u[kk]
+                .iter()
+                .map(|v| (v * 10.0).round() / 10.0)
+                .collect::<Vec<_>>()
         );
     }
 }

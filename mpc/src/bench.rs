@@ -4,7 +4,9 @@
 use std::time::Instant;
 
 use crate::MpcError;
-use crate::centroidal::{CentroidalInput, CentroidalParams, CentroidalPlan, NX, build_centroidal_problem};
+use crate::centroidal::{
+    CentroidalInput, CentroidalParams, CentroidalPlan, NX, build_centroidal_problem,
+};
 use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
 use crate::problem::MpcProblem;
 use crate::reference::{ClarabelSettings, solve_clarabel};
@@ -155,12 +157,18 @@ pub fn random_inputs(params: &CentroidalParams, envs: usize, seed: u64) -> Vec<C
 
 /// The closed-loop next batch: each input moved one MPC step along its plan
 /// ([`advance_inputs`]) and its problem rebuilt with the plan's first input as the previous one.
-pub fn next_problems(params: &CentroidalParams, inputs: &mut [CentroidalInput], sols: &[EnvSolution]) -> Vec<MpcProblem> {
+pub fn next_problems(
+    params: &CentroidalParams,
+    inputs: &mut [CentroidalInput],
+    sols: &[EnvSolution],
+) -> Vec<MpcProblem> {
     advance_inputs(params, inputs, sols);
     inputs
         .iter()
         .zip(sols)
-        .map(|(i, s)| build_centroidal_problem(params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0)
+        .map(|(i, s)| {
+            build_centroidal_problem(params, i, s.u.first().map(Vec::as_slice).unwrap_or(&[])).0
+        })
         .collect()
 }
 
@@ -180,28 +188,40 @@ pub fn advance_along_plans(
         if let Some(s) = pl.sample(tau_secs) {
             inp.com_world_m = s.com_world_m;
             for i in 0..3 {
-                inp.lin_mom_world_kgmps[i] = s.lin_mom_world_kgmps[i] * (1.0 + momentum_noise * uniform_pm1());
-                inp.ang_mom_world_kgm2ps[i] = s.ang_mom_world_kgm2ps[i] * (1.0 + momentum_noise * uniform_pm1());
+                inp.lin_mom_world_kgmps[i] =
+                    s.lin_mom_world_kgmps[i] * (1.0 + momentum_noise * uniform_pm1());
+                inp.ang_mom_world_kgm2ps[i] =
+                    s.ang_mom_world_kgm2ps[i] * (1.0 + momentum_noise * uniform_pm1());
             }
         }
         if let Some(f) = pl.contact.footholds_world_m.get(1) {
             inp.foot_pos_world_m = *f;
         }
-        inp.gait_phase_rad += (std::f64::consts::TAU * f64::from(tau_secs) / params.gait_period_secs) as f32;
+        inp.gait_phase_rad +=
+            (std::f64::consts::TAU * f64::from(tau_secs) / params.gait_period_secs) as f32;
         inp.base_yaw_rad += inp.command_body[2] * tau_secs;
     }
 }
 
 /// Moves each input one MPC step along its plan (x̂₁ becomes the new measurement).
-pub fn advance_inputs(params: &CentroidalParams, inputs: &mut [CentroidalInput], sols: &[EnvSolution]) {
+pub fn advance_inputs(
+    params: &CentroidalParams,
+    inputs: &mut [CentroidalInput],
+    sols: &[EnvSolution],
+) {
     for (inp, sol) in inputs.iter_mut().zip(sols) {
-        if let Some(x) = sol.x.first().filter(|x| x.len() == NX && x.iter().all(|v| v.is_finite())) {
+        if let Some(x) = sol
+            .x
+            .first()
+            .filter(|x| x.len() == NX && x.iter().all(|v| v.is_finite()))
+        {
             let f = |i: usize| x.get(i).copied().unwrap_or(0.0) as f32;
             inp.com_world_m = [f(0), f(1), f(2)];
             inp.lin_mom_world_kgmps = [f(3), f(4), f(5)];
             inp.ang_mom_world_kgm2ps = [f(6), f(7), f(8)];
         }
-        inp.gait_phase_rad += (std::f64::consts::TAU * params.dt_secs / params.gait_period_secs) as f32;
+        inp.gait_phase_rad +=
+            (std::f64::consts::TAU * params.dt_secs / params.gait_period_secs) as f32;
         inp.base_yaw_rad += inp.command_body[2] * params.dt_secs as f32;
     }
 }
@@ -212,13 +232,21 @@ fn median(mut v: Vec<f64>) -> f64 {
     match v.len() {
         0 => f64::NAN,
         n if n % 2 == 1 => v.get(n / 2).copied().unwrap_or(f64::NAN),
-        n => (v.get(n / 2 - 1).copied().unwrap_or(f64::NAN) + v.get(n / 2).copied().unwrap_or(f64::NAN)) / 2.0,
+        n => {
+            (v.get(n / 2 - 1).copied().unwrap_or(f64::NAN)
+                + v.get(n / 2).copied().unwrap_or(f64::NAN))
+                / 2.0
+        }
     }
 }
 
 /// Accuracy of `sols` against Clarabel on the first `k` problems; returns (median rel u0
 /// error, max CoM error, median per-env CoM error, Clarabel seconds for those k).
-fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(f64, f64, f64, f64), MpcError> {
+fn accuracy(
+    problems: &[MpcProblem],
+    sols: &[EnvSolution],
+    k: usize,
+) -> Result<(f64, f64, f64, f64), MpcError> {
     let settings = ClarabelSettings::default();
     let t = Instant::now();
     let refs: Vec<EnvSolution> = problems
@@ -236,7 +264,12 @@ fn accuracy(problems: &[MpcProblem], sols: &[EnvSolution], k: usize) -> Result<(
             continue;
         };
         let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let d = ua.iter().zip(ur).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+        let d = ua
+            .iter()
+            .zip(ur)
+            .map(|(p, q)| (p - q) * (p - q))
+            .sum::<f64>()
+            .sqrt();
         rel.push(d / nr.max(1.0));
         let mut e: f64 = 0.0;
         for (xa, xr) in a.x.iter().zip(&r.x) {
@@ -271,7 +304,10 @@ fn timed_solve(
 
 /// Runs every (envs, horizon) case: a cold solve with a fixed iteration count and a
 /// warm-started closed-loop solve with a residual stop, each checked against Clarabel.
-pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Result<Vec<BenchRow>, MpcError> {
+pub fn run_bench(
+    cfg: &BenchConfig,
+    mut progress: impl FnMut(&BenchRow),
+) -> Result<Vec<BenchRow>, MpcError> {
     let mut rows = Vec::new();
     for &n in &cfg.horizons {
         for &envs in &cfg.envs {
@@ -304,7 +340,13 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
                 ..PiMpcSettings::default()
             };
             let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
-            let (t_cold, sols) = timed_solve(&mut solver, &problems, WarmStart::Cold, repeats, &mut |_| {})?;
+            let (t_cold, sols) = timed_solve(
+                &mut solver,
+                &problems,
+                WarmStart::Cold,
+                repeats,
+                &mut |_| {},
+            )?;
             let (rel, com, com_med, csecs) = accuracy(&problems, &sols, sample)?;
             let clarabel_secs = csecs * envs as f64 / sample.max(1) as f64;
             let it = median(sols.iter().map(|s| s.iterations as f64).collect());
@@ -342,7 +384,13 @@ pub fn run_bench(cfg: &BenchConfig, mut progress: impl FnMut(&BenchRow)) -> Resu
             let mut restore = |s: &mut PiMpcSolver<f32>| {
                 let _ = s.solve(&problems, WarmStart::Cold);
             };
-            let (t_warm, sols) = timed_solve(&mut solver, &next, WarmStart::Shifted, repeats, &mut restore)?;
+            let (t_warm, sols) = timed_solve(
+                &mut solver,
+                &next,
+                WarmStart::Shifted,
+                repeats,
+                &mut restore,
+            )?;
             let (rel, com, com_med, csecs) = accuracy(&next, &sols, sample)?;
             let it = median(sols.iter().map(|s| s.iterations as f64).collect());
             let row = BenchRow {
@@ -375,7 +423,18 @@ pub fn threads() -> usize {
 pub fn table_header() -> String {
     format!(
         "{:>6} {:>4} {:>5} {:>11} {:>6} {:>9} {:>10} {:>12} {:>12} {:>13} {:>9} {:>8}",
-        "envs", "N", "mode", "batch [ms]", "iters", "residual", "u0 relerr", "CoM med[mm]", "CoM max[mm]", "Clarabel [s]", "speed-up", "GFLOP/s"
+        "envs",
+        "N",
+        "mode",
+        "batch [ms]",
+        "iters",
+        "residual",
+        "u0 relerr",
+        "CoM med[mm]",
+        "CoM max[mm]",
+        "Clarabel [s]",
+        "speed-up",
+        "GFLOP/s"
     )
 }
 

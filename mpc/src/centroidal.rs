@@ -397,7 +397,11 @@ impl CentroidalPlan {
     pub fn sample(&self, tau_secs: f32) -> Option<PlanSample> {
         let n = self.states.len();
         let first = self.states.first()?;
-        let dt = if self.dt_secs > 0.0 { self.dt_secs } else { 1.0 };
+        let dt = if self.dt_secs > 0.0 {
+            self.dt_secs
+        } else {
+            1.0
+        };
         let kdot = |i: usize| -> [f32; 3] {
             let (a, b) = if n < 2 {
                 return [0.0; 3];
@@ -409,7 +413,11 @@ impl CentroidalPlan {
             let (Some(xa), Some(xb)) = (self.states.get(a), self.states.get(b)) else {
                 return [0.0; 3];
             };
-            [(xb[6] - xa[6]) / dt, (xb[7] - xa[7]) / dt, (xb[8] - xa[8]) / dt]
+            [
+                (xb[6] - xa[6]) / dt,
+                (xb[7] - xa[7]) / dt,
+                (xb[8] - xa[8]) / dt,
+            ]
         };
         let (i, frac) = if n < 2 {
             (0, 0.0)
@@ -451,7 +459,11 @@ fn f64x3(v: [f32; 3]) -> [f64; 3] {
 
 /// Builds the MPC problem of one env: reference from the command, gait schedule, Raibert
 /// footholds, B_k, gated bounds, weights. `u_prev` (length nu) is the previous applied input.
-pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInput, u_prev: &[f64]) -> (MpcProblem, ContactPlan) {
+pub fn build_centroidal_problem(
+    params: &CentroidalParams,
+    input: &CentroidalInput,
+    u_prev: &[f64],
+) -> (MpcProblem, ContactPlan) {
     let n = params.horizon_steps;
     let nu = params.nu();
     let dt = params.dt_secs;
@@ -510,7 +522,10 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
         .collect();
     // footholds
     let mut arc = [c0[0], c0[1]];
-    let mut foot = [f64x3(input.foot_pos_world_m[0]), f64x3(input.foot_pos_world_m[1])];
+    let mut foot = [
+        f64x3(input.foot_pos_world_m[0]),
+        f64x3(input.foot_pos_world_m[1]),
+    ];
     let mut footholds = Vec::with_capacity(n);
     let mut landing: [Option<LandingTarget>; 2] = [None, None];
     let stance_time = params.duty_factor * params.gait_period_secs;
@@ -564,7 +579,10 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
         0.0,
         0.0,
     ];
-    let hands = [f64x3(input.hands[0].pos_world_m), f64x3(input.hands[1].pos_world_m)];
+    let hands = [
+        f64x3(input.hands[0].pos_world_m),
+        f64x3(input.hands[1].pos_world_m),
+    ];
     let hand_on = [input.hands[0].in_contact, input.hands[1].in_contact];
     let mut b = Vec::with_capacity(n);
     for k in 0..n {
@@ -646,7 +664,13 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
         u_max.push(hi);
     }
     let w = &params.weights;
-    let q_diag: Vec<f64> = w.q_com.iter().chain(&w.q_lin_mom).chain(&w.q_ang_mom).copied().collect();
+    let q_diag: Vec<f64> = w
+        .q_com
+        .iter()
+        .chain(&w.q_lin_mom)
+        .chain(&w.q_ang_mom)
+        .copied()
+        .collect();
     let qf_diag = q_diag.iter().map(|q| q * w.terminal_scale).collect();
     let mut r_diag = Vec::with_capacity(nu);
     for _ in 0..2 {
@@ -687,7 +711,9 @@ pub fn build_centroidal_problem(params: &CentroidalParams, input: &CentroidalInp
         a: vec![a],
         b,
         e: vec![e],
-        x0: vec![c0[0], c0[1], c0[2], l0[0], l0[1], l0[2], k0[0], k0[1], k0[2]],
+        x0: vec![
+            c0[0], c0[1], c0[2], l0[0], l0[1], l0[2], k0[0], k0[1], k0[2],
+        ],
         u_prev: up,
         x_ref,
         u_ref: vec![vec![0.0; nu]; n],
@@ -730,7 +756,13 @@ impl CentroidalPlanner {
     /// Creates a planner for `num_envs` envs.
     pub fn new(params: CentroidalParams, num_envs: usize) -> Result<Self, MpcError> {
         params.validate()?;
-        let solver = PiMpcSolver::new(params.solver, num_envs, NX, params.nu(), params.horizon_steps)?;
+        let solver = PiMpcSolver::new(
+            params.solver,
+            num_envs,
+            NX,
+            params.nu(),
+            params.horizon_steps,
+        )?;
         Ok(Self {
             u_prev: vec![vec![0.0; params.nu()]; num_envs],
             plans: vec![CentroidalPlan::default(); num_envs],
@@ -756,7 +788,13 @@ impl CentroidalPlanner {
     pub fn set_params(&mut self, params: CentroidalParams) -> Result<(), MpcError> {
         params.validate()?;
         if params.horizon_steps != self.params.horizon_steps || params.nu() != self.params.nu() {
-            self.solver = PiMpcSolver::new(params.solver, self.num_envs, NX, params.nu(), params.horizon_steps)?;
+            self.solver = PiMpcSolver::new(
+                params.solver,
+                self.num_envs,
+                NX,
+                params.nu(),
+                params.horizon_steps,
+            )?;
             self.u_prev = vec![vec![0.0; params.nu()]; self.num_envs];
         } else {
             self.solver.set_settings(params.solver)?;
@@ -817,7 +855,13 @@ impl CentroidalPlanner {
         let sols = self.solver.solve(&self.problems, mode)?;
         let dt = params.dt_secs as f32;
         let hands = params.with_hands;
-        for (((plan, sol), contact), up) in self.plans.iter_mut().zip(sols).zip(contacts).zip(self.u_prev.iter_mut()) {
+        for (((plan, sol), contact), up) in self
+            .plans
+            .iter_mut()
+            .zip(sols)
+            .zip(contacts)
+            .zip(self.u_prev.iter_mut())
+        {
             plan.dt_secs = dt;
             plan.status = sol.status;
             plan.iterations = sol.iterations;

@@ -43,7 +43,9 @@ pub enum MpcError {
         reason: String,
     },
     /// Envs of one batch disagree on a shared dimension.
-    #[error("env {env}: field `{field}` is {got} but env 0 has {expected} (all envs of a batch share nx, nu, horizon_steps)")]
+    #[error(
+        "env {env}: field `{field}` is {got} but env 0 has {expected} (all envs of a batch share nx, nu, horizon_steps)"
+    )]
     BatchMismatch {
         /// Env index in the batch.
         env: usize,

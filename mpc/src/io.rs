@@ -35,7 +35,11 @@ pub fn read_batch(path: &Path) -> Result<ProblemBatch, MpcError> {
 }
 
 /// Solves a batch with the chosen backend (cold start).
-pub fn solve_batch(batch: &ProblemBatch, backend: Backend, settings: PiMpcSettings) -> Result<SolutionBatch, MpcError> {
+pub fn solve_batch(
+    batch: &ProblemBatch,
+    backend: Backend,
+    settings: PiMpcSettings,
+) -> Result<SolutionBatch, MpcError> {
     let (nx, nu, n) = batch
         .problems
         .first()
@@ -45,11 +49,17 @@ pub fn solve_batch(batch: &ProblemBatch, backend: Backend, settings: PiMpcSettin
     let (solver, solutions) = match backend {
         Backend::PiMpcF32 => {
             let mut s = PiMpcSolver::<f32>::new(settings, envs, nx, nu, n)?;
-            ("pimpc-f32", s.solve(&batch.problems, WarmStart::Cold)?.to_vec())
+            (
+                "pimpc-f32",
+                s.solve(&batch.problems, WarmStart::Cold)?.to_vec(),
+            )
         }
         Backend::PiMpcF64 => {
             let mut s = PiMpcSolver::<f64>::new(settings, envs, nx, nu, n)?;
-            ("pimpc-f64", s.solve(&batch.problems, WarmStart::Cold)?.to_vec())
+            (
+                "pimpc-f64",
+                s.solve(&batch.problems, WarmStart::Cold)?.to_vec(),
+            )
         }
         Backend::Clarabel => (
             "clarabel",
@@ -87,7 +97,10 @@ pub struct CheckRow {
 }
 
 /// Compares solutions with Clarabel's on the same batch.
-pub fn check_against_reference(batch: &ProblemBatch, sols: &[EnvSolution]) -> Result<Vec<CheckRow>, MpcError> {
+pub fn check_against_reference(
+    batch: &ProblemBatch,
+    sols: &[EnvSolution],
+) -> Result<Vec<CheckRow>, MpcError> {
     let refs = solve_clarabel_batch(&batch.problems, &ClarabelSettings::default())?;
     let diff = |a: &[Vec<f64>], b: &[Vec<f64>]| {
         a.iter()

@@ -27,12 +27,14 @@ pub mod reference;
 pub mod solution;
 
 pub use centroidal::{
-    CentroidalInput, CentroidalParams, CentroidalPlan, CentroidalPlanner, CentroidalWeights, FrictionConeMode, HandInput,
-    LandingTarget, PlanSample,
+    CentroidalInput, CentroidalParams, CentroidalPlan, CentroidalPlanner, CentroidalWeights,
+    FrictionConeMode, HandInput, LandingTarget, PlanSample,
 };
 pub use error::MpcError;
 pub use float::Real;
 pub use pimpc::{LANES, PiMpcSettings, PiMpcSolver, WarmStart};
-pub use problem::{ConeGroup, ConeKind, FrictionCones, MpcProblem, NO_BOUND, ProblemBatch, Weights};
+pub use problem::{
+    ConeGroup, ConeKind, FrictionCones, MpcProblem, NO_BOUND, ProblemBatch, Weights,
+};
 pub use reference::{ClarabelSettings, solve_clarabel, solve_clarabel_batch};
 pub use solution::{EnvSolution, SolutionBatch, SolveStatus};

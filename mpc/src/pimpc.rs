@@ -230,7 +230,13 @@ pub struct PiMpcSolver<T: Real> {
 impl<T: Real> PiMpcSolver<T> {
     /// Creates a solver for `num_envs` problems with state dim `nx`, input dim `nu`, horizon
     /// `horizon_steps`.
-    pub fn new(settings: PiMpcSettings, num_envs: usize, nx: usize, nu: usize, horizon_steps: usize) -> Result<Self, MpcError> {
+    pub fn new(
+        settings: PiMpcSettings,
+        num_envs: usize,
+        nx: usize,
+        nu: usize,
+        horizon_steps: usize,
+    ) -> Result<Self, MpcError> {
         settings.validate()?;
         for (field, v) in [("nx", nx), ("nu", nu), ("horizon_steps", horizon_steps)] {
             if v == 0 {
@@ -325,7 +331,11 @@ impl<T: Real> PiMpcSolver<T> {
     ///
     /// Errors: wrong env count, dims differing from the solver's, or invalid problems (the
     /// message names the field, env and stage).
-    pub fn solve(&mut self, problems: &[MpcProblem], warm: WarmStart) -> Result<&[EnvSolution], MpcError> {
+    pub fn solve(
+        &mut self,
+        problems: &[MpcProblem],
+        warm: WarmStart,
+    ) -> Result<&[EnvSolution], MpcError> {
         if problems.len() != self.num_envs {
             return Err(MpcError::EnvCount {
                 what: "PiMpcSolver::solve",
@@ -358,13 +368,20 @@ impl<T: Real> PiMpcSolver<T> {
             .and_then(|p| p.cones.as_ref())
             .map(|c| c.groups.iter().map(|g| g.first_input).collect())
             .unwrap_or_default();
-        let cone_kind = problems.first().and_then(|p| p.cones.as_ref()).map(|c| c.kind);
+        let cone_kind = problems
+            .first()
+            .and_then(|p| p.cones.as_ref())
+            .map(|c| c.kind);
         let compact = settings.compact && settings.eps > 0.0;
         let new_scratch = || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels);
         let rho0 = T::from_f64(settings.rho);
         // Round 1: the env blocks in order, warm-started in place. With compaction a block
         // stops once half of its lanes have finished and hands its running lanes on.
-        let exit_first = if compact && self.warm.len() > 1 { settings.compact_below } else { 0 };
+        let exit_first = if compact && self.warm.len() > 1 {
+            settings.compact_below
+        } else {
+            0
+        };
         let mut pending: Vec<LaneState<T>> = self
             .warm
             .par_iter_mut()
@@ -405,11 +422,16 @@ impl<T: Real> PiMpcSolver<T> {
         // solve), until every env has stopped.
         while !pending.is_empty() {
             let blocks = pending.len().div_ceil(LANES);
-            let exit_at = if compact && blocks > 1 { settings.compact_below } else { 0 };
+            let exit_at = if compact && blocks > 1 {
+                settings.compact_below
+            } else {
+                0
+            };
             let results: Vec<RoundOut<T>> = pending
                 .par_chunks(LANES)
                 .map_init(new_scratch, |scratch, chunk| {
-                    let refs: Vec<&MpcProblem> = chunk.iter().filter_map(|st| problems.get(st.env)).collect();
+                    let refs: Vec<&MpcProblem> =
+                        chunk.iter().filter_map(|st| problems.get(st.env)).collect();
                     let mut rho = splat(rho0);
                     for (r, st) in rho.iter_mut().zip(chunk) {
                         *r = st.rho;
@@ -451,9 +473,12 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
         return Ok(());
     };
     let layout = |p: &MpcProblem| {
-        p.cones
-            .as_ref()
-            .map(|c| (c.kind, c.groups.iter().map(|g| g.first_input).collect::<Vec<_>>()))
+        p.cones.as_ref().map(|c| {
+            (
+                c.kind,
+                c.groups.iter().map(|g| g.first_input).collect::<Vec<_>>(),
+            )
+        })
     };
     let l0 = layout(first);
     for (env, p) in problems.iter().enumerate().skip(1) {
@@ -474,7 +499,13 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
 /// to 256-bit FMAs).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn iterate_avx2_fma<T: Real, const SPLIT: bool>(s: &mut Scratch<T>, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+fn iterate_avx2_fma<T: Real, const SPLIT: bool>(
+    s: &mut Scratch<T>,
+    rho: &Lane<T>,
+    relax: Option<T>,
+    groups: &[usize],
+    cone_kind: Option<ConeKind>,
+) -> Sums<T> {
     s.iterate_impl::<Fused, SPLIT>(rho, relax, groups, cone_kind)
 }
 
@@ -489,7 +520,12 @@ fn factor_avx2<T: Real>(s: &mut Scratch<T>, rho: &Lane<T>) {
 /// Nesterov extrapolation ĥ = c + coef ∘ (c − p) compiled with AVX2 enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn extrapolate_avx2<T: Real>(hat: &mut [Lane<T>], cur: &[Lane<T>], prev: &[Lane<T>], coef: &Lane<T>) {
+fn extrapolate_avx2<T: Real>(
+    hat: &mut [Lane<T>],
+    cur: &[Lane<T>],
+    prev: &[Lane<T>],
+    coef: &Lane<T>,
+) {
     extrapolate(hat, cur, prev, coef);
 }
 
@@ -631,7 +667,11 @@ fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], c
         y4[2] = a2;
         y4[3] = a3;
     }
-    for (yi, row) in ych.into_remainder().iter_mut().zip(mch.remainder().chunks_exact(cols)) {
+    for (yi, row) in ych
+        .into_remainder()
+        .iter_mut()
+        .zip(mch.remainder().chunks_exact(cols))
+    {
         let mut acc = *yi;
         for (mij, xj) in row.iter().zip(x) {
             for l in 0..LANES {
@@ -647,12 +687,21 @@ fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], c
 /// of e_j is zero above j, and rows ≥ j of the backward solve do not depend on the rows
 /// above), mirrored into row j: n³/3 multiply-adds instead of n³.
 #[inline(always)]
-fn dense_inverse<T: Real>(lp: &[Lane<T>], dinv: &[Lane<T>], out: &mut [Lane<T>], tmp: &mut [Lane<T>]) {
+fn dense_inverse<T: Real>(
+    lp: &[Lane<T>],
+    dinv: &[Lane<T>],
+    out: &mut [Lane<T>],
+    tmp: &mut [Lane<T>],
+) {
     let n = tmp.len();
     for j in 0..n {
         for i in j..n {
             let row = &lp[tri(i)..tri(i) + i];
-            let mut acc = if i == j { [T::ONE; LANES] } else { [T::ZERO; LANES] };
+            let mut acc = if i == j {
+                [T::ONE; LANES]
+            } else {
+                [T::ZERO; LANES]
+            };
             for (lik, yk) in row[j..i].iter().zip(&tmp[j..i]) {
                 for l in 0..LANES {
                     acc[l] -= lik[l] * yk[l];
@@ -753,7 +802,10 @@ fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi
             }
         }
         ConeKind::Pyramid => {
-            let (ax, ay) = (if px < T::ZERO { -px } else { px }, if py < T::ZERO { -py } else { py });
+            let (ax, ay) = (
+                if px < T::ZERO { -px } else { px },
+                if py < T::ZERO { -py } else { py },
+            );
             let (a1, a2) = if ax >= ay { (ax, ay) } else { (ay, ax) };
             let t_both = (pz + mu * (a1 + a2)) / (T::ONE + two * mu * mu);
             let tstar = if mu * t_both < a2 {
@@ -805,7 +857,14 @@ impl Pattern {
     /// Detects the pattern of `stages` row-major `nrows × ncols` matrices stored back to back
     /// in `m` and packs their kept entries stage after stage (group by group, row by row) into
     /// `packed`.
-    fn detect<T: Real>(m: &[Lane<T>], stages: usize, nrows: usize, ncols: usize, sparse: bool, packed: &mut Vec<Lane<T>>) -> Self {
+    fn detect<T: Real>(
+        m: &[Lane<T>],
+        stages: usize,
+        nrows: usize,
+        ncols: usize,
+        sparse: bool,
+        packed: &mut Vec<Lane<T>>,
+    ) -> Self {
         let size = nrows * ncols;
         let mut nz = vec![false; size];
         for st in m.chunks_exact(size.max(1)).take(stages) {
@@ -826,16 +885,30 @@ impl Pattern {
             return p;
         }
         let row_cols: Vec<Vec<usize>> = (0..nrows)
-            .map(|r| (0..ncols).filter(|&c| nz.get(r * ncols + c).copied().unwrap_or(false)).collect())
+            .map(|r| {
+                (0..ncols)
+                    .filter(|&c| nz.get(r * ncols + c).copied().unwrap_or(false))
+                    .collect()
+            })
             .collect();
         let mut start = 0;
         for width in 1..=ncols {
-            let rows: Vec<usize> = (0..nrows).filter(|&r| row_cols.get(r).is_some_and(|c| c.len() == width)).collect();
+            let rows: Vec<usize> = (0..nrows)
+                .filter(|&r| row_cols.get(r).is_some_and(|c| c.len() == width))
+                .collect();
             if rows.is_empty() {
                 continue;
             }
-            let cols: Vec<usize> = rows.iter().flat_map(|&r| row_cols.get(r).cloned().unwrap_or_default()).collect();
-            p.groups.push(RowGroup { width, start, rows, cols });
+            let cols: Vec<usize> = rows
+                .iter()
+                .flat_map(|&r| row_cols.get(r).cloned().unwrap_or_default())
+                .collect();
+            p.groups.push(RowGroup {
+                width,
+                start,
+                rows,
+                cols,
+            });
             start += p.groups.last().map_or(0, |g| g.cols.len());
         }
         for st in m.chunks_exact(size.max(1)).take(stages) {
@@ -853,7 +926,13 @@ impl Pattern {
 
 /// y[r] += Σ_k v[r, k] x[c[r, k]] for the rows of one group of width `W`, four rows at a time.
 #[inline(always)]
-fn group_acc<T: Real, M: Madd, const W: usize>(y: &mut [Lane<T>], rows: &[usize], cols: &[usize], vals: &[Lane<T>], x: &[Lane<T>]) {
+fn group_acc<T: Real, M: Madd, const W: usize>(
+    y: &mut [Lane<T>],
+    rows: &[usize],
+    cols: &[usize],
+    vals: &[Lane<T>],
+    x: &[Lane<T>],
+) {
     let mut rch = rows.chunks_exact(4);
     let mut cch = cols.chunks_exact(4 * W);
     let mut vch = vals.chunks_exact(4 * W);
@@ -871,7 +950,12 @@ fn group_acc<T: Real, M: Madd, const W: usize>(y: &mut [Lane<T>], rows: &[usize]
             y[r4[q]] = *a;
         }
     }
-    for ((&r, c), v) in rch.remainder().iter().zip(cch.remainder().chunks_exact(W)).zip(vch.remainder().chunks_exact(W)) {
+    for ((&r, c), v) in rch
+        .remainder()
+        .iter()
+        .zip(cch.remainder().chunks_exact(W))
+        .zip(vch.remainder().chunks_exact(W))
+    {
         let mut a = y[r];
         for k in 0..W {
             let (xv, vk) = (x[c[k]], v[k]);
@@ -885,8 +969,18 @@ fn group_acc<T: Real, M: Madd, const W: usize>(y: &mut [Lane<T>], rows: &[usize]
 
 /// [`group_acc`] for any width (groups wider than the unrolled kernels).
 #[inline(always)]
-fn group_acc_dyn<T: Real, M: Madd>(y: &mut [Lane<T>], g: &RowGroup, vals: &[Lane<T>], x: &[Lane<T>]) {
-    for ((&r, c), v) in g.rows.iter().zip(g.cols.chunks_exact(g.width)).zip(vals.chunks_exact(g.width)) {
+fn group_acc_dyn<T: Real, M: Madd>(
+    y: &mut [Lane<T>],
+    g: &RowGroup,
+    vals: &[Lane<T>],
+    x: &[Lane<T>],
+) {
+    for ((&r, c), v) in g
+        .rows
+        .iter()
+        .zip(g.cols.chunks_exact(g.width))
+        .zip(vals.chunks_exact(g.width))
+    {
         let mut a = y[r];
         for (vk, &ck) in v.iter().zip(c) {
             let xv = x[ck];
@@ -901,7 +995,14 @@ fn group_acc_dyn<T: Real, M: Madd>(y: &mut [Lane<T>], g: &RowGroup, vals: &[Lane
 /// y += M_stage x with the dense kernel or the packed nonzeros of `pat` (same summation order
 /// per row: the dense row with its zero entries left out).
 #[inline(always)]
-fn mat_acc<T: Real, M: Madd>(y: &mut [Lane<T>], pat: &Pattern, packed: &[Lane<T>], dense: &[Lane<T>], stage: usize, x: &[Lane<T>]) {
+fn mat_acc<T: Real, M: Madd>(
+    y: &mut [Lane<T>],
+    pat: &Pattern,
+    packed: &[Lane<T>],
+    dense: &[Lane<T>],
+    stage: usize,
+    x: &[Lane<T>],
+) {
     if pat.dense {
         let size = y.len() * pat.ncols;
         gemv_acc::<T, M>(y, &dense[stage * size..(stage + 1) * size], x, pat.ncols);
@@ -931,7 +1032,14 @@ impl<T: Real> Scratch<T> {
         self.pb = Pattern::detect(&self.b, n, nx, nu, sparse, &mut self.bp);
         self.pbt = Pattern::detect(&self.bt, n, nu, nx, sparse, &mut self.btp);
         self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
-        self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, sparse, &mut self.hinvp);
+        self.phinv = Pattern::detect(
+            &self.hinv,
+            n.saturating_sub(1),
+            nb,
+            nb,
+            sparse,
+            &mut self.hinvp,
+        );
     }
 
     /// Re-packs the per-stage inverses after a refactorisation (A, B and their patterns do
@@ -939,7 +1047,14 @@ impl<T: Real> Scratch<T> {
     fn pack_inverses(&mut self, sparse: bool) {
         let (nu, n, nb) = (self.d.nu, self.d.n, self.d.nb());
         self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
-        self.phinv = Pattern::detect(&self.hinv, n.saturating_sub(1), nb, nb, sparse, &mut self.hinvp);
+        self.phinv = Pattern::detect(
+            &self.hinv,
+            n.saturating_sub(1),
+            nb,
+            nb,
+            sparse,
+            &mut self.hinvp,
+        );
     }
 
     fn new(d: Dims, ngroups: usize, portable: bool) -> Self {
@@ -947,7 +1062,9 @@ impl<T: Real> Scratch<T> {
         let z = || [T::ZERO; LANES];
         let v = |len: usize| vec![z(); len];
         #[cfg(target_arch = "x86_64")]
-        let fma = !portable && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+        let fma = !portable
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma");
         #[cfg(not(target_arch = "x86_64"))]
         let fma = {
             let _ = portable;
@@ -1003,7 +1120,12 @@ impl<T: Real> Scratch<T> {
     }
 
     /// Loads lane data (scaled), returns which lanes hold a finite problem.
-    fn load(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[&MpcProblem]) -> [bool; LANES] {
+    fn load(
+        &mut self,
+        settings: &PiMpcSettings,
+        groups: &[usize],
+        probs: &[&MpcProblem],
+    ) -> [bool; LANES] {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let mut ok = [false; LANES];
         let inf = T::from_f64(f64::INFINITY);
@@ -1049,7 +1171,9 @@ impl<T: Real> Scratch<T> {
                 for i in 0..nx {
                     for c in 0..nx {
                         let v = p
-                            .map(|p| p.a_k(k).get(i * nx + c).copied().unwrap_or(0.0) * sxs[c] / sxs[i])
+                            .map(|p| {
+                                p.a_k(k).get(i * nx + c).copied().unwrap_or(0.0) * sxs[c] / sxs[i]
+                            })
                             .unwrap_or(0.0);
                         self.a[(k * nx + i) * nx + c][l] = T::from_f64(v);
                     }
@@ -1060,17 +1184,27 @@ impl<T: Real> Scratch<T> {
                             .unwrap_or(0.0);
                         self.b[(k * nx + i) * nu + j][l] = T::from_f64(v);
                     }
-                    let v = p.map(|p| p.e_k(k).get(i).copied().unwrap_or(0.0) / sxs[i]).unwrap_or(0.0);
+                    let v = p
+                        .map(|p| p.e_k(k).get(i).copied().unwrap_or(0.0) / sxs[i])
+                        .unwrap_or(0.0);
                     self.e[k * nx + i][l] = T::from_f64(v);
                 }
                 // cost of x̄_{k+1} = [x_{k+1}; u_k]
                 for i in 0..nx {
                     let (wq, r) = match p {
                         Some(p) => {
-                            let wv = if k + 1 == n { &p.weights.qf_diag } else { &p.weights.q_diag };
+                            let wv = if k + 1 == n {
+                                &p.weights.qf_diag
+                            } else {
+                                &p.weights.q_diag
+                            };
                             (
                                 wv.get(i).copied().unwrap_or(0.0),
-                                p.x_ref.get(k).and_then(|r| r.get(i)).copied().unwrap_or(0.0),
+                                p.x_ref
+                                    .get(k)
+                                    .and_then(|r| r.get(i))
+                                    .copied()
+                                    .unwrap_or(0.0),
                             )
                         }
                         None => (1.0, 0.0),
@@ -1082,7 +1216,11 @@ impl<T: Real> Scratch<T> {
                     let (wr, r) = match p {
                         Some(p) => (
                             p.weights.r_diag.get(j).copied().unwrap_or(0.0),
-                            p.u_ref.get(k).and_then(|r| r.get(j)).copied().unwrap_or(0.0),
+                            p.u_ref
+                                .get(k)
+                                .and_then(|r| r.get(j))
+                                .copied()
+                                .unwrap_or(0.0),
                         ),
                         None => (1.0, 0.0),
                     };
@@ -1093,8 +1231,16 @@ impl<T: Real> Scratch<T> {
                 for i in 0..nb {
                     let (lo, hi) = match p {
                         Some(p) if i < nx => (
-                            p.x_min.get(k).and_then(|v| v.get(i)).copied().unwrap_or(f64::NEG_INFINITY),
-                            p.x_max.get(k).and_then(|v| v.get(i)).copied().unwrap_or(f64::INFINITY),
+                            p.x_min
+                                .get(k)
+                                .and_then(|v| v.get(i))
+                                .copied()
+                                .unwrap_or(f64::NEG_INFINITY),
+                            p.x_max
+                                .get(k)
+                                .and_then(|v| v.get(i))
+                                .copied()
+                                .unwrap_or(f64::INFINITY),
                         ),
                         Some(p) => (
                             p.u_min
@@ -1102,7 +1248,11 @@ impl<T: Real> Scratch<T> {
                                 .and_then(|v| v.get(i - nx))
                                 .copied()
                                 .unwrap_or(f64::NEG_INFINITY),
-                            p.u_max.get(k).and_then(|v| v.get(i - nx)).copied().unwrap_or(f64::INFINITY),
+                            p.u_max
+                                .get(k)
+                                .and_then(|v| v.get(i - nx))
+                                .copied()
+                                .unwrap_or(f64::INFINITY),
                         ),
                         None => (f64::NEG_INFINITY, f64::INFINITY),
                     };
@@ -1119,7 +1269,9 @@ impl<T: Real> Scratch<T> {
                 }
             }
             for j in 0..nu {
-                let w = p.map(|p| p.weights.r_rate_diag.get(j).copied().unwrap_or(1.0)).unwrap_or(1.0);
+                let w = p
+                    .map(|p| p.weights.r_rate_diag.get(j).copied().unwrap_or(1.0))
+                    .unwrap_or(1.0);
                 self.wrate[j][l] = T::from_f64(w * sus[j] * sus[j]);
             }
             for i in 0..nb {
@@ -1213,7 +1365,13 @@ impl<T: Real> Scratch<T> {
             let ak = &self.a[k * nx * nx..(k + 1) * nx * nx];
             let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
             // column c of Ā: c < nx → [A[:,c]; 0], else [B[:,c-nx]; e_{c-nx}]
-            let col = |c: usize, r: usize| -> Lane<T> { if c < nx { ak[r * nx + c] } else { bk[r * nu + (c - nx)] } };
+            let col = |c: usize, r: usize| -> Lane<T> {
+                if c < nx {
+                    ak[r * nx + c]
+                } else {
+                    bk[r * nu + (c - nx)]
+                }
+            };
             let m = &mut self.mat[..nb * nb];
             for i in 0..nb {
                 for j in 0..=i {
@@ -1279,7 +1437,14 @@ impl<T: Real> Scratch<T> {
     /// per-lane penalty `rho` and over-relaxation `relax` (`None` = α = 1); returns the
     /// per-lane sums of the squared iterate changes (see [`Sums`]; `prim` and `dual` only
     /// with `split`, which adaptive ρ needs, else zero).
-    fn iterate(&mut self, rho: &Lane<T>, relax: Option<T>, split: bool, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+    fn iterate(
+        &mut self,
+        rho: &Lane<T>,
+        relax: Option<T>,
+        split: bool,
+        groups: &[usize],
+        cone_kind: Option<ConeKind>,
+    ) -> Sums<T> {
         #[cfg(target_arch = "x86_64")]
         if self.fma {
             #[allow(unsafe_code)]
@@ -1300,7 +1465,13 @@ impl<T: Real> Scratch<T> {
     }
 
     #[inline(always)]
-    fn iterate_impl<M: Madd, const SPLIT: bool>(&mut self, rho: &Lane<T>, relax: Option<T>, groups: &[usize], cone_kind: Option<ConeKind>) -> Sums<T> {
+    fn iterate_impl<M: Madd, const SPLIT: bool>(
+        &mut self,
+        rho: &Lane<T>,
+        relax: Option<T>,
+        groups: &[usize],
+        cone_kind: Option<ConeKind>,
+    ) -> Sums<T> {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
         let rho = *rho;
@@ -1361,7 +1532,9 @@ impl<T: Real> Scratch<T> {
                     let (zi, vi, li, ei) = (*zi, *vi, *li, *ei);
                     *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l] - ei[l]));
                 }
-                for (((yi, zi), vi), li) in yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&la[nx..]) {
+                for (((yi, zi), vi), li) in
+                    yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&la[nx..])
+                {
                     let (zi, vi, li) = (*zi, *vi, *li);
                     *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l]));
                 }
@@ -1410,7 +1583,10 @@ impl<T: Real> Scratch<T> {
             c[nx..nb].copy_from_slice(&xs[nx..nb]);
             mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
             mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
-            let (hz, hv) = (&hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb], &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb]);
+            let (hz, hv) = (
+                &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
+                &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
+            );
             if let Some((al, bl)) = one_minus {
                 for ((ci, zi), vi) in c.iter_mut().zip(hz).zip(hv) {
                     let (cv, zi, vi) = (*ci, *zi, *vi);
@@ -1476,7 +1652,8 @@ impl<T: Real> Scratch<T> {
                     for l in 0..LANES {
                         let p = |i: usize| (two * av[i][l] + bv[i][l] + c[i][l]) * third;
                         let tlo = lo[iz][l].max(T::ZERO);
-                        let (fx, fy, fz) = project_cone(kind, p(ix), p(iy), p(iz), mu[l], tlo, hi[iz][l]);
+                        let (fx, fy, fz) =
+                            project_cone(kind, p(ix), p(iy), p(iz), mu[l], tlo, hi[iz][l]);
                         oz[ix][l] = fx;
                         oz[iy][l] = fy;
                         oz[iz][l] = fz;
@@ -1522,7 +1699,11 @@ impl<T: Real> Scratch<T> {
                 ola[i] = la_new;
             }
         }
-        Sums { total: res, prim, dual }
+        Sums {
+            total: res,
+            prim,
+            dual,
+        }
     }
 
     /// Writes lane `l` of the current iterate as an unscaled solution: u from the copy z; x
@@ -1573,7 +1754,13 @@ impl<T: Real> Scratch<T> {
     /// Loads a block (≤ LANES problems), factors it and detects its sparsity patterns; lanes
     /// with non-finite data are finished at once with a numerical-error status.
     /// `rho` is each lane's penalty (the settings' ρ, or a lane's adapted ρ).
-    fn start_block(&mut self, settings: &PiMpcSettings, groups: &[usize], probs: &[&MpcProblem], rho: Lane<T>) -> Ctl<T> {
+    fn start_block(
+        &mut self,
+        settings: &PiMpcSettings,
+        groups: &[usize],
+        probs: &[&MpcProblem],
+        rho: Lane<T>,
+    ) -> Ctl<T> {
         debug_assert_eq!(groups.len(), self.ngroups);
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
         let ok = self.load(settings, groups, probs);
@@ -1612,7 +1799,11 @@ impl<T: Real> Scratch<T> {
     fn init_from_warm(&mut self, warm: &WarmBlock<T>, mode: WarmStart, ctl: &Ctl<T>) {
         let (n, nb) = (self.d.n, self.d.nb());
         let slot_len = n * nb;
-        for (dst, src) in self.cur.chunks_exact_mut(slot_len).zip(warm.y.chunks_exact(slot_len)) {
+        for (dst, src) in self
+            .cur
+            .chunks_exact_mut(slot_len)
+            .zip(warm.y.chunks_exact(slot_len))
+        {
             for s in 0..n {
                 let from = match mode {
                     WarmStart::Shifted => (s + 1).min(n - 1),
@@ -1634,7 +1825,8 @@ impl<T: Real> Scratch<T> {
         // stored duals are scaled by the lane's ρ at the end of its last solve
         if mode != WarmStart::Cold {
             for l in 0..LANES {
-                if warm.valid[l] && ctl.ok[l] && warm.rho[l] > T::ZERO && warm.rho[l] != ctl.rho[l] {
+                if warm.valid[l] && ctl.ok[l] && warm.rho[l] > T::ZERO && warm.rho[l] != ctl.rho[l]
+                {
                     self.scale_duals(l, warm.rho[l] / ctl.rho[l]);
                 }
             }
@@ -1647,7 +1839,12 @@ impl<T: Real> Scratch<T> {
     /// them by ρ/ρ').
     fn scale_duals(&mut self, l: usize, f: T) {
         let slot_len = self.d.n * self.d.nb();
-        for c in self.cur.iter_mut().skip(SLOT_TH * slot_len).take((SLOTS - SLOT_TH) * slot_len) {
+        for c in self
+            .cur
+            .iter_mut()
+            .skip(SLOT_TH * slot_len)
+            .take((SLOTS - SLOT_TH) * slot_len)
+        {
             c[l] *= f;
         }
     }
@@ -1655,13 +1852,25 @@ impl<T: Real> Scratch<T> {
     /// Residual balancing for lane `l` (see `PiMpcSettings::adaptive_rho`): returns true if its
     /// ρ changed (its duals are rescaled and its acceleration restarted; the block must
     /// refactor before the next iteration).
-    fn adapt_rho(&mut self, l: usize, sums: &Sums<T>, ctl: &mut Ctl<T>, tol: f64, (lo, hi): (f64, f64)) -> bool {
+    fn adapt_rho(
+        &mut self,
+        l: usize,
+        sums: &Sums<T>,
+        ctl: &mut Ctl<T>,
+        tol: f64,
+        (lo, hi): (f64, f64),
+    ) -> bool {
         let rho = ctl.rho[l].to_f64();
         // OSQP-style normalisation: the primal residual relative to the copies' size, the
         // dual residual relative to the (unscaled) duals' size
         let slot_len = self.d.n * self.d.nb();
         let sq = |r: std::ops::Range<usize>| -> f64 {
-            self.cur.get(r).map_or(0.0, |c| c.iter().map(|v| v[l].to_f64() * v[l].to_f64()).sum::<f64>().sqrt())
+            self.cur.get(r).map_or(0.0, |c| {
+                c.iter()
+                    .map(|v| v[l].to_f64() * v[l].to_f64())
+                    .sum::<f64>()
+                    .sqrt()
+            })
         };
         let norm_primal = sq(0..SLOT_TH * slot_len).max(1e-12);
         let norm_dual = (rho * sq(SLOT_TH * slot_len..SLOTS * slot_len)).max(1e-12);
@@ -1692,7 +1901,12 @@ impl<T: Real> Scratch<T> {
             *h = [T::ZERO; LANES];
         }
         for (l, st) in states.iter().enumerate().take(LANES) {
-            for ((c, h), (sc, sh)) in self.cur.iter_mut().zip(self.hat.iter_mut()).zip(st.cur.iter().zip(&st.hat)) {
+            for ((c, h), (sc, sh)) in self
+                .cur
+                .iter_mut()
+                .zip(self.hat.iter_mut())
+                .zip(st.cur.iter().zip(&st.hat))
+            {
                 c[l] = *sc;
                 h[l] = *sh;
             }
@@ -1785,7 +1999,13 @@ impl<T: Real> Scratch<T> {
                 } else {
                     active += 1;
                     if settings.adaptive_rho && it.is_multiple_of(settings.rho_adapt_interval) {
-                        refactor |= self.adapt_rho(l, &sums, ctl, settings.rho_adapt_tolerance, (rho_lo, rho_hi));
+                        refactor |= self.adapt_rho(
+                            l,
+                            &sums,
+                            ctl,
+                            settings.rho_adapt_tolerance,
+                            (rho_lo, rho_hi),
+                        );
                     }
                     continue;
                 };

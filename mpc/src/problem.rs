@@ -119,7 +119,13 @@ pub struct ProblemBatch {
     pub problems: Vec<MpcProblem>,
 }
 
-fn check_len(env: usize, field: &'static str, stage: Option<usize>, v: &[f64], expected: usize) -> Result<(), MpcError> {
+fn check_len(
+    env: usize,
+    field: &'static str,
+    stage: Option<usize>,
+    v: &[f64],
+    expected: usize,
+) -> Result<(), MpcError> {
     if v.len() == expected {
         Ok(())
     } else {
@@ -133,7 +139,12 @@ fn check_len(env: usize, field: &'static str, stage: Option<usize>, v: &[f64], e
     }
 }
 
-fn check_stages(env: usize, field: &'static str, v: &[Vec<f64>], allowed: &[usize]) -> Result<(), MpcError> {
+fn check_stages(
+    env: usize,
+    field: &'static str,
+    v: &[Vec<f64>],
+    allowed: &[usize],
+) -> Result<(), MpcError> {
     if allowed.contains(&v.len()) {
         Ok(())
     } else {
@@ -147,7 +158,13 @@ fn check_stages(env: usize, field: &'static str, v: &[Vec<f64>], allowed: &[usiz
     }
 }
 
-fn check_weights(env: usize, field: &'static str, w: &[f64], len: usize, strictly_positive: bool) -> Result<(), MpcError> {
+fn check_weights(
+    env: usize,
+    field: &'static str,
+    w: &[f64],
+    len: usize,
+    strictly_positive: bool,
+) -> Result<(), MpcError> {
     check_len(env, field, None, w, len)?;
     for (index, &v) in w.iter().enumerate() {
         // NaN passes here on purpose: non-finite data is a per-env solver status.
@@ -166,7 +183,13 @@ fn check_weights(env: usize, field: &'static str, w: &[f64], len: usize, strictl
     Ok(())
 }
 
-fn check_bounds(env: usize, lo_name: &'static str, lo: &[f64], hi: &[f64], stage: usize) -> Result<(), MpcError> {
+fn check_bounds(
+    env: usize,
+    lo_name: &'static str,
+    lo: &[f64],
+    hi: &[f64],
+    stage: usize,
+) -> Result<(), MpcError> {
     for (index, (&l, &h)) in lo.iter().zip(hi).enumerate() {
         if l > h {
             return Err(MpcError::Value {
@@ -244,7 +267,13 @@ impl MpcProblem {
         check_weights(env, "weights.q_diag", &self.weights.q_diag, nx, false)?;
         check_weights(env, "weights.qf_diag", &self.weights.qf_diag, nx, false)?;
         check_weights(env, "weights.r_diag", &self.weights.r_diag, nu, false)?;
-        check_weights(env, "weights.r_rate_diag", &self.weights.r_rate_diag, nu, true)?;
+        check_weights(
+            env,
+            "weights.r_rate_diag",
+            &self.weights.r_rate_diag,
+            nu,
+            true,
+        )?;
         check_stages(env, "x_min", &self.x_min, &[0, n])?;
         check_stages(env, "x_max", &self.x_max, &[self.x_min.len()])?;
         for (k, (lo, hi)) in self.x_min.iter().zip(&self.x_max).enumerate() {
@@ -268,7 +297,10 @@ impl MpcProblem {
                         field: "cones.groups.first_input",
                         stage: None,
                         index: gi,
-                        reason: format!("triple starting at {} must fit in nu = {nu}", g.first_input),
+                        reason: format!(
+                            "triple starting at {} must fit in nu = {nu}",
+                            g.first_input
+                        ),
                     });
                 }
                 if g.mu < 0.0 || g.mu.is_nan() || g.mu.is_infinite() {
@@ -299,7 +331,9 @@ impl MpcProblem {
                     let need = g.mu * fz_max.max(0.0);
                     for t in 0..2 {
                         let (l, h) = (
-                            lo.get(g.first_input + t).copied().unwrap_or(f64::NEG_INFINITY),
+                            lo.get(g.first_input + t)
+                                .copied()
+                                .unwrap_or(f64::NEG_INFINITY),
                             hi.get(g.first_input + t).copied().unwrap_or(f64::INFINITY),
                         );
                         let implied = |b: f64, target: f64, upper: bool| {

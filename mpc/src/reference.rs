@@ -51,7 +51,11 @@ impl Triplets {
 ///
 /// Returns an error only for invalid problems; non-finite data gives
 /// [`SolveStatus::NumericalError`] with NaN outputs.
-pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSettings) -> Result<EnvSolution, MpcError> {
+pub fn solve_clarabel(
+    problem: &MpcProblem,
+    env: usize,
+    settings: &ClarabelSettings,
+) -> Result<EnvSolution, MpcError> {
     problem.validate(env)?;
     let (nx, nu, n) = (problem.nx, problem.nu, problem.horizon_steps);
     if !problem.is_finite() {
@@ -87,7 +91,11 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
             let mut diag = rj + dj;
             add_q(&mut q, ui(k, j), -rj * ur.get(j).copied().unwrap_or(0.0));
             if k == 0 {
-                add_q(&mut q, ui(k, j), -dj * problem.u_prev.get(j).copied().unwrap_or(0.0));
+                add_q(
+                    &mut q,
+                    ui(k, j),
+                    -dj * problem.u_prev.get(j).copied().unwrap_or(0.0),
+                );
             } else {
                 p.push(ui(k - 1, j), ui(k, j), -dj);
             }
@@ -125,18 +133,19 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
         }
     }
     let n_eq = row;
-    let add_box = |a: &mut Triplets, b: &mut Vec<f64>, row: &mut usize, var: usize, lo: f64, hi: f64| {
-        if hi < NO_BOUND {
-            a.push(*row, var, 1.0);
-            b.push(hi);
-            *row += 1;
-        }
-        if lo > -NO_BOUND {
-            a.push(*row, var, -1.0);
-            b.push(-lo);
-            *row += 1;
-        }
-    };
+    let add_box =
+        |a: &mut Triplets, b: &mut Vec<f64>, row: &mut usize, var: usize, lo: f64, hi: f64| {
+            if hi < NO_BOUND {
+                a.push(*row, var, 1.0);
+                b.push(hi);
+                *row += 1;
+            }
+            if lo > -NO_BOUND {
+                a.push(*row, var, -1.0);
+                b.push(-lo);
+                *row += 1;
+            }
+        };
     for (k, (lo, hi)) in problem.x_min.iter().zip(&problem.x_max).enumerate() {
         for (i, (&l, &h)) in lo.iter().zip(hi).enumerate() {
             add_box(&mut a, &mut b, &mut row, xi(k + 1, i), l, h);
@@ -198,10 +207,11 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
         tol_feas: settings.tol,
         ..DefaultSettings::default()
     };
-    let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, cs).map_err(|e| MpcError::Reference {
-        env,
-        message: e.to_string(),
-    })?;
+    let mut solver =
+        DefaultSolver::new(&pm, &q, &am, &b, &cones, cs).map_err(|e| MpcError::Reference {
+            env,
+            message: e.to_string(),
+        })?;
     solver.solve();
     let status = match solver.solution.status {
         SolverStatus::Solved => SolveStatus::Solved,
@@ -215,10 +225,18 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
     };
     let sol = &solver.solution;
     let x = (1..=n)
-        .map(|k| (0..nx).map(|i| sol.x.get(xi(k, i)).copied().unwrap_or(f64::NAN)).collect())
+        .map(|k| {
+            (0..nx)
+                .map(|i| sol.x.get(xi(k, i)).copied().unwrap_or(f64::NAN))
+                .collect()
+        })
         .collect();
     let u = (0..n)
-        .map(|k| (0..nu).map(|j| sol.x.get(ui(k, j)).copied().unwrap_or(f64::NAN)).collect())
+        .map(|k| {
+            (0..nu)
+                .map(|j| sol.x.get(ui(k, j)).copied().unwrap_or(f64::NAN))
+                .collect()
+        })
         .collect();
     Ok(EnvSolution {
         status,
@@ -230,7 +248,10 @@ pub fn solve_clarabel(problem: &MpcProblem, env: usize, settings: &ClarabelSetti
 }
 
 /// Solves every problem of a slice sequentially with Clarabel.
-pub fn solve_clarabel_batch(problems: &[MpcProblem], settings: &ClarabelSettings) -> Result<Vec<EnvSolution>, MpcError> {
+pub fn solve_clarabel_batch(
+    problems: &[MpcProblem],
+    settings: &ClarabelSettings,
+) -> Result<Vec<EnvSolution>, MpcError> {
     crate::problem::validate_slice(problems)?;
     problems
         .iter()

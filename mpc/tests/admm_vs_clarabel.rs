@@ -4,7 +4,15 @@ use common::*;
 use mpcrl_mpc::centroidal::build_centroidal_problem;
 use mpcrl_mpc::*;
 
-fn tight<T: Real>(n_env: usize, nx: usize, nu: usize, n: usize, rho: f64, eps: f64, iters: u32) -> PiMpcSolver<T> {
+fn tight<T: Real>(
+    n_env: usize,
+    nx: usize,
+    nu: usize,
+    n: usize,
+    rho: f64,
+    eps: f64,
+    iters: u32,
+) -> PiMpcSolver<T> {
     PiMpcSolver::<T>::new(
         PiMpcSettings {
             rho,
@@ -22,7 +30,12 @@ fn tight<T: Real>(n_env: usize, nx: usize, nu: usize, n: usize, rho: f64, eps: f
 
 fn rel_u0(a: &EnvSolution, r: &EnvSolution) -> f64 {
     let n: f64 = r.u[0].iter().map(|v| v * v).sum::<f64>().sqrt();
-    let d: f64 = a.u[0].iter().zip(&r.u[0]).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+    let d: f64 = a.u[0]
+        .iter()
+        .zip(&r.u[0])
+        .map(|(p, q)| (p - q) * (p - q))
+        .sum::<f64>()
+        .sqrt();
     d / n.max(1.0)
 }
 
@@ -51,8 +64,16 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
     let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
     for (a, r) in sols.iter().zip(&refs) {
         assert_eq!(a.status, SolveStatus::Solved);
-        assert!(max_abs_diff(&a.u, &r.u) < 1e-5, "u diff {}", max_abs_diff(&a.u, &r.u));
-        assert!(max_abs_diff(&a.x, &r.x) < 1e-5, "x diff {}", max_abs_diff(&a.x, &r.x));
+        assert!(
+            max_abs_diff(&a.u, &r.u) < 1e-5,
+            "u diff {}",
+            max_abs_diff(&a.u, &r.u)
+        );
+        assert!(
+            max_abs_diff(&a.x, &r.x) < 1e-5,
+            "x diff {}",
+            max_abs_diff(&a.x, &r.x)
+        );
     }
     for portable_kernels in [false, true] {
         let settings = PiMpcSettings {
@@ -64,8 +85,16 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
         let mut s32 = PiMpcSolver::<f32>::new(settings, envs, nx, nu, n).unwrap();
         let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
         for (a, r) in sols.iter().zip(&refs) {
-            assert!(max_abs_diff(&a.u, &r.u) < 2e-3, "f32 u diff {}", max_abs_diff(&a.u, &r.u));
-            assert!(max_abs_diff(&a.x, &r.x) < 2e-3, "f32 x diff {}", max_abs_diff(&a.x, &r.x));
+            assert!(
+                max_abs_diff(&a.u, &r.u) < 2e-3,
+                "f32 u diff {}",
+                max_abs_diff(&a.u, &r.u)
+            );
+            assert!(
+                max_abs_diff(&a.x, &r.x) < 2e-3,
+                "f32 x diff {}",
+                max_abs_diff(&a.x, &r.x)
+            );
         }
     }
 }
@@ -76,7 +105,14 @@ fn centroidal_matches_clarabel_f64_and_f32() {
     let mut rng = Rng(5);
     let envs = 16;
     let probs: Vec<MpcProblem> = (0..envs)
-        .map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0)
+        .map(|_| {
+            build_centroidal_problem(
+                &params,
+                &random_centroidal_input(&mut rng, &params),
+                &[0.0; 12],
+            )
+            .0
+        })
         .collect();
     let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
     assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
@@ -138,10 +174,18 @@ fn scalar_problem_has_the_hand_computed_solution() {
         let expect_u = u_free.min(umax);
         let expect_x = a * x0 + b * expect_u + e;
         let c = solve_clarabel(&p, 0, &ClarabelSettings::default()).unwrap();
-        assert!((c.u[0][0] - expect_u).abs() < 1e-7, "clarabel {} vs {expect_u}", c.u[0][0]);
+        assert!(
+            (c.u[0][0] - expect_u).abs() < 1e-7,
+            "clarabel {} vs {expect_u}",
+            c.u[0][0]
+        );
         let mut s = tight::<f64>(1, 1, 1, 1, 1.0, 1e-12, 10_000);
         let sol = &s.solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0];
-        assert!((sol.u[0][0] - expect_u).abs() < 1e-8, "admm {} vs {expect_u}", sol.u[0][0]);
+        assert!(
+            (sol.u[0][0] - expect_u).abs() < 1e-8,
+            "admm {} vs {expect_u}",
+            sol.u[0][0]
+        );
         assert!((sol.x[0][0] - expect_x).abs() < 1e-8);
     }
 }
@@ -183,7 +227,10 @@ fn cone_problem(kind: ConeKind) -> MpcProblem {
         u_max: vec![vec![20.0, 20.0, 30.0]; n],
         cones: Some(FrictionCones {
             kind,
-            groups: vec![ConeGroup { first_input: 0, mu: 0.5 }],
+            groups: vec![ConeGroup {
+                first_input: 0,
+                mu: 0.5,
+            }],
         }),
     }
 }
@@ -221,8 +268,12 @@ fn friction_cones_are_satisfied_and_match_clarabel() {
             let slack = if precision == "f64" { 1e-9 } else { 1e-5 };
             for u in &sol.u {
                 let ok = match kind {
-                    ConeKind::SecondOrder => (u[0] * u[0] + u[1] * u[1]).sqrt() <= 0.5 * u[2] + slack,
-                    ConeKind::Pyramid => u[0].abs() <= 0.5 * u[2] + slack && u[1].abs() <= 0.5 * u[2] + slack,
+                    ConeKind::SecondOrder => {
+                        (u[0] * u[0] + u[1] * u[1]).sqrt() <= 0.5 * u[2] + slack
+                    }
+                    ConeKind::Pyramid => {
+                        u[0].abs() <= 0.5 * u[2] + slack && u[1].abs() <= 0.5 * u[2] + slack
+                    }
                 };
                 assert!(ok, "{kind:?} {precision}: {u:?} outside the cone");
                 assert!(u[2] <= 30.0 + slack && u[2] >= -slack);

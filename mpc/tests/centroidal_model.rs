@@ -37,7 +37,11 @@ fn one_step_matches_newton_euler_with_constant_forces() {
         let u: Vec<f64> = (0..nu).map(|_| rng.uniform(-50.0, 50.0)).collect();
         let (m, dt) = (params.mass_kg, params.dt_secs);
         let x0 = &p.x0;
-        let (c, l, k) = ([x0[0], x0[1], x0[2]], [x0[3], x0[4], x0[5]], [x0[6], x0[7], x0[8]]);
+        let (c, l, k) = (
+            [x0[0], x0[1], x0[2]],
+            [x0[3], x0[4], x0[5]],
+            [x0[6], x0[7], x0[8]],
+        );
         // linearisation point: current xy, nominal height
         let cbar = [c[0], c[1], params.nominal_com_height_m];
         let mut f_sum = [
@@ -96,7 +100,10 @@ fn one_step_matches_newton_euler_with_constant_forces() {
         for (kk, st) in contact.stance.iter().enumerate() {
             for foot in 0..2 {
                 if !st[foot] {
-                    assert!((0..6).all(|j| p.u_min[kk][6 * foot + j] == 0.0 && p.u_max[kk][6 * foot + j] == 0.0));
+                    assert!(
+                        (0..6).all(|j| p.u_min[kk][6 * foot + j] == 0.0
+                            && p.u_max[kk][6 * foot + j] == 0.0)
+                    );
                 }
             }
             if with_hands {
@@ -128,7 +135,11 @@ fn schedule_and_raibert_footholds_follow_the_formulas() {
     assert_eq!(lt.stage, 4);
     // a_4 = c_x + 5·dt·v_x; foothold = a_4 + v·(0.5·0.9)/2, y = −hip offset
     let expect_x = 5.0 * 0.07 * 0.5 + 0.5 * 0.45 / 2.0;
-    assert!((lt.pos_world_m[0] as f64 - expect_x).abs() < 1e-6, "{:?}", lt.pos_world_m);
+    assert!(
+        (lt.pos_world_m[0] as f64 - expect_x).abs() < 1e-6,
+        "{:?}",
+        lt.pos_world_m
+    );
     assert!((lt.pos_world_m[1] as f64 + 0.15).abs() < 1e-6);
     // left foot stays at its measured position until its own touchdown
     assert_eq!(contact.footholds_world_m[0][0], inp.foot_pos_world_m[0]);
@@ -193,7 +204,9 @@ fn second_order_cone_planner_keeps_forces_in_the_cone() {
         ..CentroidalParams::themis()
     };
     let mut rng = Rng(8);
-    let inputs: Vec<CentroidalInput> = (0..8).map(|_| random_centroidal_input(&mut rng, &params)).collect();
+    let inputs: Vec<CentroidalInput> = (0..8)
+        .map(|_| random_centroidal_input(&mut rng, &params))
+        .collect();
     let mut planner = CentroidalPlanner::new(params.clone(), 8).unwrap();
     let plans = planner.plan(&inputs).unwrap().to_vec();
     let refs = solve_clarabel_batch(planner.last_problems(), &ClarabelSettings::default()).unwrap();
@@ -220,7 +233,8 @@ fn plan_sample_interpolates_and_clamps() {
     };
     for i in 0..4 {
         let v = i as f32;
-        plan.states.push([v, 2.0 * v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, v * v]);
+        plan.states
+            .push([v, 2.0 * v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, v * v]);
     }
     let s = plan.sample(0.15).unwrap();
     assert!((s.com_world_m[0] - 1.5).abs() < 1e-6);
@@ -243,7 +257,11 @@ fn a_standing_command_is_planned_in_double_support_unless_the_released_schedule_
     // s_cmd = ‖(0.06, 0.02)‖ + 0.03 = 0.093 ≤ 0.1: standing.
     inp.command_body = [0.06, 0.02, 0.03];
     let (p, contact) = build_centroidal_problem(&params, &inp, &[0.0; 12]);
-    assert!(contact.stance.iter().all(|s| *s == [true, true]), "{:?}", contact.stance);
+    assert!(
+        contact.stance.iter().all(|s| *s == [true, true]),
+        "{:?}",
+        contact.stance
+    );
     assert!(contact.landing_targets.iter().all(Option::is_none));
     // Both feet may push: the z-force bound of each foot is open at every stage.
     for k in 0..10 {
@@ -256,7 +274,11 @@ fn a_standing_command_is_planned_in_double_support_unless_the_released_schedule_
     let w = std::f64::consts::TAU / 0.9;
     for k in 0..10 {
         let phi = 0.3 + w * 0.07 * k as f64;
-        assert_eq!(released.stance[k], [(phi + std::f64::consts::PI).sin() < 0.0, phi.sin() < 0.0], "stage {k}");
+        assert_eq!(
+            released.stance[k],
+            [(phi + std::f64::consts::PI).sin() < 0.0, phi.sin() < 0.0],
+            "stage {k}"
+        );
     }
     // Just above the threshold (0.101): walking, single support.
     params.double_support_when_standing = true;

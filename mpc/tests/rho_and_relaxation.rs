@@ -30,13 +30,28 @@ fn adaptive_rho_converges_where_fixed_rho_hits_the_cap() {
     };
     let mut fixed = PiMpcSolver::<f64>::new(base, probs.len(), 4, 2, 8).unwrap();
     let f = fixed.solve(&probs, WarmStart::Cold).unwrap().to_vec();
-    let capped = f.iter().filter(|s| s.status == SolveStatus::MaxIterations).count();
-    assert!(capped >= 6, "fixed rho = 1000 should hit the cap on most envs: {:?}", f.iter().map(|s| s.iterations).collect::<Vec<_>>());
-    let adaptive = PiMpcSettings { adaptive_rho: true, ..base };
+    let capped = f
+        .iter()
+        .filter(|s| s.status == SolveStatus::MaxIterations)
+        .count();
+    assert!(
+        capped >= 6,
+        "fixed rho = 1000 should hit the cap on most envs: {:?}",
+        f.iter().map(|s| s.iterations).collect::<Vec<_>>()
+    );
+    let adaptive = PiMpcSettings {
+        adaptive_rho: true,
+        ..base
+    };
     let mut solver = PiMpcSolver::<f64>::new(adaptive, probs.len(), 4, 2, 8).unwrap();
     let a = solver.solve(&probs, WarmStart::Cold).unwrap().to_vec();
     for (i, (s, r)) in a.iter().zip(&refs).enumerate() {
-        assert_eq!(s.status, SolveStatus::Solved, "env {i}: {} iterations", s.iterations);
+        assert_eq!(
+            s.status,
+            SolveStatus::Solved,
+            "env {i}: {} iterations",
+            s.iterations
+        );
         let d = max_diff(s, r);
         assert!(d < 1e-4, "env {i}: max |adaptive - clarabel| = {d:e}");
     }
@@ -56,7 +71,13 @@ fn relaxation_solves_to_clarabel() {
         ..PiMpcSettings::default()
     };
     let mut solver = PiMpcSolver::<f64>::new(s, probs.len(), 3, 2, 6).unwrap();
-    for (i, (sol, r)) in solver.solve(&probs, WarmStart::Cold).unwrap().iter().zip(&refs).enumerate() {
+    for (i, (sol, r)) in solver
+        .solve(&probs, WarmStart::Cold)
+        .unwrap()
+        .iter()
+        .zip(&refs)
+        .enumerate()
+    {
         assert_eq!(sol.status, SolveStatus::Solved, "env {i}");
         let d = max_diff(sol, r);
         assert!(d < 1e-5, "env {i}: max |relaxed - clarabel| = {d:e}");
@@ -65,7 +86,14 @@ fn relaxation_solves_to_clarabel() {
     params.friction_cone = FrictionConeMode::SecondOrderCone;
     let mut rng = Rng(23);
     let cprobs: Vec<MpcProblem> = (0..4)
-        .map(|_| build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0)
+        .map(|_| {
+            build_centroidal_problem(
+                &params,
+                &random_centroidal_input(&mut rng, &params),
+                &[0.0; 12],
+            )
+            .0
+        })
         .collect();
     let crefs = solve_clarabel_batch(&cprobs, &ClarabelSettings::default()).unwrap();
     let cs = PiMpcSettings {
@@ -78,16 +106,38 @@ fn relaxation_solves_to_clarabel() {
         ..PiMpcSettings::default()
     };
     let mut solver = PiMpcSolver::<f64>::new(cs, cprobs.len(), 9, 12, 10).unwrap();
-    for (i, (sol, r)) in solver.solve(&cprobs, WarmStart::Cold).unwrap().iter().zip(&crefs).enumerate() {
+    for (i, (sol, r)) in solver
+        .solve(&cprobs, WarmStart::Cold)
+        .unwrap()
+        .iter()
+        .zip(&crefs)
+        .enumerate()
+    {
         assert_eq!(sol.status, SolveStatus::Solved, "centroidal env {i}");
-        let du: f64 = sol.u[0].iter().zip(&r.u[0]).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+        let du: f64 = sol.u[0]
+            .iter()
+            .zip(&r.u[0])
+            .map(|(p, q)| (p - q) * (p - q))
+            .sum::<f64>()
+            .sqrt();
         let rel = du / r.u[0].iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
-        let dcom: f64 = sol.x.iter().zip(&r.x).flat_map(|(p, q)| p.iter().zip(q).take(3).map(|(a, b)| (a - b).abs())).fold(0.0, f64::max);
-        assert!(rel < 1e-4 && dcom < 1e-4, "centroidal env {i}: relative u0 error {rel:e}, CoM {dcom:e} m");
+        let dcom: f64 = sol
+            .x
+            .iter()
+            .zip(&r.x)
+            .flat_map(|(p, q)| p.iter().zip(q).take(3).map(|(a, b)| (a - b).abs()))
+            .fold(0.0, f64::max);
+        assert!(
+            rel < 1e-4 && dcom < 1e-4,
+            "centroidal env {i}: relative u0 error {rel:e}, CoM {dcom:e} m"
+        );
         // the exact cone holds at the returned inputs
         for u in &sol.u {
             for f in [&u[0..3], &u[6..9]] {
-                assert!((f[0] * f[0] + f[1] * f[1]).sqrt() <= params.mu * f[2] + 1e-6, "centroidal env {i}: {f:?}");
+                assert!(
+                    (f[0] * f[0] + f[1] * f[1]).sqrt() <= params.mu * f[2] + 1e-6,
+                    "centroidal env {i}: {f:?}"
+                );
             }
         }
     }
@@ -102,7 +152,13 @@ fn adaptive_rho_is_bit_identical_alone_in_a_batch_and_for_any_thread_count() {
     let first = centroidal_batch(31, envs);
     let other = centroidal_batch(32, envs);
     let second: Vec<MpcProblem> = (0..envs)
-        .map(|i| if i % 3 == 0 { first[i].clone() } else { other[i].clone() })
+        .map(|i| {
+            if i % 3 == 0 {
+                first[i].clone()
+            } else {
+                other[i].clone()
+            }
+        })
         .collect();
     let settings = PiMpcSettings {
         rho: 3.0,
@@ -116,20 +172,32 @@ fn adaptive_rho_is_bit_identical_alone_in_a_batch_and_for_any_thread_count() {
         ..PiMpcSettings::default()
     };
     let key = |s: &EnvSolution| {
-        let bits: Vec<u64> = s.u.iter().chain(&s.x).flatten().map(|x| x.to_bits()).collect();
+        let bits: Vec<u64> =
+            s.u.iter()
+                .chain(&s.x)
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect();
         (s.status, s.iterations, s.residual.to_bits(), bits)
     };
-    let run = |threads: usize, compact: bool, a: &[MpcProblem], b: &[MpcProblem], c: &[MpcProblem]| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| {
-            let s = PiMpcSettings { compact, ..settings };
-            let mut solver = PiMpcSolver::<f32>::new(s, a.len(), 9, 12, 10).unwrap();
-            solver.solve(a, WarmStart::Cold).unwrap();
-            let r2 = solver.solve(b, WarmStart::Unshifted).unwrap().to_vec();
-            let r3 = solver.solve(c, WarmStart::Shifted).unwrap().to_vec();
-            (r2, r3)
-        })
-    };
+    let run =
+        |threads: usize, compact: bool, a: &[MpcProblem], b: &[MpcProblem], c: &[MpcProblem]| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let s = PiMpcSettings {
+                    compact,
+                    ..settings
+                };
+                let mut solver = PiMpcSolver::<f32>::new(s, a.len(), 9, 12, 10).unwrap();
+                solver.solve(a, WarmStart::Cold).unwrap();
+                let r2 = solver.solve(b, WarmStart::Unshifted).unwrap().to_vec();
+                let r3 = solver.solve(c, WarmStart::Shifted).unwrap().to_vec();
+                (r2, r3)
+            })
+        };
     let (b2, b3) = run(2, true, &first, &second, &other);
     // the adaptation must actually act in this test: ρ changes alter the iteration counts
     let (f2, _) = {
@@ -139,19 +207,46 @@ fn adaptive_rho_is_bit_identical_alone_in_a_batch_and_for_any_thread_count() {
         };
         let mut solver = PiMpcSolver::<f32>::new(s, envs, 9, 12, 10).unwrap();
         solver.solve(&first, WarmStart::Cold).unwrap();
-        (solver.solve(&second, WarmStart::Unshifted).unwrap().to_vec(), ())
+        (
+            solver
+                .solve(&second, WarmStart::Unshifted)
+                .unwrap()
+                .to_vec(),
+            (),
+        )
     };
-    let changed = b2.iter().zip(&f2).filter(|(a, b)| a.iterations != b.iterations).count();
-    assert!(changed >= envs / 2, "adaptive rho should change most envs' iteration counts ({changed} of {envs})");
+    let changed = b2
+        .iter()
+        .zip(&f2)
+        .filter(|(a, b)| a.iterations != b.iterations)
+        .count();
+    assert!(
+        changed >= envs / 2,
+        "adaptive rho should change most envs' iteration counts ({changed} of {envs})"
+    );
     let (p2, p3) = run(1, false, &first, &second, &other);
     for i in 0..envs {
-        assert_eq!(key(&b2[i]), key(&p2[i]), "env {i}: compacted 2 threads vs plain 1 thread");
+        assert_eq!(
+            key(&b2[i]),
+            key(&p2[i]),
+            "env {i}: compacted 2 threads vs plain 1 thread"
+        );
         assert_eq!(key(&b3[i]), key(&p3[i]), "env {i}: third solve");
     }
     for i in [0usize, 4, 17] {
-        let (a2, a3) = run(1, true, &first[i..i + 1], &second[i..i + 1], &other[i..i + 1]);
+        let (a2, a3) = run(
+            1,
+            true,
+            &first[i..i + 1],
+            &second[i..i + 1],
+            &other[i..i + 1],
+        );
         assert_eq!(key(&b2[i]), key(&a2[0]), "env {i}: in the batch vs alone");
-        assert_eq!(key(&b3[i]), key(&a3[0]), "env {i}: third solve (warm start with its adapted rho) alone");
+        assert_eq!(
+            key(&b3[i]),
+            key(&a3[0]),
+            "env {i}: third solve (warm start with its adapted rho) alone"
+        );
     }
 }
 
@@ -180,7 +275,9 @@ fn new_settings_are_validated_by_name() {
             "rho_adapt_tolerance",
         ),
     ] {
-        let err = PiMpcSolver::<f32>::new(s, 1, 1, 1, 1).unwrap_err().to_string();
+        let err = PiMpcSolver::<f32>::new(s, 1, 1, 1, 1)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains(field), "{err}");
     }
     // defaults: adaptive ρ off, no relaxation (the reference algorithm)

@@ -35,7 +35,9 @@ fn warm_start_cuts_iterations() {
         ..CentroidalParams::themis()
     };
     let mut rng = Rng(9);
-    let mut inputs: Vec<CentroidalInput> = (0..8).map(|_| random_centroidal_input(&mut rng, &params)).collect();
+    let mut inputs: Vec<CentroidalInput> = (0..8)
+        .map(|_| random_centroidal_input(&mut rng, &params))
+        .collect();
     let mut warm_p = CentroidalPlanner::new(params.clone(), 8).unwrap();
     let mut cold_p = CentroidalPlanner::new(
         CentroidalParams {
@@ -47,8 +49,18 @@ fn warm_start_cuts_iterations() {
     .unwrap();
     let (mut wsum, mut csum) = (0u32, 0u32);
     for step in 0..6 {
-        let wi: u32 = warm_p.plan(&inputs).unwrap().iter().map(|p| p.iterations).sum();
-        let ci: u32 = cold_p.plan(&inputs).unwrap().iter().map(|p| p.iterations).sum();
+        let wi: u32 = warm_p
+            .plan(&inputs)
+            .unwrap()
+            .iter()
+            .map(|p| p.iterations)
+            .sum();
+        let ci: u32 = cold_p
+            .plan(&inputs)
+            .unwrap()
+            .iter()
+            .map(|p| p.iterations)
+            .sum();
         if step > 0 {
             wsum += wi;
             csum += ci;
@@ -60,7 +72,8 @@ fn warm_start_cuts_iterations() {
             inp.com_world_m = [x[0], x[1], x[2]];
             inp.lin_mom_world_kgmps = [x[3], x[4], x[5]];
             inp.ang_mom_world_kgm2ps = [x[6], x[7], x[8]];
-            inp.gait_phase_rad += (std::f64::consts::TAU * params.dt_secs / params.gait_period_secs) as f32;
+            inp.gait_phase_rad +=
+                (std::f64::consts::TAU * params.dt_secs / params.gait_period_secs) as f32;
             inp.base_yaw_rad += inp.command_body[2] * params.dt_secs as f32;
         }
     }
@@ -112,14 +125,19 @@ fn bad_dimensions_name_field_env_and_stage() {
     probs[1].b[4].pop();
     let mut s = PiMpcSolver::<f64>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
     let msg = s.solve(&probs, WarmStart::Cold).unwrap_err().to_string();
-    assert_eq!(msg, "env 1: field `b` stage 4: expected length 108, got 107");
+    assert_eq!(
+        msg,
+        "env 1: field `b` stage 4: expected length 108, got 107"
+    );
 
     let mut probs = centroidal_batch(4, 3);
     probs[2].u_min[3][2] = 5.0;
     probs[2].u_max[3][2] = 1.0;
     let msg = ProblemBatch::new(probs).unwrap_err().to_string();
     assert!(
-        msg.starts_with("env 2: field `u_min` stage 3 index 2: lower bound 5 exceeds upper bound 1"),
+        msg.starts_with(
+            "env 2: field `u_min` stage 3 index 2: lower bound 5 exceeds upper bound 1"
+        ),
         "{msg}"
     );
 
@@ -165,7 +183,8 @@ fn json_round_trip() {
         friction_cone: FrictionConeMode::SecondOrderCone,
         ..CentroidalParams::themis()
     };
-    probs.push(build_centroidal_problem(&params, &CentroidalInput::standing(&params), &[0.0; 12]).0);
+    probs
+        .push(build_centroidal_problem(&params, &CentroidalInput::standing(&params), &[0.0; 12]).0);
     let batch = ProblemBatch::new(probs).unwrap();
     let text = batch.to_json().unwrap();
     let back = ProblemBatch::from_json(&text).unwrap();
@@ -178,9 +197,15 @@ fn json_round_trip() {
     let mut s = PiMpcSolver::<f64>::new(PiMpcSettings::default(), 3, 9, 12, 10).unwrap();
     let sols = SolutionBatch {
         solver: "pimpc-f64".into(),
-        solutions: s.solve(&batch.problems[..3], WarmStart::Cold).unwrap().to_vec(),
+        solutions: s
+            .solve(&batch.problems[..3], WarmStart::Cold)
+            .unwrap()
+            .to_vec(),
     };
-    assert_eq!(SolutionBatch::from_json(&sols.to_json().unwrap()).unwrap(), sols);
+    assert_eq!(
+        SolutionBatch::from_json(&sols.to_json().unwrap()).unwrap(),
+        sols
+    );
     // params
     let p = CentroidalParams::compact_biped();
     let t = serde_json::to_string(&p).unwrap();
@@ -192,7 +217,10 @@ fn json_round_trip() {
 fn bit_identical_for_repeat_and_thread_count() {
     let probs = centroidal_batch(7, 37); // not a multiple of the lane count
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| {
             let mut s = PiMpcSolver::<f32>::new(PiMpcSettings::default(), 37, 9, 12, 10).unwrap();
             let a = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
@@ -219,7 +247,9 @@ fn bit_identical_for_repeat_and_thread_count() {
 
 #[test]
 fn batch_file_solve_and_reference_check() {
-    use mpcrl_mpc::io::{Backend, check_against_reference, read_batch, solve_batch, write_solutions};
+    use mpcrl_mpc::io::{
+        Backend, check_against_reference, read_batch, solve_batch, write_solutions,
+    };
     let dir = std::env::temp_dir().join(format!("mpcrl_mpc_io_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let input = dir.join("batch.json");
@@ -240,9 +270,14 @@ fn batch_file_solve_and_reference_check() {
     assert_eq!(back, sols);
     for row in check_against_reference(&read, &sols.solutions).unwrap() {
         assert_eq!(row.reference_status, SolveStatus::Solved);
-        assert!(row.max_input_diff < 1e-5 && row.max_state_diff < 1e-5, "{row:?}");
+        assert!(
+            row.max_input_diff < 1e-5 && row.max_state_diff < 1e-5,
+            "{row:?}"
+        );
     }
-    let err = read_batch(&dir.join("missing.json")).unwrap_err().to_string();
+    let err = read_batch(&dir.join("missing.json"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("missing.json"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -258,7 +293,13 @@ fn compaction_gives_each_env_its_solo_result() {
     // even envs re-solve their converged problem (stop within a few iterations), odd envs get
     // a new problem (run much longer)
     let second: Vec<MpcProblem> = (0..envs)
-        .map(|i| if i % 2 == 0 { first[i].clone() } else { other[i].clone() })
+        .map(|i| {
+            if i % 2 == 0 {
+                first[i].clone()
+            } else {
+                other[i].clone()
+            }
+        })
         .collect();
     let settings = PiMpcSettings {
         rho: 3.0,
@@ -268,13 +309,21 @@ fn compaction_gives_each_env_its_solo_result() {
         ..PiMpcSettings::default()
     };
     let run = |compact: bool, probs1: &[MpcProblem], probs2: &[MpcProblem]| {
-        let s = PiMpcSettings { compact, ..settings };
+        let s = PiMpcSettings {
+            compact,
+            ..settings
+        };
         let mut solver = PiMpcSolver::<f32>::new(s, probs1.len(), 9, 12, 10).unwrap();
         solver.solve(probs1, WarmStart::Cold).unwrap();
         solver.solve(probs2, WarmStart::Unshifted).unwrap().to_vec()
     };
     let key = |s: &EnvSolution| {
-        let bits: Vec<u64> = s.u.iter().chain(&s.x).flatten().map(|x| x.to_bits()).collect();
+        let bits: Vec<u64> =
+            s.u.iter()
+                .chain(&s.x)
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect();
         (s.status, s.iterations, s.residual.to_bits(), bits)
     };
     let compacted = run(true, &first, &second);
@@ -287,12 +336,23 @@ fn compaction_gives_each_env_its_solo_result() {
         "the batch must have blocks that are half done early (iterations {its:?})"
     );
     for i in 0..envs {
-        assert_eq!(key(&compacted[i]), key(&plain[i]), "env {i}: compacted vs uncompacted batch");
+        assert_eq!(
+            key(&compacted[i]),
+            key(&plain[i]),
+            "env {i}: compacted vs uncompacted batch"
+        );
         let alone = run(true, &first[i..i + 1], &second[i..i + 1]);
-        assert_eq!(key(&compacted[i]), key(&alone[0]), "env {i}: in the batch vs alone");
+        assert_eq!(
+            key(&compacted[i]),
+            key(&alone[0]),
+            "env {i}: in the batch vs alone"
+        );
     }
     // the warm starts stored after a compacted solve are those of the env alone too
-    let s3 = PiMpcSettings { compact: true, ..settings };
+    let s3 = PiMpcSettings {
+        compact: true,
+        ..settings
+    };
     let mut batch = PiMpcSolver::<f32>::new(s3, envs, 9, 12, 10).unwrap();
     batch.solve(&first, WarmStart::Cold).unwrap();
     batch.solve(&second, WarmStart::Unshifted).unwrap();
@@ -301,8 +361,15 @@ fn compaction_gives_each_env_its_solo_result() {
         let mut one = PiMpcSolver::<f32>::new(s3, 1, 9, 12, 10).unwrap();
         one.solve(&first[i..i + 1], WarmStart::Cold).unwrap();
         one.solve(&second[i..i + 1], WarmStart::Unshifted).unwrap();
-        let alone = one.solve(&other[i..i + 1], WarmStart::Shifted).unwrap().to_vec();
-        assert_eq!(key(&third[i]), key(&alone[0]), "env {i}: third solve, warm start after compaction");
+        let alone = one
+            .solve(&other[i..i + 1], WarmStart::Shifted)
+            .unwrap()
+            .to_vec();
+        assert_eq!(
+            key(&third[i]),
+            key(&alone[0]),
+            "env {i}: third solve, warm start after compaction"
+        );
     }
 }
 
@@ -321,7 +388,17 @@ fn rollout_states_follow_the_dynamics_and_beat_the_copy() {
     };
     let mut s = PiMpcSolver::<f32>::new(base, 16, 9, 12, 10).unwrap();
     let roll = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
-    let mut s = PiMpcSolver::<f32>::new(PiMpcSettings { rollout_states: false, ..base }, 16, 9, 12, 10).unwrap();
+    let mut s = PiMpcSolver::<f32>::new(
+        PiMpcSettings {
+            rollout_states: false,
+            ..base
+        },
+        16,
+        9,
+        12,
+        10,
+    )
+    .unwrap();
     let copy = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
     let exact = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
     let (mut e_roll, mut e_copy) = (Vec::new(), Vec::new());
@@ -337,7 +414,10 @@ fn rollout_states_follow_the_dynamics_and_beat_the_copy() {
                 })
                 .collect();
             for i in 0..9 {
-                assert!((next[i] - r.x[k][i]).abs() <= 1e-9 * (1.0 + next[i].abs()), "stage {k} state {i}");
+                assert!(
+                    (next[i] - r.x[k][i]).abs() <= 1e-9 * (1.0 + next[i].abs()),
+                    "stage {k} state {i}"
+                );
             }
             xk = next;
         }
@@ -353,5 +433,8 @@ fn rollout_states_follow_the_dynamics_and_beat_the_copy() {
     e_roll.sort_by(f64::total_cmp);
     e_copy.sort_by(f64::total_cmp);
     let (mr, mc) = (e_roll[8], e_copy[8]);
-    assert!(mr < 0.5 * mc, "median CoM error: rollout {mr} m vs copy {mc} m");
+    assert!(
+        mr < 0.5 * mc,
+        "median CoM error: rollout {mr} m vs copy {mc} m"
+    );
 }

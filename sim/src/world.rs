@@ -44,10 +44,17 @@ impl Push {
     /// The same push with its force or velocity change multiplied by `scale`.
     pub fn scaled(self, scale: f32) -> Self {
         match self {
-            Self::Force { force_world_n, duration_secs } => {
-                Self::Force { force_world_n: force_world_n.map(|f| f * scale), duration_secs }
-            }
-            Self::Velocity { delta_linvel_world_mps, delta_angvel_world_radps } => Self::Velocity {
+            Self::Force {
+                force_world_n,
+                duration_secs,
+            } => Self::Force {
+                force_world_n: force_world_n.map(|f| f * scale),
+                duration_secs,
+            },
+            Self::Velocity {
+                delta_linvel_world_mps,
+                delta_angvel_world_radps,
+            } => Self::Velocity {
                 delta_linvel_world_mps: delta_linvel_world_mps.map(|v| v * scale),
                 delta_angvel_world_radps: delta_angvel_world_radps.map(|w| w * scale),
             },

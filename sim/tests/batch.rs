@@ -265,22 +265,41 @@ fn push_scale_multiplies_random_pushes_without_changing_their_draws() {
     let half = free_floating_momenta(0.5);
     let none = free_floating_momenta(0.0);
     // Free floating, the momentum changes only at pushes: 40 steps (0.8 s) hold at least two.
-    let pushed = full.iter().filter(|p| p.iter().any(|c| c.abs() > 0.05)).count();
+    let pushed = full
+        .iter()
+        .filter(|p| p.iter().any(|c| c.abs() > 0.05))
+        .count();
     assert!(pushed > 20, "only {pushed} of 40 steps after a push");
     // Until the first push all three runs rest at zero momentum; at the first push the
     // postures are still identical, so half the scale gives exactly half the momentum. (Later
     // pushes act on the root's generalised velocity in postures that the earlier, differently
     // sized pushes made different, so they are not compared.)
-    let first = full.iter().position(|p| p.iter().any(|c| c.abs() > 0.05)).expect("a push");
-    assert!(first > 5, "first push after {first} steps; the interval is 0.2–0.4 s");
+    let first = full
+        .iter()
+        .position(|p| p.iter().any(|c| c.abs() > 0.05))
+        .expect("a push");
+    assert!(
+        first > 5,
+        "first push after {first} steps; the interval is 0.2–0.4 s"
+    );
     for i in 0..3 {
         let (f, h) = (full[first][i], half[first][i]);
-        assert!((f - 2.0 * h).abs() <= 1e-3 * f.abs().max(1.0), "axis {i}: full {f} vs 2 × half {}", 2.0 * h);
-        assert!(full[first - 1][i].abs() < 1e-4 && half[first - 1][i].abs() < 1e-4, "moved before the push");
+        assert!(
+            (f - 2.0 * h).abs() <= 1e-3 * f.abs().max(1.0),
+            "axis {i}: full {f} vs 2 × half {}",
+            2.0 * h
+        );
+        assert!(
+            full[first - 1][i].abs() < 1e-4 && half[first - 1][i].abs() < 1e-4,
+            "moved before the push"
+        );
     }
     // Scale 0: the pushes still fire (same draws) but move nothing.
     for (k, z) in none.iter().enumerate() {
-        assert!(z.iter().all(|c| c.abs() < 1e-4), "step {k}: scale 0 moved the robot: {z:?}");
+        assert!(
+            z.iter().all(|c| c.abs() < 1e-4),
+            "step {k}: scale 0 moved the robot: {z:?}"
+        );
     }
     // Bad scales are refused and leave the scale as it was.
     let model = Arc::new(robots::biped().expect("biped"));

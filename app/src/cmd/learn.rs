@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{bail, Context};
+use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mpcrl_learn::env::{tasks, train};
@@ -60,7 +60,9 @@ fn split_flags_opt(
                 Some(v) => v,
                 None => {
                     i += 1;
-                    rest.get(i).cloned().with_context(|| format!("`{key}` needs a value"))?
+                    rest.get(i)
+                        .cloned()
+                        .with_context(|| format!("`{key}` needs a value"))?
                 }
             };
             own.push((bare.to_string(), Some(value)));
@@ -73,7 +75,10 @@ fn split_flags_opt(
 }
 
 fn flag(own: &[(String, Option<String>)], name: &str) -> Option<String> {
-    own.iter().rev().find(|(n, _)| n == name).and_then(|(_, v)| v.clone())
+    own.iter()
+        .rev()
+        .find(|(n, _)| n == name)
+        .and_then(|(_, v)| v.clone())
 }
 
 fn switch(own: &[(String, Option<String>)], name: &str) -> bool {
@@ -93,19 +98,27 @@ fn rerun_sink(
         flag(own, "rerun").unwrap_or_else(|| mpcrl_app::rerun_sink::DEFAULT_VIEWER_URL.to_string())
     });
     let max_envs = match flag(own, "rerun-max-envs") {
-        Some(v) => v.parse().with_context(|| format!("--rerun-max-envs {v}: expected a whole number of envs"))?,
+        Some(v) => v
+            .parse()
+            .with_context(|| format!("--rerun-max-envs {v}: expected a whole number of envs"))?,
         None => mpcrl_app::rerun_sink::DEFAULT_MAX_ENVS,
     };
-    let options =
-        super::record::rerun_options(connect, flag(own, "rerun-save").map(PathBuf::from), max_envs, task)?;
+    let options = super::record::rerun_options(
+        connect,
+        flag(own, "rerun-save").map(PathBuf::from),
+        max_envs,
+        task,
+    )?;
     Ok(options.as_ref().map(mpcrl_app::rerun_sink::RerunSink::open))
 }
 
 /// Arguments of `mpcrl train`.
 #[derive(Debug, Args)]
-#[command(after_help = "Own flags: --runs-dir DIR (default runs), --config FILE.toml (overlaid on the preset), \
+#[command(
+    after_help = "Own flags: --runs-dir DIR (default runs), --config FILE.toml (overlaid on the preset), \
 --no-progress, --rerun [ADDR], --rerun-save FILE.rrd, --rerun-max-envs N (default 4). Everything else is a dotted override, e.g. --env.scene.num-envs 64 --agent.max-iterations 10 \
---agent.resume True --agent.load-run <run> --agent.load-checkpoint model_<i>.pt --seed 7")]
+--agent.resume True --agent.load-run <run> --agent.load-checkpoint model_<i>.pt --seed 7"
+)]
 pub struct TrainArgs {
     /// Registered task (`MPC-Guided-Locomotion-Biped`, `Locomotion-Biped`, `…-Themis`; the seed's
     /// `Mjlab-…` names are aliases).
@@ -115,13 +128,21 @@ pub struct TrainArgs {
     pub rest: Vec<String>,
 }
 
-fn resolve_with_file(task: &str, file: Option<String>, overrides: &[String]) -> anyhow::Result<mpcrl_learn::env::config::TaskConfig> {
+fn resolve_with_file(
+    task: &str,
+    file: Option<String>,
+    overrides: &[String],
+) -> anyhow::Result<mpcrl_learn::env::config::TaskConfig> {
     let base = match file {
         Some(f) => {
             let text = std::fs::read_to_string(&f).with_context(|| format!("reading {f}"))?;
             let mut c = tasks::from_toml_str(&text, &f)?;
-            let canonical = tasks::canonical_task_name(task)
-                .with_context(|| format!("unknown task `{task}`; registered: {}", tasks::TASKS.join(", ")))?;
+            let canonical = tasks::canonical_task_name(task).with_context(|| {
+                format!(
+                    "unknown task `{task}`; registered: {}",
+                    tasks::TASKS.join(", ")
+                )
+            })?;
             c.task = canonical.to_string();
             c
         }
@@ -133,7 +154,8 @@ fn resolve_with_file(task: &str, file: Option<String>, overrides: &[String]) -> 
 impl TrainArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
         let names = [&["runs-dir", "config"][..], &RERUN_FLAGS[..]].concat();
-        let (own, overrides) = split_flags_opt(&self.rest, &names, &["no-progress"], &RERUN_OPTIONAL)?;
+        let (own, overrides) =
+            split_flags_opt(&self.rest, &names, &["no-progress"], &RERUN_OPTIONAL)?;
         let cfg = resolve_with_file(&self.task, flag(&own, "config"), &overrides)?;
         let rerun = rerun_sink(&own, &cfg.task)?;
         let runs_dir = PathBuf::from(flag(&own, "runs-dir").unwrap_or_else(|| "runs".to_string()));
@@ -142,28 +164,49 @@ impl TrainArgs {
             bar.set_draw_target(ProgressDrawTarget::hidden());
         }
         bar.set_style(
-            ProgressStyle::with_template("{bar:30} it {pos}/{len} | {msg} | {elapsed_precise} ETA {eta_precise}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            ProgressStyle::with_template(
+                "{bar:30} it {pos}/{len} | {msg} | {elapsed_precise} ETA {eta_precise}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
         eprintln!(
             "training {} on {} envs × {} steps, {} iterations max",
             cfg.task, cfg.env.scene.num_envs, cfg.agent.num_steps_per_env, cfg.agent.max_iterations
         );
-        let TrainingRun { env, run_dir, recording, rec } = start_training_run(&cfg, &runs_dir, rerun.as_ref())?;
+        let TrainingRun {
+            env,
+            run_dir,
+            recording,
+            rec,
+        } = start_training_run(&cfg, &runs_dir, rerun.as_ref())?;
         let save_every = cfg.agent.save_interval.max(1);
         let mut rec_error: Option<anyhow::Error> = None;
-        let mut progress = |r: &train::IterationReport<'_>, env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
-            let m = r.metrics;
-            let reward = m.mean_episode_reward.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
-            bar.set_position(r.iteration as u64);
-            bar.set_message(format!("{:.0} steps/s | mean reward {reward}", m.steps_per_sec));
-            let step = env.global_step();
-            let rec = if rec_error.is_none() { Some(&rec) } else { None };
-            if let Err(e) = log_training_iteration(rec, rerun.as_ref(), r, step, save_every) {
-                bar.println(format!("warning: recording stopped ({e:#}); training goes on"));
-                rec_error = Some(e);
-            }
-        };
+        let mut progress =
+            |r: &train::IterationReport<'_>,
+             env: &mut mpcrl_learn::env::manager_env::ManagerEnv| {
+                let m = r.metrics;
+                let reward = m
+                    .mean_episode_reward
+                    .map(|v| format!("{v:.2}"))
+                    .unwrap_or_else(|| "–".into());
+                bar.set_position(r.iteration as u64);
+                bar.set_message(format!(
+                    "{:.0} steps/s | mean reward {reward}",
+                    m.steps_per_sec
+                ));
+                let step = env.global_step();
+                let rec = if rec_error.is_none() {
+                    Some(&rec)
+                } else {
+                    None
+                };
+                if let Err(e) = log_training_iteration(rec, rerun.as_ref(), r, step, save_every) {
+                    bar.println(format!(
+                        "warning: recording stopped ({e:#}); training goes on"
+                    ));
+                    rec_error = Some(e);
+                }
+            };
         let summary = train::train_in_run_dir(&cfg, env, &runs_dir, run_dir, &mut progress)?;
         bar.finish_and_clear();
         if let Some(sink) = &rerun {
@@ -176,7 +219,12 @@ impl TrainArgs {
             Some(e) => println!("recording: incomplete ({e:#}): {}", recording.display()),
             None => {
                 let rs = rec.finish()?;
-                println!("recording: {} ({} chunks, {} bytes)", recording.display(), rs.chunks, rs.file_bytes);
+                println!(
+                    "recording: {} ({} chunks, {} bytes)",
+                    recording.display(),
+                    rs.chunks,
+                    rs.file_bytes
+                );
             }
         }
         println!("run directory: {}", summary.run_dir.display());
@@ -188,7 +236,10 @@ impl TrainArgs {
             println!("resumed from: {}", r.display());
         }
         if summary.stopped_by_wall_clock {
-            println!("stopped by agent.max_wall_secs = {}", cfg.agent.max_wall_secs);
+            println!(
+                "stopped by agent.max_wall_secs = {}",
+                cfg.agent.max_wall_secs
+            );
         }
         Ok(ExitCode::SUCCESS)
     }
@@ -228,7 +279,12 @@ pub(crate) fn start_training_run(
     if let Some(sink) = rerun {
         env.add_hook(Box::new(sink.hook()));
     }
-    Ok(TrainingRun { env, run_dir, recording, rec })
+    Ok(TrainingRun {
+        env,
+        run_dir,
+        recording,
+        rec,
+    })
 }
 
 /// Logs a finished iteration at env step `step`: its metrics, and a checkpoint event when the
@@ -242,10 +298,12 @@ pub(crate) fn log_training_iteration(
     save_every: u32,
 ) -> anyhow::Result<()> {
     let metrics = iteration_metrics(r.metrics);
-    let checkpoint = r
-        .iteration
-        .is_multiple_of(save_every.max(1))
-        .then(|| r.run_dir.join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(r.iteration)));
+    let checkpoint = r.iteration.is_multiple_of(save_every.max(1)).then(|| {
+        r.run_dir
+            .join(mpcrl_learn::rl::checkpoint::checkpoint_file_name(
+                r.iteration,
+            ))
+    });
     if let Some(sink) = rerun {
         sink.log_iteration(step, &metrics);
         if let Some(ck) = &checkpoint {
@@ -256,20 +314,41 @@ pub(crate) fn log_training_iteration(
     rec.check()?;
     rec.log_iteration(step, &metrics)?;
     if let Some(ck) = &checkpoint {
-        rec.log_event(step, &mpcrl_recordings::Event::checkpoint(&ck.display().to_string()))?;
+        rec.log_event(
+            step,
+            &mpcrl_recordings::Event::checkpoint(&ck.display().to_string()),
+        )?;
     }
     Ok(())
 }
 
 /// The recording's view of one iteration's metrics.
-pub(crate) fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -> mpcrl_recordings::IterationMetrics {
+pub(crate) fn iteration_metrics(
+    m: &mpcrl_learn::rl::runner::IterationMetrics,
+) -> mpcrl_recordings::IterationMetrics {
     let u = &m.update;
     let mut extra: Vec<mpcrl_recordings::Scalar> = vec![
-        mpcrl_recordings::Scalar { name: "steps_per_sec".into(), value: m.steps_per_sec },
-        mpcrl_recordings::Scalar { name: "mean_step_reward".into(), value: m.mean_step_reward },
-        mpcrl_recordings::Scalar { name: "action_std".into(), value: f64::from(m.mean_action_std) },
+        mpcrl_recordings::Scalar {
+            name: "steps_per_sec".into(),
+            value: m.steps_per_sec,
+        },
+        mpcrl_recordings::Scalar {
+            name: "mean_step_reward".into(),
+            value: m.mean_step_reward,
+        },
+        mpcrl_recordings::Scalar {
+            name: "action_std".into(),
+            value: f64::from(m.mean_action_std),
+        },
     ];
-    extra.extend(m.env_log.iter().map(|(name, value)| mpcrl_recordings::Scalar { name: name.clone(), value: *value }));
+    extra.extend(
+        m.env_log
+            .iter()
+            .map(|(name, value)| mpcrl_recordings::Scalar {
+                name: name.clone(),
+                value: *value,
+            }),
+    );
     mpcrl_recordings::IterationMetrics {
         iteration: u64::from(m.iteration),
         env_steps: m.total_env_steps,
@@ -286,9 +365,11 @@ pub(crate) fn iteration_metrics(m: &mpcrl_learn::rl::runner::IterationMetrics) -
 
 /// Arguments of `mpcrl play`.
 #[derive(Debug, Args)]
-#[command(after_help = "Own flags: --checkpoint PATH (required), --steps N (default 500), --rerun [ADDR], \
+#[command(
+    after_help = "Own flags: --checkpoint PATH (required), --steps N (default 500), --rerun [ADDR], \
 --rerun-save FILE.rrd, --rerun-max-envs N (default 4). Everything else is a dotted override (e.g. \
---env.scene.num-envs 4).")]
+--env.scene.num-envs 4)."
+)]
 pub struct PlayArgs {
     /// Registered task.
     pub task: String,
@@ -306,7 +387,9 @@ fn checkpoint_flag(own: &[(String, Option<String>)]) -> anyhow::Result<PathBuf> 
 
 fn steps_flag(own: &[(String, Option<String>)], default: u32) -> anyhow::Result<u32> {
     match flag(own, "steps") {
-        Some(s) => s.parse().with_context(|| format!("--steps {s}: expected a whole number of policy steps")),
+        Some(s) => s
+            .parse()
+            .with_context(|| format!("--steps {s}: expected a whole number of policy steps")),
         None => Ok(default),
     }
 }
@@ -347,10 +430,12 @@ impl PlayArgs {
 
 /// Arguments of `mpcrl eval`.
 #[derive(Debug, Args)]
-#[command(after_help = "Own flags: --checkpoint PATH (required), --protocol velocity-rmse|push-recovery (required), \
+#[command(
+    after_help = "Own flags: --checkpoint PATH (required), --protocol velocity-rmse|push-recovery (required), \
 --format markdown|csv (default markdown), --steps N (velocity-rmse, default 1000 = 20 s), \
 --max-force N and --force-step N (push-recovery, default 500 and 25), --push-secs S (default 0.2). \
-Everything else is a dotted override.")]
+Everything else is a dotted override."
+)]
 pub struct EvalArgs {
     /// Registered task.
     pub task: String,
@@ -363,7 +448,15 @@ impl EvalArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
         let (own, overrides) = split_flags(
             &self.rest,
-            &["checkpoint", "protocol", "format", "steps", "max-force", "force-step", "push-secs"],
+            &[
+                "checkpoint",
+                "protocol",
+                "format",
+                "steps",
+                "max-force",
+                "force-step",
+                "push-secs",
+            ],
             &[],
         )?;
         let ck = checkpoint_flag(&own)?;
@@ -375,7 +468,9 @@ impl EvalArgs {
         let cfg = train::config_for_checkpoint(&self.task, &ck, &overrides)?;
         let num = |name: &str, default: f32| -> anyhow::Result<f32> {
             match flag(&own, name) {
-                Some(v) => v.parse().with_context(|| format!("--{name} {v}: expected a number")),
+                Some(v) => v
+                    .parse()
+                    .with_context(|| format!("--{name} {v}: expected a number")),
                 None => Ok(default),
             }
         };
@@ -385,10 +480,15 @@ impl EvalArgs {
                 if csv {
                     println!("distribution,rmse_vx_m_s,rmse_vy_m_s,rmse_wz_rad_s,falls,episodes");
                     for r in &rows {
-                        println!("{},{:.5},{:.5},{:.5},{},{}", r.distribution, r.rmse[0], r.rmse[1], r.rmse[2], r.falls, r.episodes);
+                        println!(
+                            "{},{:.5},{:.5},{:.5},{},{}",
+                            r.distribution, r.rmse[0], r.rmse[1], r.rmse[2], r.falls, r.episodes
+                        );
                     }
                 } else {
-                    println!("| commands | RMSE vx [m/s] | RMSE vy [m/s] | RMSE ωz [rad/s] | falls | episodes |");
+                    println!(
+                        "| commands | RMSE vx [m/s] | RMSE vy [m/s] | RMSE ωz [rad/s] | falls | episodes |"
+                    );
                     println!("|---|---|---|---|---|---|");
                     for r in &rows {
                         println!(
@@ -404,7 +504,9 @@ impl EvalArgs {
                 if !(step > 0.0 && max >= step) {
                     bail!("--force-step {step} / --max-force {max}: expected 0 < step ≤ max");
                 }
-                let mags: Vec<f32> = (1..=((max / step).floor() as u32)).map(|k| k as f32 * step).collect();
+                let mags: Vec<f32> = (1..=((max / step).floor() as u32))
+                    .map(|k| k as f32 * step)
+                    .collect();
                 let rows = train::eval_push_recovery(&cfg, &ck, &mags, num("push-secs", 0.2)?)?;
                 if csv {
                     println!("direction_deg,largest_survived_n");
@@ -456,15 +558,27 @@ mod tests {
     #[test]
     fn rerun_takes_an_optional_address_and_leaves_overrides_alone() {
         let names = [&["runs-dir"][..], &RERUN_FLAGS[..]].concat();
-        let split = |t: &str| split_flags_opt(&args(t), &names, &["no-progress"], &RERUN_OPTIONAL).expect("split");
+        let split = |t: &str| {
+            split_flags_opt(&args(t), &names, &["no-progress"], &RERUN_OPTIONAL).expect("split")
+        };
         let (own, rest) = split("--rerun --env.scene.num-envs 2 --no-progress");
-        assert_eq!(own, vec![("rerun".into(), None), ("no-progress".into(), None)]);
+        assert_eq!(
+            own,
+            vec![("rerun".into(), None), ("no-progress".into(), None)]
+        );
         assert_eq!(rest, args("--env.scene.num-envs 2"));
         let (own, rest) = split("--rerun rerun+http://127.0.0.1:9877/proxy --seed 3");
-        assert_eq!(flag(&own, "rerun").as_deref(), Some("rerun+http://127.0.0.1:9877/proxy"));
+        assert_eq!(
+            flag(&own, "rerun").as_deref(),
+            Some("rerun+http://127.0.0.1:9877/proxy")
+        );
         assert_eq!(rest, args("--seed 3"));
-        let (own, _) = split("--rerun=rerun+http://127.0.0.1:1/proxy --rerun-save x.rrd --rerun-max-envs 2");
-        assert_eq!(flag(&own, "rerun").as_deref(), Some("rerun+http://127.0.0.1:1/proxy"));
+        let (own, _) =
+            split("--rerun=rerun+http://127.0.0.1:1/proxy --rerun-save x.rrd --rerun-max-envs 2");
+        assert_eq!(
+            flag(&own, "rerun").as_deref(),
+            Some("rerun+http://127.0.0.1:1/proxy")
+        );
         assert_eq!(flag(&own, "rerun-save").as_deref(), Some("x.rrd"));
         assert_eq!(flag(&own, "rerun-max-envs").as_deref(), Some("2"));
         // A trailing bare flag has no value.

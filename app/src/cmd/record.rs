@@ -111,8 +111,16 @@ pub struct RerunArgs {
 
 impl RerunArgs {
     /// The sink options these flags ask for (see [`rerun_options`]).
-    pub fn options(&self, task: &str) -> anyhow::Result<Option<mpcrl_app::rerun_sink::RerunOptions>> {
-        rerun_options(self.rerun.clone(), self.rerun_save.clone(), self.rerun_max_envs, task)
+    pub fn options(
+        &self,
+        task: &str,
+    ) -> anyhow::Result<Option<mpcrl_app::rerun_sink::RerunOptions>> {
+        rerun_options(
+            self.rerun.clone(),
+            self.rerun_save.clone(),
+            self.rerun_max_envs,
+            task,
+        )
     }
 }
 

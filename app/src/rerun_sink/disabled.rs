@@ -49,7 +49,13 @@ impl RerunSink {
     }
 
     /// Does nothing.
-    pub fn log_iteration_scalars(&self, _iteration: u64, _global_step: u64, _scalars: &[(String, f64)]) {}
+    pub fn log_iteration_scalars(
+        &self,
+        _iteration: u64,
+        _global_step: u64,
+        _scalars: &[(String, f64)],
+    ) {
+    }
 
     /// Does nothing.
     pub fn log_iteration(&self, _global_step: u64, _metrics: &mpcrl_recordings::IterationMetrics) {}

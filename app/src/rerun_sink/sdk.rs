@@ -13,7 +13,9 @@ use re_sdk_types::archetypes::{
 use re_sdk_types::components::Color;
 use re_sdk_types::datatypes::Quaternion;
 
-use super::{APPLICATION_ID, RerunOptions, RerunSinkError, RerunTarget, iteration_scalars, parse_viewer_url};
+use super::{
+    APPLICATION_ID, RerunOptions, RerunSinkError, RerunTarget, iteration_scalars, parse_viewer_url,
+};
 
 /// How long the end of a run waits for the sink to drain (a viewer that went away must not hang
 /// the run).
@@ -118,10 +120,11 @@ impl Inner {
             .get_or_insert_with(|| step_dt_ns(view.step_dt_secs));
         Self::set_step_time(&rec, view.global_step, step_dt_ns);
         let log = |entity: &EntityPath, a: &dyn re_sdk::AsComponents| {
-            rec.log(entity.clone(), a).map_err(|source| RerunSinkError::Log {
-                entity: entity.to_string(),
-                source,
-            })
+            rec.log(entity.clone(), a)
+                .map_err(|source| RerunSinkError::Log {
+                    entity: entity.to_string(),
+                    source,
+                })
         };
         let terms = view.terms.num_terms();
         for (env, paths) in self.envs.iter().enumerate().take(num_envs) {
@@ -159,10 +162,7 @@ impl Inner {
                     .with_origins(feet_pos.clone())
                     .with_colors([Color::from_rgb(230, 60, 50)]),
             )?;
-            let plan = view
-                .plans
-                .and_then(|h| h.get(env))
-                .and_then(|h| h.latest());
+            let plan = view.plans.and_then(|h| h.get(env)).and_then(|h| h.latest());
             let Some(plan) = plan else { continue };
             if let Some([left, right]) = self.feet_left_right {
                 let forces = plan.forces_at(f64::from(sensors.time_secs));
@@ -196,7 +196,10 @@ impl Inner {
                         .with_colors([Color::from_rgb(240, 240, 240)]),
                 )?;
                 if let Some(solve) = view.mpc_plans.and_then(|p| p.get(env)) {
-                    log(&paths.iterations, &Scalars::single(f64::from(solve.iterations)))?;
+                    log(
+                        &paths.iterations,
+                        &Scalars::single(f64::from(solve.iterations)),
+                    )?;
                     if solve.residual.is_finite() {
                         log(&paths.residual, &Scalars::single(f64::from(solve.residual)))?;
                     }
@@ -241,7 +244,10 @@ impl Inner {
                     let parts: Vec<EntityPathPart> = entity
                         .iter()
                         .cloned()
-                        .chain([EntityPathPart::new("shapes"), EntityPathPart::new(k.to_string())])
+                        .chain([
+                            EntityPathPart::new("shapes"),
+                            EntityPathPart::new(k.to_string()),
+                        ])
                         .collect();
                     let shape_path = EntityPath::new(parts);
                     let p = &shape.body_from_shape;
@@ -463,7 +469,11 @@ impl RerunSink {
         let mut result = Ok(());
         for (name, value) in scalars.iter().filter(|(_, v)| v.is_finite()) {
             let parts: Vec<EntityPathPart> = std::iter::once(EntityPathPart::new("train"))
-                .chain(name.split('/').filter(|p| !p.is_empty()).map(EntityPathPart::new))
+                .chain(
+                    name.split('/')
+                        .filter(|p| !p.is_empty())
+                        .map(EntityPathPart::new),
+                )
                 .collect();
             let entity = EntityPath::new(parts);
             if let Err(source) = rec.log(entity.clone(), &Scalars::single(*value)) {
@@ -584,7 +594,9 @@ mod tests {
         // 0.02 s as f32 is 0.0199999995…; the recorder writes 20 ms exactly.
         assert_eq!(step_dt_ns(0.02), 20_000_000);
         // sRGB encoding of linear 0.5 is 0.7354 → 188; 0 and 1 are fixed points.
-        assert_eq!(srgb_color([0.5, 0.0, 1.0, 0.5]), Color::from_unmultiplied_rgba(188, 0, 255, 128));
+        assert_eq!(
+            srgb_color([0.5, 0.0, 1.0, 0.5]),
+            Color::from_unmultiplied_rgba(188, 0, 255, 128)
+        );
     }
-
 }

@@ -32,7 +32,9 @@ impl VelocityCommandTerm {
             heading_target_rad: vec![0.0; num_envs],
             heading_env: vec![false; num_envs],
             standing_env: vec![false; num_envs],
-            rngs: (0..num_envs).map(|i| EnvRng::new(seed, i as u64, 0xC0_44A4D)).collect(),
+            rngs: (0..num_envs)
+                .map(|i| EnvRng::new(seed, i as u64, 0xC0_44A4D))
+                .collect(),
             fixed: vec![None; num_envs],
         }
     }
@@ -74,7 +76,9 @@ impl VelocityCommandTerm {
 
     /// Draws a new command for env `env` and its next resampling time.
     pub fn resample(&mut self, env: usize) {
-        let (Some(rng), Some(cmd)) = (self.rngs.get_mut(env), self.command.get_mut(env)) else { return };
+        let (Some(rng), Some(cmd)) = (self.rngs.get_mut(env), self.command.get_mut(env)) else {
+            return;
+        };
         let r = &self.ranges;
         let t = self.cfg.resampling_time_range_secs;
         if let Some(left) = self.time_left_secs.get_mut(env) {
@@ -123,7 +127,8 @@ impl VelocityCommandTerm {
                 let target = self.heading_target_rad.get(env).copied().unwrap_or(0.0);
                 let yaw = yaw_rad.get(env).copied().unwrap_or(0.0);
                 let r = self.ranges.ang_vel_z_rad_s;
-                let w = (self.cfg.heading_control_stiffness * wrap_angle(target - yaw)).clamp(r[0], r[1]);
+                let w = (self.cfg.heading_control_stiffness * wrap_angle(target - yaw))
+                    .clamp(r[0], r[1]);
                 if let Some(c) = self.command.get_mut(env) {
                     c[2] = w;
                 }

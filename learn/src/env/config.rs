@@ -35,7 +35,11 @@ pub struct TaskConfig {
 
 impl Default for TaskConfig {
     fn default() -> Self {
-        Self { task: String::new(), env: EnvConfig::default(), agent: AgentConfig::default() }
+        Self {
+            task: String::new(),
+            env: EnvConfig::default(),
+            agent: AgentConfig::default(),
+        }
     }
 }
 
@@ -113,7 +117,11 @@ impl EnvConfig {
     /// Episode length in policy steps (rounded).
     pub fn max_episode_steps(&self) -> u32 {
         let steps = (self.episode_length_secs / self.step_dt_secs()).round();
-        if steps.is_finite() && steps >= 1.0 { steps as u32 } else { 1 }
+        if steps.is_finite() && steps >= 1.0 {
+            steps as u32
+        } else {
+            1
+        }
     }
 }
 
@@ -131,7 +139,11 @@ pub struct SceneConfig {
 
 impl Default for SceneConfig {
     fn default() -> Self {
-        Self { robot: RobotKind::Biped, num_envs: 64, physics_dt_secs: 0.005 }
+        Self {
+            robot: RobotKind::Biped,
+            num_envs: 64,
+            physics_dt_secs: 0.005,
+        }
     }
 }
 
@@ -214,7 +226,12 @@ pub struct GaitConfig {
 
 impl Default for GaitConfig {
     fn default() -> Self {
-        Self { period_secs: 0.9, duty_factor: 0.5, moving_threshold: 0.1, standing_decay: 0.95 }
+        Self {
+            period_secs: 0.9,
+            duty_factor: 0.5,
+            moving_threshold: 0.1,
+            standing_decay: 0.95,
+        }
     }
 }
 
@@ -275,7 +292,10 @@ pub struct ObsGroupConfig {
 
 impl Default for ObsGroupConfig {
     fn default() -> Self {
-        Self { enable_noise: false, terms: TermMap::new() }
+        Self {
+            enable_noise: false,
+            terms: TermMap::new(),
+        }
     }
 }
 
@@ -330,8 +350,14 @@ impl Default for ObservationsConfig {
         .map(|(n, e)| (n.to_string(), e))
         .collect();
         Self {
-            actor: ObsGroupConfig { enable_noise: true, terms: actor },
-            critic: ObsGroupConfig { enable_noise: false, terms: critic },
+            actor: ObsGroupConfig {
+                enable_noise: true,
+                terms: actor,
+            },
+            critic: ObsGroupConfig {
+                enable_noise: false,
+                terms: critic,
+            },
         }
     }
 }
@@ -356,7 +382,10 @@ pub struct JointPositionActionConfig {
 
 impl Default for JointPositionActionConfig {
     fn default() -> Self {
-        Self { scale: 0.5, clip: 100.0 }
+        Self {
+            scale: 0.5,
+            clip: 100.0,
+        }
     }
 }
 
@@ -401,7 +430,12 @@ pub struct MpcAngMomParams {
 
 impl Default for MpcAngMomParams {
     fn default() -> Self {
-        Self { w_k: 1.0, w_k_rate: 0.01, q_k: [1.0; 3], q_k_rate: [0.1, 0.1, 0.05] }
+        Self {
+            w_k: 1.0,
+            w_k_rate: 0.01,
+            q_k: [1.0; 3],
+            q_k_rate: [0.1, 0.1, 0.05],
+        }
     }
 }
 
@@ -443,7 +477,9 @@ pub struct GatedParams {
 
 impl Default for GatedParams {
     fn default() -> Self {
-        Self { command_threshold: 0.1 }
+        Self {
+            command_threshold: 0.1,
+        }
     }
 }
 
@@ -459,7 +495,10 @@ pub struct FootHeightParams {
 
 impl Default for FootHeightParams {
     fn default() -> Self {
-        Self { target_height_m: 0.15, command_threshold: 0.05 }
+        Self {
+            target_height_m: 0.15,
+            command_threshold: 0.05,
+        }
     }
 }
 
@@ -477,7 +516,11 @@ pub struct FootGaitParams {
 
 impl Default for FootGaitParams {
     fn default() -> Self {
-        Self { stance_threshold: 0.5, offsets: [0.5, 0.0], command_threshold: 0.1 }
+        Self {
+            stance_threshold: 0.5,
+            offsets: [0.5, 0.0],
+            command_threshold: 0.1,
+        }
     }
 }
 
@@ -585,7 +628,9 @@ pub struct DistanceParams {
 
 impl Default for DistanceParams {
     fn default() -> Self {
-        Self { min_distance_m: 0.15 }
+        Self {
+            min_distance_m: 0.15,
+        }
     }
 }
 
@@ -911,7 +956,11 @@ impl MpcTermConfig {
         let horizon = self.params.horizon_steps as f32 * self.params.dt_secs as f32;
         // The small offset keeps an exact ratio (0.7 s / 0.1 s) from rounding up in f32.
         let n = (horizon / solve_period.max(1e-6) - 1e-4).ceil();
-        if n.is_finite() && n >= 1.0 { n as usize + 1 } else { 2 }
+        if n.is_finite() && n >= 1.0 {
+            n as usize + 1
+        } else {
+            2
+        }
     }
 }
 
@@ -1043,19 +1092,34 @@ impl Default for AlgorithmConfig {
 }
 
 fn invalid(path: impl Into<String>, got: impl std::fmt::Display, expected: &str) -> ConfigError {
-    ConfigError::Invalid { path: path.into(), got: got.to_string(), expected: expected.to_string() }
+    ConfigError::Invalid {
+        path: path.into(),
+        got: got.to_string(),
+        expected: expected.to_string(),
+    }
 }
 
 fn check_pos(path: &str, v: f32) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(invalid(path, v, "a finite number > 0")) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(path, v, "a finite number > 0"))
+    }
 }
 
 /// Curriculum stages must start in increasing order; the error names the first that does not.
-fn check_increasing_starts(path: &str, starts: impl Iterator<Item = u64>) -> Result<(), ConfigError> {
+fn check_increasing_starts(
+    path: &str,
+    starts: impl Iterator<Item = u64>,
+) -> Result<(), ConfigError> {
     let mut last = 0u64;
     for (i, start) in starts.enumerate() {
         if start < last {
-            return Err(invalid(format!("{path}[{i}].start_step"), start, "stages in increasing start_step"));
+            return Err(invalid(
+                format!("{path}[{i}].start_step"),
+                start,
+                "stages in increasing start_step",
+            ));
         }
         last = start;
     }
@@ -1063,7 +1127,11 @@ fn check_increasing_starts(path: &str, starts: impl Iterator<Item = u64>) -> Res
 }
 
 fn check_nonneg(path: &str, v: f32) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(invalid(path, v, "a finite number ≥ 0")) }
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(path, v, "a finite number ≥ 0"))
+    }
 }
 
 fn check_unit(path: &str, v: f32) -> Result<(), ConfigError> {
@@ -1078,7 +1146,11 @@ fn check_range(path: &str, r: [f32; 2]) -> Result<(), ConfigError> {
     if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
         Ok(())
     } else {
-        Err(invalid(path, format!("[{}, {}]", r[0], r[1]), "[low, high] with low ≤ high"))
+        Err(invalid(
+            path,
+            format!("[{}, {}]", r[0], r[1]),
+            "[low, high] with low ≤ high",
+        ))
     }
 }
 
@@ -1091,28 +1163,44 @@ impl TaskConfig {
         }
         check_pos("env.scene.physics_dt_secs", e.scene.physics_dt_secs)?;
         if e.decimation == 0 {
-            return Err(invalid("env.decimation", 0, "at least 1 physics step per policy step"));
+            return Err(invalid(
+                "env.decimation",
+                0,
+                "at least 1 physics step per policy step",
+            ));
         }
         check_pos("env.episode_length_secs", e.episode_length_secs)?;
         let t = &e.commands.twist;
-        check_range("env.commands.twist.resampling_time_range_secs", t.resampling_time_range_secs)?;
+        check_range(
+            "env.commands.twist.resampling_time_range_secs",
+            t.resampling_time_range_secs,
+        )?;
         check_pos(
             "env.commands.twist.resampling_time_range_secs[0]",
             t.resampling_time_range_secs[0],
         )?;
         check_unit("env.commands.twist.rel_standing_envs", t.rel_standing_envs)?;
         check_unit("env.commands.twist.rel_heading_envs", t.rel_heading_envs)?;
-        check_nonneg("env.commands.twist.heading_control_stiffness", t.heading_control_stiffness)?;
+        check_nonneg(
+            "env.commands.twist.heading_control_stiffness",
+            t.heading_control_stiffness,
+        )?;
         validate_ranges("env.commands.twist.ranges", &t.ranges)?;
         let g = &e.commands.gait;
         check_pos("env.commands.gait.period_secs", g.period_secs)?;
         if !(g.duty_factor > 0.0 && g.duty_factor < 1.0) {
-            return Err(invalid("env.commands.gait.duty_factor", g.duty_factor, "in (0, 1)"));
+            return Err(invalid(
+                "env.commands.gait.duty_factor",
+                g.duty_factor,
+                "in (0, 1)",
+            ));
         }
         check_nonneg("env.commands.gait.moving_threshold", g.moving_threshold)?;
         check_unit("env.commands.gait.standing_decay", g.standing_decay)?;
-        for (group, cfg) in [("actor", &e.observations.actor), ("critic", &e.observations.critic)]
-        {
+        for (group, cfg) in [
+            ("actor", &e.observations.actor),
+            ("critic", &e.observations.critic),
+        ] {
             if cfg.terms.is_empty() {
                 return Err(invalid(
                     format!("env.observations.{group}.terms"),
@@ -1121,7 +1209,10 @@ impl TaskConfig {
                 ));
             }
             for (name, entry) in cfg.terms.iter() {
-                check_nonneg(&format!("env.observations.{group}.terms.{name}.noise"), entry.noise)?;
+                check_nonneg(
+                    &format!("env.observations.{group}.terms.{name}.noise"),
+                    entry.noise,
+                )?;
             }
         }
         check_pos("env.actions.joint_pos.scale", e.actions.joint_pos.scale)?;
@@ -1129,14 +1220,21 @@ impl TaskConfig {
         for (name, entry) in e.rewards.iter() {
             let p = format!("env.rewards.{name}");
             if !entry.weight.is_finite() {
-                return Err(invalid(format!("{p}.weight"), entry.weight, "a finite number"));
+                return Err(invalid(
+                    format!("{p}.weight"),
+                    entry.weight,
+                    "a finite number",
+                ));
             }
             validate_reward(&format!("{p}.term"), &entry.term)?;
             if entry.term.needs_mpc() && !e.mpc.enabled {
                 return Err(invalid(
                     "env.mpc.enabled",
                     false,
-                    &format!("true, because reward `{name}` ({}) reads MPC plans", entry.term.kind()),
+                    &format!(
+                        "true, because reward `{name}` ({}) reads MPC plans",
+                        entry.term.kind()
+                    ),
                 ));
             }
         }
@@ -1155,7 +1253,11 @@ impl TaskConfig {
                 }
                 TerminationTerm::IllegalContact { bodies } => {
                     if bodies.is_empty() {
-                        return Err(invalid(format!("{p}.bodies"), "[]", "at least one body name"));
+                        return Err(invalid(
+                            format!("{p}.bodies"),
+                            "[]",
+                            "at least one body name",
+                        ));
                     }
                 }
                 TerminationTerm::BaseHeightBelow { min_height_m } => {
@@ -1164,10 +1266,22 @@ impl TaskConfig {
             }
         }
         let ev = &e.events;
-        check_nonneg("env.events.reset_base.xy_half_range_m", ev.reset_base.xy_half_range_m)?;
-        check_range("env.events.reset_base.z_offset_range_m", ev.reset_base.z_offset_range_m)?;
-        check_nonneg("env.events.reset_base.yaw_half_range_rad", ev.reset_base.yaw_half_range_rad)?;
-        check_range("env.events.push_robot.interval_range_secs", ev.push_robot.interval_range_secs)?;
+        check_nonneg(
+            "env.events.reset_base.xy_half_range_m",
+            ev.reset_base.xy_half_range_m,
+        )?;
+        check_range(
+            "env.events.reset_base.z_offset_range_m",
+            ev.reset_base.z_offset_range_m,
+        )?;
+        check_nonneg(
+            "env.events.reset_base.yaw_half_range_rad",
+            ev.reset_base.yaw_half_range_rad,
+        )?;
+        check_range(
+            "env.events.push_robot.interval_range_secs",
+            ev.push_robot.interval_range_secs,
+        )?;
         check_pos(
             "env.events.push_robot.interval_range_secs[0]",
             ev.push_robot.interval_range_secs[0],
@@ -1181,21 +1295,51 @@ impl TaskConfig {
             check_nonneg(&format!("env.events.push_robot.{n}"), v)?;
         }
         let s = &ev.startup;
-        check_range("env.events.startup.foot_friction_range", s.foot_friction_range)?;
-        check_nonneg("env.events.startup.foot_friction_range[0]", s.foot_friction_range[0])?;
+        check_range(
+            "env.events.startup.foot_friction_range",
+            s.foot_friction_range,
+        )?;
+        check_nonneg(
+            "env.events.startup.foot_friction_range[0]",
+            s.foot_friction_range[0],
+        )?;
         check_nonneg("env.events.startup.encoder_bias_rad", s.encoder_bias_rad)?;
-        check_nonneg("env.events.startup.base_com_offset_xy_m", s.base_com_offset_xy_m)?;
-        check_nonneg("env.events.startup.base_com_offset_z_m", s.base_com_offset_z_m)?;
-        check_range("env.events.startup.pd_gain_scale_range", s.pd_gain_scale_range)?;
-        check_pos("env.events.startup.pd_gain_scale_range[0]", s.pd_gain_scale_range[0])?;
+        check_nonneg(
+            "env.events.startup.base_com_offset_xy_m",
+            s.base_com_offset_xy_m,
+        )?;
+        check_nonneg(
+            "env.events.startup.base_com_offset_z_m",
+            s.base_com_offset_z_m,
+        )?;
+        check_range(
+            "env.events.startup.pd_gain_scale_range",
+            s.pd_gain_scale_range,
+        )?;
+        check_pos(
+            "env.events.startup.pd_gain_scale_range[0]",
+            s.pd_gain_scale_range[0],
+        )?;
         check_range("env.events.startup.mass_scale_range", s.mass_scale_range)?;
-        check_pos("env.events.startup.mass_scale_range[0]", s.mass_scale_range[0])?;
+        check_pos(
+            "env.events.startup.mass_scale_range[0]",
+            s.mass_scale_range[0],
+        )?;
         let c = &e.curriculum;
-        check_increasing_starts("env.curriculum.command_stages", c.command_stages.iter().map(|st| st.start_step))?;
+        check_increasing_starts(
+            "env.curriculum.command_stages",
+            c.command_stages.iter().map(|st| st.start_step),
+        )?;
         for (i, st) in c.command_stages.iter().enumerate() {
-            validate_ranges(&format!("env.curriculum.command_stages[{i}].ranges"), &st.ranges)?;
+            validate_ranges(
+                &format!("env.curriculum.command_stages[{i}].ranges"),
+                &st.ranges,
+            )?;
         }
-        check_increasing_starts("env.curriculum.push_stages", c.push_stages.iter().map(|st| st.start_step))?;
+        check_increasing_starts(
+            "env.curriculum.push_stages",
+            c.push_stages.iter().map(|st| st.start_step),
+        )?;
         for (i, st) in c.push_stages.iter().enumerate() {
             check_nonneg(&format!("env.curriculum.push_stages[{i}].scale"), st.scale)?;
         }
@@ -1221,10 +1365,18 @@ impl TaskConfig {
             check_nonneg(&format!("env.mpc.landmark_alphas[{i}]"), *a)?;
         }
         if m.params.horizon_steps < 2 {
-            return Err(invalid("env.mpc.params.horizon_steps", m.params.horizon_steps, "at least 2"));
+            return Err(invalid(
+                "env.mpc.params.horizon_steps",
+                m.params.horizon_steps,
+                "at least 2",
+            ));
         }
         if let Err(err) = m.params.validate() {
-            return Err(invalid("env.mpc.params", err.to_string(), "valid centroidal MPC parameters"));
+            return Err(invalid(
+                "env.mpc.params",
+                err.to_string(),
+                "valid centroidal MPC parameters",
+            ));
         }
         if m.enabled {
             if (m.params.gait_period_secs as f32 - g.period_secs).abs() > 1e-6 {
@@ -1250,7 +1402,11 @@ impl TaskConfig {
             return Err(invalid("agent.num_steps_per_env", 0, "at least 1"));
         }
         if !(a.max_wall_secs.is_finite() && a.max_wall_secs >= 0.0) {
-            return Err(invalid("agent.max_wall_secs", a.max_wall_secs, "seconds ≥ 0 (0 = no limit)"));
+            return Err(invalid(
+                "agent.max_wall_secs",
+                a.max_wall_secs,
+                "seconds ≥ 0 (0 = no limit)",
+            ));
         }
         if a.save_interval == 0 {
             return Err(invalid("agent.save_interval", 0, "at least 1"));
@@ -1262,9 +1418,10 @@ impl TaskConfig {
                 "a checkpoint file name like model_100.pt",
             ));
         }
-        for (n, dims) in
-            [("actor_hidden_dims", &a.policy.actor_hidden_dims), ("critic_hidden_dims", &a.policy.critic_hidden_dims)]
-        {
+        for (n, dims) in [
+            ("actor_hidden_dims", &a.policy.actor_hidden_dims),
+            ("critic_hidden_dims", &a.policy.critic_hidden_dims),
+        ] {
             if dims.is_empty() || dims.contains(&0) {
                 return Err(invalid(
                     format!("agent.policy.{n}"),
@@ -1277,10 +1434,18 @@ impl TaskConfig {
         let al = &a.algorithm;
         check_pos("agent.algorithm.learning_rate", al.learning_rate)?;
         if al.schedule != "adaptive" && al.schedule != "fixed" {
-            return Err(invalid("agent.algorithm.schedule", &al.schedule, "\"adaptive\" or \"fixed\""));
+            return Err(invalid(
+                "agent.algorithm.schedule",
+                &al.schedule,
+                "\"adaptive\" or \"fixed\"",
+            ));
         }
         if al.num_learning_epochs == 0 {
-            return Err(invalid("agent.algorithm.num_learning_epochs", 0, "at least 1"));
+            return Err(invalid(
+                "agent.algorithm.num_learning_epochs",
+                0,
+                "at least 1",
+            ));
         }
         let batch = e.scene.num_envs * a.num_steps_per_env;
         if al.num_mini_batches == 0 || al.num_mini_batches > batch {
@@ -1353,25 +1518,39 @@ fn validate_reward(p: &str, term: &RewardTerm) -> Result<(), ConfigError> {
             if x.soft_ratio > 0.0 && x.soft_ratio <= 1.0 {
                 Ok(())
             } else {
-                Err(invalid(format!("{p}.soft_ratio"), x.soft_ratio, "a fraction in (0, 1]"))
+                Err(invalid(
+                    format!("{p}.soft_ratio"),
+                    x.soft_ratio,
+                    "a fraction in (0, 1]",
+                ))
             }
         }
         RewardTerm::FootClearance(x) | RewardTerm::FootSwingHeight(x) => {
             check_pos(&format!("{p}.target_height_m"), x.target_height_m)?;
             check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)
         }
-        RewardTerm::FootGait(x) => check_nonneg(&format!("{p}.command_threshold"), x.command_threshold),
+        RewardTerm::FootGait(x) => {
+            check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)
+        }
         RewardTerm::GaitReference(x) => {
             check_pos(&format!("{p}.sigma_rad"), x.sigma_rad)?;
             check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)?;
             for (name, v) in x.swing_offsets_rad.iter() {
                 if !v.is_finite() {
-                    return Err(invalid(format!("{p}.swing_offsets_rad.{name}"), *v, "a finite angle"));
+                    return Err(invalid(
+                        format!("{p}.swing_offsets_rad.{name}"),
+                        *v,
+                        "a finite angle",
+                    ));
                 }
             }
             for (i, suffix) in x.side_suffixes.iter().enumerate() {
                 if suffix.is_empty() {
-                    return Err(invalid(format!("{p}.side_suffixes[{i}]"), format!("{suffix:?}"), "a non-empty suffix"));
+                    return Err(invalid(
+                        format!("{p}.side_suffixes[{i}]"),
+                        format!("{suffix:?}"),
+                        "a non-empty suffix",
+                    ));
                 }
             }
             Ok(())
@@ -1379,7 +1558,9 @@ fn validate_reward(p: &str, term: &RewardTerm) -> Result<(), ConfigError> {
         RewardTerm::StandStill(x) | RewardTerm::FootSlip(x) => {
             check_nonneg(&format!("{p}.command_threshold"), x.command_threshold)
         }
-        RewardTerm::FeetTooNear(x) => check_nonneg(&format!("{p}.min_distance_m"), x.min_distance_m),
+        RewardTerm::FeetTooNear(x) => {
+            check_nonneg(&format!("{p}.min_distance_m"), x.min_distance_m)
+        }
         RewardTerm::MpcGrf(_)
         | RewardTerm::ActionRateL2(_)
         | RewardTerm::SoftLanding(_)

@@ -22,7 +22,10 @@ pub struct GaitClock {
 impl GaitClock {
     /// All phases 0, all standing.
     pub fn new(num_envs: usize) -> Self {
-        Self { phase_rad: vec![0.0; num_envs], moving: vec![false; num_envs] }
+        Self {
+            phase_rad: vec![0.0; num_envs],
+            moving: vec![false; num_envs],
+        }
     }
     /// φ of env `env` (0 for an unknown env).
     pub fn phase_rad(&self, env: usize) -> f32 {
@@ -50,7 +53,11 @@ impl GaitClock {
         let two_pi = 2.0 * std::f32::consts::PI;
         if command_speed(cmd) > cfg.moving_threshold {
             if !*m {
-                *p = if cmd[1] < 0.0 { std::f32::consts::PI } else { 0.0 };
+                *p = if cmd[1] < 0.0 {
+                    std::f32::consts::PI
+                } else {
+                    0.0
+                };
                 *m = true;
             }
             *p = (*p + two_pi * step_dt_secs / cfg.period_secs).rem_euclid(two_pi);
@@ -65,13 +72,19 @@ impl GaitClock {
 /// stance iff sin(φ + 2π·offset) < threshold.
 pub fn desired_stance(phase_rad: f32, offsets: [f32; 2], threshold: f32) -> [bool; 2] {
     let two_pi = 2.0 * std::f32::consts::PI;
-    [(phase_rad + two_pi * offsets[0]).sin() < threshold, (phase_rad + two_pi * offsets[1]).sin() < threshold]
+    [
+        (phase_rad + two_pi * offsets[0]).sin() < threshold,
+        (phase_rad + two_pi * offsets[1]).sin() < threshold,
+    ]
 }
 
 /// Swing flags of the MPC clock at φ (spec §4.1 `mpc_foot`): left swings iff sin(φ+π) ≥ 0,
 /// right iff sin φ ≥ 0.
 pub fn mpc_swing(phase_rad: f32) -> [bool; 2] {
-    [(phase_rad + std::f32::consts::PI).sin() >= 0.0, phase_rad.sin() >= 0.0]
+    [
+        (phase_rad + std::f32::consts::PI).sin() >= 0.0,
+        phase_rad.sin() >= 0.0,
+    ]
 }
 
 #[cfg(test)]

@@ -22,7 +22,7 @@ use mpcrl_sim::{BatchSim, RandomPush, RobotModel, Sensors, SimConfig};
 use super::commands::VelocityCommandTerm;
 use super::config::{RobotKind, TaskConfig, TerminationTerm};
 use super::error::EnvError;
-use super::gait::{command_speed, GaitClock, LEFT, RIGHT};
+use super::gait::{GaitClock, LEFT, RIGHT, command_speed};
 use super::math::{quat_rotate_inv, yaw_of};
 use super::mpc_term::MpcCommandTerm;
 use super::observations::{ObsGroup, ObsInputs};
@@ -144,14 +144,21 @@ pub fn sim_config(cfg: &TaskConfig) -> SimConfig {
     s.randomization.enabled = ev.startup.enabled;
     s.randomization.friction = ev.startup.foot_friction_range;
     s.randomization.link_mass_scale = ev.startup.mass_scale_range;
-    s.randomization.base_com_offset_m =
-        [ev.startup.base_com_offset_xy_m, ev.startup.base_com_offset_xy_m, ev.startup.base_com_offset_z_m];
+    s.randomization.base_com_offset_m = [
+        ev.startup.base_com_offset_xy_m,
+        ev.startup.base_com_offset_xy_m,
+        ev.startup.base_com_offset_z_m,
+    ];
     s.randomization.kp_scale = ev.startup.pd_gain_scale_range;
     s.randomization.kd_scale = ev.startup.pd_gain_scale_range;
     s.pushes.enabled = ev.push_robot.enabled;
     s.pushes.interval_secs = ev.push_robot.interval_range_secs;
     s.pushes.mode = RandomPush::Velocity {
-        max_linvel_mps: [ev.push_robot.lin_vel_xy_m_s, ev.push_robot.lin_vel_xy_m_s, ev.push_robot.lin_vel_z_m_s],
+        max_linvel_mps: [
+            ev.push_robot.lin_vel_xy_m_s,
+            ev.push_robot.lin_vel_xy_m_s,
+            ev.push_robot.lin_vel_z_m_s,
+        ],
         max_angvel_radps: [
             ev.push_robot.ang_vel_rp_rad_s,
             ev.push_robot.ang_vel_rp_rad_s,
@@ -166,12 +173,27 @@ pub fn sim_config(cfg: &TaskConfig) -> SimConfig {
 
 fn foot_index(model: &RobotModel, side: &str) -> Option<usize> {
     model.foot_sites.iter().position(|&site| {
-        model.sites.get(site).map(|s| s.name.to_ascii_lowercase().contains(side)).unwrap_or(false)
+        model
+            .sites
+            .get(site)
+            .map(|s| s.name.to_ascii_lowercase().contains(side))
+            .unwrap_or(false)
     })
 }
 
-fn frame_from_sensors(s: &Sensors, foot_idx: [usize; 2], illegal: &[usize], prev: &RobotFrame, dt: f32, first: bool) -> RobotFrame {
-    let mass = if s.total_mass_kg > 0.0 { s.total_mass_kg } else { 1.0 };
+fn frame_from_sensors(
+    s: &Sensors,
+    foot_idx: [usize; 2],
+    illegal: &[usize],
+    prev: &RobotFrame,
+    dt: f32,
+    first: bool,
+) -> RobotFrame {
+    let mass = if s.total_mass_kg > 0.0 {
+        s.total_mass_kg
+    } else {
+        1.0
+    };
     let mut feet = [FootState::default(); 2];
     for (slot, &i) in feet.iter_mut().zip(foot_idx.iter()) {
         if let Some(f) = s.feet.get(i) {
@@ -186,7 +208,11 @@ fn frame_from_sensors(s: &Sensors, foot_idx: [usize; 2], illegal: &[usize], prev
             [0.0; 3]
         } else {
             let p = prev.feet.get(foot).map(|f| f.pos_m).unwrap_or(slot.pos_m);
-            [(slot.pos_m[0] - p[0]) / dt, (slot.pos_m[1] - p[1]) / dt, (slot.pos_m[2] - p[2]) / dt]
+            [
+                (slot.pos_m[0] - p[0]) / dt,
+                (slot.pos_m[1] - p[1]) / dt,
+                (slot.pos_m[2] - p[2]) / dt,
+            ]
         };
     }
     let lm = s.linear_momentum_world_kgmps;
@@ -201,7 +227,9 @@ fn frame_from_sensors(s: &Sensors, foot_idx: [usize; 2], illegal: &[usize], prev
         joint_pos_rad: s.joint_pos_rad.clone(),
         joint_vel_rad_s: s.joint_vel_radps.clone(),
         feet,
-        illegal_contact: illegal.iter().any(|&b| s.body_ground_contact.get(b).copied().unwrap_or(false)),
+        illegal_contact: illegal
+            .iter()
+            .any(|&b| s.body_ground_contact.get(b).copied().unwrap_or(false)),
     }
 }
 
@@ -217,9 +245,10 @@ impl ManagerEnv {
             needs: needs.to_string(),
             robot: robot.to_string(),
         };
-        let left = foot_index(&model, "left").ok_or_else(|| missing("env.scene.robot", "a foot site named *left*"))?;
-        let right =
-            foot_index(&model, "right").ok_or_else(|| missing("env.scene.robot", "a foot site named *right*"))?;
+        let left = foot_index(&model, "left")
+            .ok_or_else(|| missing("env.scene.robot", "a foot site named *left*"))?;
+        let right = foot_index(&model, "right")
+            .ok_or_else(|| missing("env.scene.robot", "a foot site named *right*"))?;
         let mut illegal_bodies = Vec::new();
         for (name, term) in cfg.env.terminations.iter() {
             if let TerminationTerm::IllegalContact { bodies } = term {
@@ -249,7 +278,8 @@ impl ManagerEnv {
         let n = cfg.env.scene.num_envs;
         let sim_cfg = sim_config(cfg);
         let seed = cfg.agent.seed;
-        let sim = BatchSim::new(model.clone(), sim_cfg.clone(), n, seed).map_err(|e| EnvError::Sim(e.to_string()))?;
+        let sim = BatchSim::new(model.clone(), sim_cfg.clone(), n, seed)
+            .map_err(|e| EnvError::Sim(e.to_string()))?;
         let step_dt = cfg.env.step_dt_secs();
         let mut mpc_cfg = cfg.env.mpc.clone();
         if mpc_cfg.sync_to_robot {
@@ -258,7 +288,11 @@ impl ManagerEnv {
                 mpc_cfg.params.nominal_com_height_m = s.com_world_m[2] as f64;
             }
         }
-        let mpc = if cfg.env.mpc.enabled { Some(MpcCommandTerm::new(&mpc_cfg, n, step_dt)?) } else { None };
+        let mpc = if cfg.env.mpc.enabled {
+            Some(MpcCommandTerm::new(&mpc_cfg, n, step_dt)?)
+        } else {
+            None
+        };
         let actor = ObsGroup::new("actor", &cfg.env.observations.actor, nj, n);
         let critic = ObsGroup::new("critic", &cfg.env.observations.critic, nj, n);
         let spec = EnvSpec {
@@ -301,7 +335,10 @@ impl ManagerEnv {
             env_times: vec![0.0; n],
             global_step: 0,
             mpc_solved_last: false,
-            log: LogAcc { terminations: vec![0; cfg.env.terminations.len()], ..LogAcc::default() },
+            log: LogAcc {
+                terminations: vec![0; cfg.env.terminations.len()],
+                ..LogAcc::default()
+            },
             hooks: Vec::new(),
             seed,
             ground_z_m: 0.0,
@@ -367,14 +404,27 @@ impl ManagerEnv {
     }
     /// Applies a push to env `env` now (eval protocols).
     pub fn push(&mut self, env: usize, push: mpcrl_sim::Push) -> Result<(), EnvError> {
-        self.sim.push(env, push).map_err(|e| EnvError::Sim(e.to_string()))
+        self.sim
+            .push(env, push)
+            .map_err(|e| EnvError::Sim(e.to_string()))
     }
 
     fn read_frame(&mut self, env: usize, first: bool) {
-        let Some(s) = self.sim.sensors(env) else { return };
+        let Some(s) = self.sim.sensors(env) else {
+            return;
+        };
         let dt = self.spec.step_dt_secs.max(1e-6);
-        let Some(prev) = self.frames.get(env) else { return };
-        let f = frame_from_sensors(s, self.foot_sensor_index, &self.illegal_bodies, prev, dt, first);
+        let Some(prev) = self.frames.get(env) else {
+            return;
+        };
+        let f = frame_from_sensors(
+            s,
+            self.foot_sensor_index,
+            &self.illegal_bodies,
+            prev,
+            dt,
+            first,
+        );
         if let Some(slot) = self.frames.get_mut(env) {
             *slot = f;
         }
@@ -422,7 +472,11 @@ impl ManagerEnv {
 
     fn mpc_input(&self, env: usize) -> CentroidalInput {
         let f = self.frames.get(env).cloned().unwrap_or_default();
-        let mass = self.sim.sensors(env).map(|s| s.linear_momentum_world_kgmps).unwrap_or([0.0; 3]);
+        let mass = self
+            .sim
+            .sensors(env)
+            .map(|s| s.linear_momentum_world_kgmps)
+            .unwrap_or([0.0; 3]);
         let q = |foot: &FootState| {
             let q = foot.quat_xyzw;
             [q[3], q[0], q[1], q[2]]
@@ -443,7 +497,11 @@ impl ManagerEnv {
 
     fn command_and_mpc_update(&mut self) {
         let dt = self.spec.step_dt_secs;
-        let yaws: Vec<f32> = self.frames.iter().map(|f| yaw_of(f.base_quat_xyzw)).collect();
+        let yaws: Vec<f32> = self
+            .frames
+            .iter()
+            .map(|f| yaw_of(f.base_quat_xyzw))
+            .collect();
         self.commands.step(dt, &yaws);
         for env in 0..self.spec.num_envs {
             let cmd = self.commands.command(env);
@@ -452,7 +510,8 @@ impl ManagerEnv {
         self.mpc_solved_last = false;
         let solve = self.mpc.as_mut().map(|m| m.tick()).unwrap_or(false);
         if solve {
-            let inputs: Vec<CentroidalInput> = (0..self.spec.num_envs).map(|e| self.mpc_input(e)).collect();
+            let inputs: Vec<CentroidalInput> =
+                (0..self.spec.num_envs).map(|e| self.mpc_input(e)).collect();
             self.inputs = inputs;
             if let Some(m) = self.mpc.as_mut() {
                 m.solve(&self.inputs, &self.env_times);
@@ -461,7 +520,15 @@ impl ManagerEnv {
         }
         // Curricula: the last stage whose start has passed sets the ranges / the push scale.
         let step = self.global_step;
-        if let Some(stage) = self.cfg.env.curriculum.command_stages.iter().rev().find(|s| s.start_step <= step) {
+        if let Some(stage) = self
+            .cfg
+            .env
+            .curriculum
+            .command_stages
+            .iter()
+            .rev()
+            .find(|s| s.start_step <= step)
+        {
             if self.commands.ranges() != &stage.ranges {
                 self.commands.set_ranges(stage.ranges.clone());
             }
@@ -485,9 +552,11 @@ impl ManagerEnv {
     fn compute_observations(&mut self) {
         let nj = self.spec.action_dim;
         for env in 0..self.spec.num_envs {
-            let (Some(frame), Some(feet), Some(rng)) =
-                (self.frames.get(env), self.foot_hist.get(env), self.noise_rngs.get_mut(env))
-            else {
+            let (Some(frame), Some(feet), Some(rng)) = (
+                self.frames.get(env),
+                self.foot_hist.get(env),
+                self.noise_rngs.get_mut(env),
+            ) else {
                 continue;
             };
             let t = self.env_times.get(env).copied().unwrap_or(0.0);
@@ -510,7 +579,9 @@ impl ManagerEnv {
 
     fn terminate(&mut self, env: usize) -> (bool, bool) {
         let max_steps = self.spec.max_episode_steps;
-        let Some(f) = self.frames.get(env) else { return (false, false) };
+        let Some(f) = self.frames.get(env) else {
+            return (false, false);
+        };
         let steps = self.episode_steps.get(env).copied().unwrap_or(0);
         let non_finite = self.sim.sensors(env).map(|s| s.non_finite).unwrap_or(false);
         let mut terminal = non_finite;
@@ -522,9 +593,13 @@ impl ManagerEnv {
                     timeout |= h;
                     h
                 }
-                TerminationTerm::BadOrientation { limit_angle_rad } => f.tilt_rad() > *limit_angle_rad,
+                TerminationTerm::BadOrientation { limit_angle_rad } => {
+                    f.tilt_rad() > *limit_angle_rad
+                }
                 TerminationTerm::IllegalContact { .. } => f.illegal_contact,
-                TerminationTerm::BaseHeightBelow { min_height_m } => f.base_pos_m[2] - self.ground_z_m < *min_height_m,
+                TerminationTerm::BaseHeightBelow { min_height_m } => {
+                    f.base_pos_m[2] - self.ground_z_m < *min_height_m
+                }
             };
             if hit {
                 if let Some(c) = self.log.terminations.get_mut(i) {
@@ -540,7 +615,9 @@ impl ManagerEnv {
 
     /// Tracking metric of one env (spec §4.3), logged as Metrics/track_*.
     fn tracking(&self, env: usize) -> (f32, f32) {
-        let (Some(f), cmd) = (self.frames.get(env), self.commands.command(env)) else { return (0.0, 0.0) };
+        let (Some(f), cmd) = (self.frames.get(env), self.commands.command(env)) else {
+            return (0.0, 0.0);
+        };
         let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
         let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
         let lin = (-((cmd[0] - v[0]).powi(2) + (cmd[1] - v[1]).powi(2) + v[2] * v[2]) / 0.25).exp();
@@ -553,8 +630,16 @@ impl ManagerEnv {
         let nj = self.spec.action_dim;
         let clip = self.cfg.env.actions.joint_pos.clip;
         std::mem::swap(&mut self.actions, &mut self.prev_actions);
-        for (dst, src) in self.actions.iter_mut().zip(actions.iter().chain(std::iter::repeat(&0.0))) {
-            *dst = if src.is_finite() { src.clamp(-clip, clip) } else { 0.0 };
+        for (dst, src) in self
+            .actions
+            .iter_mut()
+            .zip(actions.iter().chain(std::iter::repeat(&0.0)))
+        {
+            *dst = if src.is_finite() {
+                src.clamp(-clip, clip)
+            } else {
+                0.0
+            };
         }
         if let Err(e) = self.sim.step_actions(&self.actions) {
             tracing::warn!("env: sim step failed: {e}");
@@ -588,10 +673,16 @@ impl ManagerEnv {
         // Rewards.
         let mode = self.cfg.env.mpc.landmark_mode;
         for env in 0..n {
-            let (Some(frame), Some(feet)) = (self.frames.get(env), self.foot_hist.get(env)) else { continue };
+            let (Some(frame), Some(feet)) = (self.frames.get(env), self.foot_hist.get(env)) else {
+                continue;
+            };
             let (plans, landmarks, inertia_inv) = match self.mpc.as_ref() {
                 Some(m) => (m.history(env), m.landmarks(), m.inertia_inv()),
-                None => (None, &self.no_mpc_landmarks, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+                None => (
+                    None,
+                    &self.no_mpc_landmarks,
+                    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                ),
             };
             let ctx = RewardContext {
                 frame,
@@ -600,7 +691,10 @@ impl ManagerEnv {
                 command: self.commands.command(env),
                 phase_rad: self.gait.phase_rad(env),
                 action: self.actions.get(env * nj..(env + 1) * nj).unwrap_or(&[]),
-                prev_action: self.prev_actions.get(env * nj..(env + 1) * nj).unwrap_or(&[]),
+                prev_action: self
+                    .prev_actions
+                    .get(env * nj..(env + 1) * nj)
+                    .unwrap_or(&[]),
                 prev_ang_mom: self.prev_ang_mom.get(env).copied().unwrap_or([0.0; 3]),
                 step_dt_secs: dt,
                 t_secs: self.env_times.get(env).copied().unwrap_or(0.0),
@@ -627,7 +721,8 @@ impl ManagerEnv {
         // Resets.
         self.reset_ids.clear();
         for env in 0..n {
-            let done = self.terminated.get(env).copied().unwrap_or(false) || self.truncated.get(env).copied().unwrap_or(false);
+            let done = self.terminated.get(env).copied().unwrap_or(false)
+                || self.truncated.get(env).copied().unwrap_or(false);
             if done {
                 self.reset_ids.push(env);
             }
@@ -684,7 +779,9 @@ impl ManagerEnv {
     /// Replaces the MPC parameters (Rebuild: the planner is rebuilt in place, plans kept).
     pub fn set_mpc_params(&mut self, params: mpcrl_mpc::CentroidalParams) -> Result<(), EnvError> {
         let Some(m) = self.mpc.as_mut() else {
-            return Err(EnvError::Mpc("this task has no MPC (env.mpc.enabled = false)".into()));
+            return Err(EnvError::Mpc(
+                "this task has no MPC (env.mpc.enabled = false)".into(),
+            ));
         };
         m.set_params(params.clone())?;
         self.cfg.env.mpc.params = params;
@@ -720,7 +817,11 @@ impl VecEnv for ManagerEnv {
         self.gait = GaitClock::new(n);
         let weights: Vec<(String, f32)> = {
             let t = self.rewards.table();
-            t.names.iter().cloned().zip(t.weights.iter().copied()).collect()
+            t.names
+                .iter()
+                .cloned()
+                .zip(t.weights.iter().copied())
+                .collect()
         };
         self.rewards = RewardManager::new(&self.cfg.env.rewards, n);
         for (name, w) in weights {
@@ -740,7 +841,10 @@ impl VecEnv for ManagerEnv {
             }
         }
         self.frames = vec![RobotFrame::default(); n];
-        self.log = LogAcc { terminations: vec![0; self.cfg.env.terminations.len()], ..LogAcc::default() };
+        self.log = LogAcc {
+            terminations: vec![0; self.cfg.env.terminations.len()],
+            ..LogAcc::default()
+        };
         self.initialise_all();
     }
 
@@ -754,18 +858,31 @@ impl VecEnv for ManagerEnv {
 
     fn step(&mut self, actions: &[f32]) -> StepResult<'_> {
         self.step_inner(actions);
-        StepResult { rewards: &self.reward_buf, terminated: &self.terminated, truncated: &self.truncated }
+        StepResult {
+            rewards: &self.reward_buf,
+            terminated: &self.terminated,
+            truncated: &self.truncated,
+        }
     }
 
     fn drain_log(&mut self) -> Vec<(String, f64)> {
         let mut out = Vec::new();
         self.rewards.drain_log(&mut out);
         if !self.cfg.env.curriculum.push_stages.is_empty() {
-            out.push(("Curriculum/push_scale".to_string(), f64::from(self.sim.config().pushes.scale)));
+            out.push((
+                "Curriculum/push_scale".to_string(),
+                f64::from(self.sim.config().pushes.scale),
+            ));
         }
         if self.log.episodes > 0 {
             let e = self.log.episodes as f64;
-            for ((name, _), c) in self.cfg.env.terminations.iter().zip(self.log.terminations.iter_mut()) {
+            for ((name, _), c) in self
+                .cfg
+                .env
+                .terminations
+                .iter()
+                .zip(self.log.terminations.iter_mut())
+            {
                 out.push((format!("Episode_Termination/{name}"), *c as f64 / e));
                 *c = 0;
             }
@@ -785,9 +902,15 @@ impl VecEnv for ManagerEnv {
                 let p = st.env_plans as f64;
                 out.push(("Mpc/failures".to_string(), st.failures as f64));
                 out.push(("Mpc/failure_rate".to_string(), st.failures as f64 / p));
-                out.push(("Mpc/max_iterations_rate".to_string(), st.max_iterations as f64 / p));
+                out.push((
+                    "Mpc/max_iterations_rate".to_string(),
+                    st.max_iterations as f64 / p,
+                ));
                 out.push(("Mpc/mean_iterations".to_string(), st.iterations as f64 / p));
-                out.push(("Mpc/solve_ms".to_string(), 1e3 * st.solve_secs / st.solves.max(1) as f64));
+                out.push((
+                    "Mpc/solve_ms".to_string(),
+                    1e3 * st.solve_secs / st.solves.max(1) as f64,
+                ));
             }
         }
         out.sort_by(|a, b| a.0.cmp(&b.0));

@@ -20,6 +20,6 @@ pub mod png;
 pub mod rewards;
 pub mod rng;
 pub mod state;
+pub mod tasks;
 pub mod term_map;
 pub mod train;
-pub mod tasks;

@@ -51,9 +51,21 @@ pub fn inverse3(m: [[f64; 3]; 3]) -> [[f32; 3]; 3] {
         return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     }
     let inv = [
-        [(e * i - f * h) / det, (c * h - b * i) / det, (b * f - c * e) / det],
-        [(f * g - d * i) / det, (a * i - c * g) / det, (c * d - a * f) / det],
-        [(d * h - e * g) / det, (b * g - a * h) / det, (a * e - b * d) / det],
+        [
+            (e * i - f * h) / det,
+            (c * h - b * i) / det,
+            (b * f - c * e) / det,
+        ],
+        [
+            (f * g - d * i) / det,
+            (a * i - c * g) / det,
+            (c * d - a * f) / det,
+        ],
+        [
+            (d * h - e * g) / det,
+            (b * g - a * h) / det,
+            (a * e - b * d) / det,
+        ],
     ];
     inv.map(|r| r.map(|v| v as f32))
 }
@@ -61,12 +73,15 @@ pub fn inverse3(m: [[f64; 3]; 3]) -> [[f32; 3]; 3] {
 impl MpcCommandTerm {
     /// A term for `num_envs` envs at policy step `step_dt_secs`.
     pub fn new(cfg: &MpcTermConfig, num_envs: usize, step_dt_secs: f32) -> Result<Self, EnvError> {
-        let planner =
-            CentroidalPlanner::new(cfg.params.clone(), num_envs).map_err(|e| EnvError::Mpc(e.to_string()))?;
+        let planner = CentroidalPlanner::new(cfg.params.clone(), num_envs)
+            .map_err(|e| EnvError::Mpc(e.to_string()))?;
         let p = cfg.plan_history_len(step_dt_secs);
         Ok(Self {
             inertia_inv: inverse3(cfg.params.inertia_kgm2),
-            landmarks: Landmarks { fractions: cfg.landmark_fractions.clone(), alphas: cfg.landmark_alphas.clone() },
+            landmarks: Landmarks {
+                fractions: cfg.landmark_fractions.clone(),
+                alphas: cfg.landmark_alphas.clone(),
+            },
             histories: vec![PlanHistory::new(p); num_envs],
             planner,
             steps: 0,
@@ -116,7 +131,9 @@ impl MpcCommandTerm {
 
     /// Live parameter edit (the planner keeps warm starts unless the horizon changes).
     pub fn set_params(&mut self, params: mpcrl_mpc::CentroidalParams) -> Result<(), EnvError> {
-        self.planner.set_params(params.clone()).map_err(|e| EnvError::Mpc(e.to_string()))?;
+        self.planner
+            .set_params(params.clone())
+            .map_err(|e| EnvError::Mpc(e.to_string()))?;
         self.inertia_inv = inverse3(params.inertia_kgm2);
         self.cfg.params = params;
         Ok(())
@@ -156,8 +173,15 @@ impl MpcCommandTerm {
             self.stats.env_plans += 1;
             self.stats.iterations += plan.iterations as u64;
             let finite = plan.states.iter().all(|s| s.iter().all(|v| v.is_finite()))
-                && plan.foot_wrenches.iter().all(|w| w.iter().all(|f| f.iter().all(|v| v.is_finite())));
-            let failed = !finite || matches!(plan.status, SolveStatus::NumericalError | SolveStatus::Infeasible);
+                && plan
+                    .foot_wrenches
+                    .iter()
+                    .all(|w| w.iter().all(|f| f.iter().all(|v| v.is_finite())));
+            let failed = !finite
+                || matches!(
+                    plan.status,
+                    SolveStatus::NumericalError | SolveStatus::Infeasible
+                );
             if failed || plan.states.is_empty() {
                 self.stats.failures += 1;
                 if let Some(f) = self.failures_per_env.get_mut(env) {
@@ -183,7 +207,10 @@ impl MpcCommandTerm {
     pub fn sliding_targets(&self, env: usize, t_secs: f64) -> Option<([f32; 3], [f32; 3])> {
         let p = self.histories.get(env)?.latest()?;
         let s = ((t_secs - p.solved_at_secs) / p.dt_secs as f64) as f32;
-        Some((p.sample(PlanQuantity::Com, s), p.sample(PlanQuantity::AngMom, s)))
+        Some((
+            p.sample(PlanQuantity::Com, s),
+            p.sample(PlanQuantity::AngMom, s),
+        ))
     }
 }
 
@@ -191,9 +218,17 @@ impl MpcCommandTerm {
 pub fn record_from_plan(plan: &CentroidalPlan, mass_kg: f32, solved_at_secs: f64) -> PlanRecord {
     let m = if mass_kg > 0.0 { mass_kg } else { 1.0 };
     let com: Vec<[f32; 3]> = plan.states.iter().map(|s| [s[0], s[1], s[2]]).collect();
-    let vel: Vec<[f32; 3]> = plan.states.iter().map(|s| [s[3] / m, s[4] / m, s[5] / m]).collect();
+    let vel: Vec<[f32; 3]> = plan
+        .states
+        .iter()
+        .map(|s| [s[3] / m, s[4] / m, s[5] / m])
+        .collect();
     let k: Vec<[f32; 3]> = plan.states.iter().map(|s| [s[6], s[7], s[8]]).collect();
-    let dt = if plan.dt_secs > 0.0 { plan.dt_secs } else { 0.07 };
+    let dt = if plan.dt_secs > 0.0 {
+        plan.dt_secs
+    } else {
+        0.07
+    };
     PlanRecord {
         solved_at_secs,
         dt_secs: dt,

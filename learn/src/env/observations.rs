@@ -67,7 +67,11 @@ pub fn write_term(kind: ObsKind, x: &ObsInputs<'_>, out: &mut Vec<f32>) {
         ObsKind::GaitClock => out.extend_from_slice(&[x.phase_rad.sin(), x.phase_rad.cos()]),
         ObsKind::FootHeight => out.extend(f.feet.iter().map(|ft| ft.pos_m[2] - x.ground_z_m)),
         ObsKind::FootAirTime => out.extend(x.feet.iter().map(|h| h.air_time_secs)),
-        ObsKind::FootContact => out.extend(f.feet.iter().map(|ft| if ft.in_contact { 1.0 } else { 0.0 })),
+        ObsKind::FootContact => out.extend(
+            f.feet
+                .iter()
+                .map(|ft| if ft.in_contact { 1.0 } else { 0.0 }),
+        ),
         ObsKind::FootContactForce => {
             for ft in &f.feet {
                 out.extend(ft.force_n.iter().map(|v| slog(*v)));
@@ -97,11 +101,17 @@ impl ObsGroup {
     /// A group named `name` from its config.
     pub fn new(name: &str, cfg: &ObsGroupConfig, num_joints: usize, num_envs: usize) -> Self {
         let terms_cfg: &TermMap<ObsEntry> = &cfg.terms;
-        let spec_terms: Vec<(String, usize)> =
-            terms_cfg.iter().map(|(n, e)| (n.to_string(), term_dim(e.kind, num_joints))).collect();
+        let spec_terms: Vec<(String, usize)> = terms_cfg
+            .iter()
+            .map(|(n, e)| (n.to_string(), term_dim(e.kind, num_joints)))
+            .collect();
         let dim = spec_terms.iter().map(|(_, d)| d).sum();
         Self {
-            spec: ObsGroupSpec { name: name.to_string(), dim, terms: spec_terms },
+            spec: ObsGroupSpec {
+                name: name.to_string(),
+                dim,
+                terms: spec_terms,
+            },
             terms: terms_cfg.iter().map(|(_, e)| (e.kind, e.noise)).collect(),
             noise: cfg.enable_noise,
             buffer: vec![0.0; num_envs * dim],

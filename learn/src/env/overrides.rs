@@ -82,7 +82,11 @@ pub fn parse_overrides(args: &[String]) -> Result<Vec<Override>, ConfigError> {
                 message: "empty path segment".to_string(),
             });
         }
-        out.push(Override { flag: arg.clone(), path, value });
+        out.push(Override {
+            flag: arg.clone(),
+            path,
+            value,
+        });
         i += 1;
     }
     Ok(out)
@@ -98,12 +102,19 @@ pub fn apply_overrides(tree: &mut toml::Table, overrides: &[Override]) -> Result
 
 fn apply_one(tree: &mut toml::Table, o: &Override) -> Result<(), ConfigError> {
     let Some((last, parents)) = o.path.split_last() else {
-        return Err(ConfigError::BadOverride { flag: o.flag.clone(), message: "empty path".into() });
+        return Err(ConfigError::BadOverride {
+            flag: o.flag.clone(),
+            message: "empty path".into(),
+        });
     };
     let mut table = tree;
     let mut walked: Vec<&str> = Vec::new();
     for seg in parents {
-        let parent = if walked.is_empty() { "<root>".to_string() } else { walked.join(".") };
+        let parent = if walked.is_empty() {
+            "<root>".to_string()
+        } else {
+            walked.join(".")
+        };
         let next = match table.get_mut(seg.as_str()) {
             Some(Value::Table(t)) => t,
             Some(_) => {
@@ -123,9 +134,17 @@ fn apply_one(tree: &mut toml::Table, o: &Override) -> Result<(), ConfigError> {
         walked.push(seg);
         table = next;
     }
-    let parent = if walked.is_empty() { "<root>".to_string() } else { walked.join(".") };
+    let parent = if walked.is_empty() {
+        "<root>".to_string()
+    } else {
+        walked.join(".")
+    };
     let Some(old) = table.get(last.as_str()) else {
-        return Err(ConfigError::UnknownPath { path: o.dotted(), segment: last.clone(), parent });
+        return Err(ConfigError::UnknownPath {
+            path: o.dotted(),
+            segment: last.clone(),
+            parent,
+        });
     };
     let new = convert(old, &o.value).map_err(|message| ConfigError::Invalid {
         path: o.dotted(),
@@ -137,7 +156,11 @@ fn apply_one(tree: &mut toml::Table, o: &Override) -> Result<(), ConfigError> {
 }
 
 fn join(walked: &[&str], seg: &str) -> String {
-    if walked.is_empty() { seg.to_string() } else { format!("{}.{seg}", walked.join(".")) }
+    if walked.is_empty() {
+        seg.to_string()
+    } else {
+        format!("{}.{seg}", walked.join("."))
+    }
 }
 
 /// Parses `text` as a TOML value (`key = <text>`).
@@ -157,9 +180,9 @@ fn parse_bool(text: &str) -> Option<bool> {
 
 fn convert(old: &Value, text: &str) -> Result<Value, String> {
     match old {
-        Value::Boolean(_) => {
-            parse_bool(text).map(Value::Boolean).ok_or_else(|| "a boolean (True/False)".to_string())
-        }
+        Value::Boolean(_) => parse_bool(text)
+            .map(Value::Boolean)
+            .ok_or_else(|| "a boolean (True/False)".to_string()),
         Value::Integer(_) => text
             .trim()
             .parse::<i64>()
@@ -167,7 +190,9 @@ fn convert(old: &Value, text: &str) -> Result<Value, String> {
             .map_err(|_| "an integer".to_string()),
         Value::Float(_) => {
             let t = text.trim();
-            t.parse::<f64>().map(Value::Float).map_err(|_| "a number".to_string())
+            t.parse::<f64>()
+                .map(Value::Float)
+                .map_err(|_| "a number".to_string())
         }
         Value::String(_) => Ok(Value::String(text.to_string())),
         Value::Array(items) => {
@@ -194,9 +219,7 @@ fn convert(old: &Value, text: &str) -> Result<Value, String> {
             Some(v @ Value::Table(_)) => Ok(v),
             _ => Err("an inline table like { kind = \"...\" }".to_string()),
         },
-        Value::Datetime(_) => {
-            parse_inline(text).ok_or_else(|| "a TOML date-time".to_string())
-        }
+        Value::Datetime(_) => parse_inline(text).ok_or_else(|| "a TOML date-time".to_string()),
     }
 }
 
@@ -210,8 +233,14 @@ mod tests {
 
     #[test]
     fn parses_kebab_equals_and_aliases() {
-        let o = parse_overrides(&args(&["--env.scene.num-envs", "64", "--agent.resume=True", "--seed", "7"]))
-            .unwrap();
+        let o = parse_overrides(&args(&[
+            "--env.scene.num-envs",
+            "64",
+            "--agent.resume=True",
+            "--seed",
+            "7",
+        ]))
+        .unwrap();
         assert_eq!(o[0].dotted(), "env.scene.num_envs");
         assert_eq!(o[0].value, "64");
         assert_eq!(o[1].dotted(), "agent.resume");
@@ -228,7 +257,8 @@ mod tests {
     #[test]
     fn converts_to_the_replaced_type() {
         let mut t: toml::Table =
-            toml::from_str("[a]\nflag = false\nn = 3\nx = 0.5\ns = \"q\"\nv = [1.0, 2.0]\n").unwrap();
+            toml::from_str("[a]\nflag = false\nn = 3\nx = 0.5\ns = \"q\"\nv = [1.0, 2.0]\n")
+                .unwrap();
         let o = parse_overrides(&args(&[
             "--a.flag", "True", "--a.n", "10", "--a.x", "2", "--a.s", "123", "--a.v", "3,4",
         ]))
@@ -239,7 +269,10 @@ mod tests {
         assert_eq!(a["n"], Value::Integer(10));
         assert_eq!(a["x"], Value::Float(2.0));
         assert_eq!(a["s"], Value::String("123".into()));
-        assert_eq!(a["v"], Value::Array(vec![Value::Float(3.0), Value::Float(4.0)]));
+        assert_eq!(
+            a["v"],
+            Value::Array(vec![Value::Float(3.0), Value::Float(4.0)])
+        );
     }
 
     #[test]
@@ -249,11 +282,18 @@ mod tests {
         let e = apply_overrides(&mut t, &o).unwrap_err();
         assert_eq!(
             e,
-            ConfigError::UnknownPath { path: "a.b.d".into(), segment: "d".into(), parent: "a.b".into() }
+            ConfigError::UnknownPath {
+                path: "a.b.d".into(),
+                segment: "d".into(),
+                parent: "a.b".into()
+            }
         );
         let o = parse_overrides(&args(&["--zz.c", "1"])).unwrap();
         let e = apply_overrides(&mut t, &o).unwrap_err();
-        assert!(e.to_string().contains("`zz.c`") && e.to_string().contains("<root>"), "{e}");
+        assert!(
+            e.to_string().contains("`zz.c`") && e.to_string().contains("<root>"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -261,6 +301,9 @@ mod tests {
         let mut t: toml::Table = toml::from_str("[a]\nn = 1\n").unwrap();
         let o = parse_overrides(&args(&["--a.n", "many"])).unwrap();
         let e = apply_overrides(&mut t, &o).unwrap_err();
-        assert!(e.to_string().contains("`a.n`") && e.to_string().contains("an integer"), "{e}");
+        assert!(
+            e.to_string().contains("`a.n`") && e.to_string().contains("an integer"),
+            "{e}"
+        );
     }
 }

@@ -8,7 +8,7 @@
 use super::config::{LandmarkMode, TaskConfig};
 use super::error::{ConfigError, EnvError};
 use super::manager_env::ManagerEnv;
-use super::overrides::{apply_overrides, Override};
+use super::overrides::{Override, apply_overrides};
 
 /// How a parameter may change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,17 +50,38 @@ pub fn param_specs(cfg: &TaskConfig) -> Vec<ParamSpec> {
         .env
         .rewards
         .names()
-        .map(|n| ParamSpec { path: format!("env.rewards.{n}.weight"), class: ParamClass::Live, unit: "" })
+        .map(|n| ParamSpec {
+            path: format!("env.rewards.{n}.weight"),
+            class: ParamClass::Live,
+            unit: "",
+        })
         .collect();
-    for (f, unit) in [("lin_vel_x_m_s", "m/s"), ("lin_vel_y_m_s", "m/s"), ("ang_vel_z_rad_s", "rad/s"), ("heading_rad", "rad")] {
-        out.push(ParamSpec { path: format!("env.commands.twist.ranges.{f}"), class: ParamClass::Live, unit });
+    for (f, unit) in [
+        ("lin_vel_x_m_s", "m/s"),
+        ("lin_vel_y_m_s", "m/s"),
+        ("ang_vel_z_rad_s", "rad/s"),
+        ("heading_rad", "rad"),
+    ] {
+        out.push(ParamSpec {
+            path: format!("env.commands.twist.ranges.{f}"),
+            class: ParamClass::Live,
+            unit,
+        });
     }
     if cfg.env.mpc.enabled {
-        out.push(ParamSpec { path: "env.mpc.landmark_mode".into(), class: ParamClass::Live, unit: "" });
+        out.push(ParamSpec {
+            path: "env.mpc.landmark_mode".into(),
+            class: ParamClass::Live,
+            unit: "",
+        });
         if let Ok(toml::Value::Table(t)) = toml::Value::try_from(&cfg.env.mpc.params) {
             for (k, v) in t.iter() {
                 if !v.is_table() {
-                    out.push(ParamSpec { path: format!("env.mpc.params.{k}"), class: ParamClass::Rebuild, unit: "" });
+                    out.push(ParamSpec {
+                        path: format!("env.mpc.params.{k}"),
+                        class: ParamClass::Rebuild,
+                        unit: "",
+                    });
                 }
             }
         }
@@ -69,7 +90,11 @@ pub fn param_specs(cfg: &TaskConfig) -> Vec<ParamSpec> {
 }
 
 fn bad(path: &str, got: &str, expected: &str) -> EnvError {
-    EnvError::Config(ConfigError::Invalid { path: path.into(), got: got.into(), expected: expected.into() })
+    EnvError::Config(ConfigError::Invalid {
+        path: path.into(),
+        got: got.into(),
+        expected: expected.into(),
+    })
 }
 
 impl ManagerEnv {
@@ -81,14 +106,22 @@ impl ManagerEnv {
         let parts: Vec<&str> = path.split('.').collect();
         match (class, parts.as_slice()) {
             (ParamClass::Live, ["env", "rewards", name, "weight"]) => {
-                let w: f32 = value.trim().parse().map_err(|_| bad(&path, value, "a number"))?;
+                let w: f32 = value
+                    .trim()
+                    .parse()
+                    .map_err(|_| bad(&path, value, "a number"))?;
                 if !self.set_reward_weight(name, w) {
-                    return Err(bad(&path, value, "an existing reward term and a finite weight"));
+                    return Err(bad(
+                        &path,
+                        value,
+                        "an existing reward term and a finite weight",
+                    ));
                 }
             }
             (ParamClass::Live, ["env", "commands", "twist", "ranges", _]) => {
                 let mut cfg = self.config().clone();
-                let ranges = edit_config(&mut cfg, &path, value).map(|c| c.env.commands.twist.ranges)?;
+                let ranges =
+                    edit_config(&mut cfg, &path, value).map(|c| c.env.commands.twist.ranges)?;
                 self.set_command_ranges(ranges);
             }
             (ParamClass::Live, ["env", "mpc", "landmark_mode"]) => {
@@ -104,7 +137,13 @@ impl ManagerEnv {
                 let params = edit_config(&mut cfg, &path, value)?.env.mpc.params;
                 self.set_mpc_params(params)?;
             }
-            _ => return Err(bad(&path, value, "a Live or Rebuild parameter (this one needs a restart)")),
+            _ => {
+                return Err(bad(
+                    &path,
+                    value,
+                    "a Live or Rebuild parameter (this one needs a restart)",
+                ));
+            }
         }
         Ok(class)
     }
@@ -112,9 +151,15 @@ impl ManagerEnv {
 
 fn edit_config(cfg: &mut TaskConfig, path: &str, value: &str) -> Result<TaskConfig, EnvError> {
     let mut table = toml::Table::try_from(&*cfg).map_err(|e| bad(path, value, &e.to_string()))?;
-    let o = Override { flag: path.to_string(), path: path.split('.').map(str::to_string).collect(), value: value.to_string() };
+    let o = Override {
+        flag: path.to_string(),
+        path: path.split('.').map(str::to_string).collect(),
+        value: value.to_string(),
+    };
     apply_overrides(&mut table, &[o])?;
-    let new: TaskConfig = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| bad(path, value, &e.to_string()))?;
+    let new: TaskConfig = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| bad(path, value, &e.to_string()))?;
     new.validate()?;
     Ok(new)
 }

@@ -50,7 +50,11 @@ impl PlanRecord {
         let mut out = Vec::with_capacity(n);
         for j in 0..n {
             let r = match (ang_mom.get(j), ang_mom.get(j + 1)) {
-                (Some(a), Some(b)) => [(b[0] - a[0]) / dt_secs, (b[1] - a[1]) / dt_secs, (b[2] - a[2]) / dt_secs],
+                (Some(a), Some(b)) => [
+                    (b[0] - a[0]) / dt_secs,
+                    (b[1] - a[1]) / dt_secs,
+                    (b[2] - a[2]) / dt_secs,
+                ],
                 _ => out.last().copied().unwrap_or([0.0; 3]),
             };
             out.push(r);
@@ -100,9 +104,16 @@ impl PlanRecord {
     /// The foot forces of the stage that covers env time `t_secs` (stage 0 before the solve).
     pub fn forces_at(&self, t_secs: f64) -> [[f32; 3]; 2] {
         let k = ((t_secs - self.solved_at_secs) / self.dt_secs as f64).floor();
-        let k = if k.is_finite() && k > 0.0 { k as usize } else { 0 };
+        let k = if k.is_finite() && k > 0.0 {
+            k as usize
+        } else {
+            0
+        };
         let last = self.foot_forces_n.len().saturating_sub(1);
-        self.foot_forces_n.get(k.min(last)).copied().unwrap_or([[0.0; 3]; 2])
+        self.foot_forces_n
+            .get(k.min(last))
+            .copied()
+            .unwrap_or([[0.0; 3]; 2])
     }
 }
 
@@ -123,7 +134,10 @@ impl Landmarks {
     }
     /// Lead times τ_ℓ = (s_ℓ + 1)·dt after the solve [s].
     pub fn lead_times_secs(&self, n: usize, dt_secs: f32) -> Vec<f32> {
-        self.stage_positions(n).iter().map(|s| (s + 1.0) * dt_secs).collect()
+        self.stage_positions(n)
+            .iter()
+            .map(|s| (s + 1.0) * dt_secs)
+            .collect()
     }
 }
 
@@ -137,7 +151,10 @@ pub struct PlanHistory {
 impl PlanHistory {
     /// An empty history of at most `capacity` plans (at least 1).
     pub fn new(capacity: usize) -> Self {
-        Self { capacity: capacity.max(1), plans: VecDeque::new() }
+        Self {
+            capacity: capacity.max(1),
+            plans: VecDeque::new(),
+        }
     }
     /// Appends a plan, dropping the oldest when full.
     pub fn push(&mut self, plan: PlanRecord) {
@@ -171,7 +188,11 @@ impl PlanHistory {
     /// oldest stored plan when none is that old (the history is still filling after a reset).
     pub fn plan_for_lead(&self, t_secs: f64, lead_secs: f32) -> Option<&PlanRecord> {
         let cutoff = t_secs - lead_secs as f64 + 1e-6;
-        self.plans.iter().rev().find(|p| p.solved_at_secs <= cutoff).or_else(|| self.plans.front())
+        self.plans
+            .iter()
+            .rev()
+            .find(|p| p.solved_at_secs <= cutoff)
+            .or_else(|| self.plans.front())
     }
 
     /// The landmark targets of quantity `q` at env time `t_secs`, one `(α_ℓ, x̂_ℓ)` per

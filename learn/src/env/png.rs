@@ -10,7 +10,11 @@ fn crc32(data: &[u8]) -> u32 {
     for (i, t) in table.iter_mut().enumerate() {
         let mut c = i as u32;
         for _ in 0..8 {
-            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
         }
         *t = c;
     }
@@ -94,7 +98,11 @@ pub fn line_chart(points: &[(f64, f64)], width: u32, height: u32) -> Vec<u8> {
         put(m, y, [160; 3]);
         put(w - m - 1, y, [160; 3]);
     }
-    let finite: Vec<(f64, f64)> = points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
+    let finite: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .collect();
     if let (Some(first), Some(_)) = (finite.first(), finite.last()) {
         let (mut x0, mut x1, mut y0, mut y1) = (first.0, first.0, first.1, first.1);
         for &(x, y) in &finite {
@@ -111,7 +119,8 @@ pub fn line_chart(points: &[(f64, f64)], width: u32, height: u32) -> Vec<u8> {
             y0 -= 1.0;
         }
         let px = |x: f64| m + 1 + ((x - x0) / (x1 - x0) * (w - 2 * m - 3) as f64).round() as i64;
-        let py = |y: f64| h - m - 2 - ((y - y0) / (y1 - y0) * (h - 2 * m - 3) as f64).round() as i64;
+        let py =
+            |y: f64| h - m - 2 - ((y - y0) / (y1 - y0) * (h - 2 * m - 3) as f64).round() as i64;
         if y0 < 0.0 && y1 > 0.0 {
             for x in m..w - m {
                 put(x, py(0.0), [210; 3]);
@@ -142,7 +151,10 @@ pub fn line_chart(points: &[(f64, f64)], width: u32, height: u32) -> Vec<u8> {
 pub fn write_chart(path: &Path, points: &[(f64, f64)]) -> Result<(), EnvError> {
     let (w, h) = (480, 240);
     let bytes = encode_rgb(w, h, &line_chart(points, w, h));
-    let io = |e: std::io::Error| EnvError::Io { path: path.display().to_string(), message: e.to_string() };
+    let io = |e: std::io::Error| EnvError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
     let mut f = std::fs::File::create(path).map_err(io)?;
     f.write_all(&bytes).map_err(io)
 }

@@ -9,7 +9,7 @@
 use super::config::{GaitReferenceParams, LandmarkMode, RewardEntry, RewardTerm};
 use super::gait::{command_speed, desired_stance, mpc_swing};
 use super::math::{norm_sq, quat_rotate_inv};
-use super::plan::{weighted_landmark_error, Landmarks, PlanHistory, PlanQuantity};
+use super::plan::{Landmarks, PlanHistory, PlanQuantity, weighted_landmark_error};
 use super::state::{FootHistory, JointInfo, RobotFrame};
 use super::term_map::TermMap;
 
@@ -57,7 +57,11 @@ fn mat_vec(m: &[[f32; 3]; 3], v: [f32; 3]) -> [f32; 3] {
 }
 
 /// The raw value of one term for one env (spec §4 formulas). `scratch` is reused storage.
-pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f32, [f32; 3])>) -> f32 {
+pub fn term_value(
+    term: &RewardTerm,
+    c: &RewardContext<'_>,
+    scratch: &mut Vec<(f32, [f32; 3])>,
+) -> f32 {
     let f = c.frame;
     let s_cmd = command_speed(c.command);
     match term {
@@ -88,12 +92,20 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
                 return 0.0;
             }
             let e_k = weighted_landmark_error(k, scratch, p.q_k);
-            plans.landmark_targets(c.mode, c.landmarks, PlanQuantity::AngMomRate, c.t_secs, scratch);
+            plans.landmark_targets(
+                c.mode,
+                c.landmarks,
+                PlanQuantity::AngMomRate,
+                c.t_secs,
+                scratch,
+            );
             let e_kd = weighted_landmark_error(k_rate, scratch, p.q_k_rate);
             -(p.w_k * e_k + p.w_k_rate * e_kd)
         }
         RewardTerm::MpcFoot(p) => {
-            let Some(latest) = c.plans.and_then(PlanHistory::latest) else { return 0.0 };
+            let Some(latest) = c.plans.and_then(PlanHistory::latest) else {
+                return 0.0;
+            };
             if s_cmd <= 0.1 {
                 return 1.0;
             }
@@ -101,9 +113,11 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             let mut sum = 0.0;
             let mut count = 0;
             for foot in 0..2 {
-                let (Some(true), Some(Some(target)), Some(fs)) =
-                    (swing.get(foot).copied(), latest.landing_targets_m.get(foot), f.feet.get(foot))
-                else {
+                let (Some(true), Some(Some(target)), Some(fs)) = (
+                    swing.get(foot).copied(),
+                    latest.landing_targets_m.get(foot),
+                    f.feet.get(foot),
+                ) else {
                     continue;
                 };
                 let dx = fs.pos_m[0] - target[0];
@@ -117,7 +131,9 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             let Some(plans) = c.plans else { return 0.0 };
             let forces = match (c.mode, plans.latest()) {
                 (_, None) => return 0.0,
-                (LandmarkMode::Plan, Some(p)) => p.foot_forces_n.first().copied().unwrap_or([[0.0; 3]; 2]),
+                (LandmarkMode::Plan, Some(p)) => {
+                    p.foot_forces_n.first().copied().unwrap_or([[0.0; 3]; 2])
+                }
                 (LandmarkMode::TimeAligned, Some(p)) => p.forces_at(c.t_secs),
             };
             let mut sq = 0.0;
@@ -157,7 +173,12 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             let mut acc = 0.0;
             for (j, q) in f.joint_pos_rad.iter().enumerate() {
                 let q0 = c.joints.default_pos_rad.get(j).copied().unwrap_or(0.0);
-                let name = c.joints.names.get(j).map(|n| n.to_ascii_lowercase()).unwrap_or_default();
+                let name = c
+                    .joints
+                    .names
+                    .get(j)
+                    .map(|n| n.to_ascii_lowercase())
+                    .unwrap_or_default();
                 let sig = p
                     .sigma_rad
                     .iter()
@@ -172,7 +193,9 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
         RewardTerm::DofPosLimits(p) => {
             let mut v = 0.0;
             for (j, q) in f.joint_pos_rad.iter().enumerate() {
-                let Some(Some([lo, hi])) = c.joints.limits_rad.get(j) else { continue };
+                let Some(Some([lo, hi])) = c.joints.limits_rad.get(j) else {
+                    continue;
+                };
                 let mid = 0.5 * (lo + hi);
                 let half = 0.5 * (hi - lo) * p.soft_ratio;
                 let (slo, shi) = (mid - half, mid + half);
@@ -184,9 +207,12 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             }
             v
         }
-        RewardTerm::ActionRateL2(_) => {
-            c.action.iter().zip(c.prev_action).map(|(a, b)| (a - b) * (a - b)).sum()
-        }
+        RewardTerm::ActionRateL2(_) => c
+            .action
+            .iter()
+            .zip(c.prev_action)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum(),
         RewardTerm::FootClearance(p) => {
             if s_cmd <= p.command_threshold {
                 return 0.0;
@@ -221,7 +247,12 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
                 return 0.0;
             }
             let desired = desired_stance(c.phase_rad, p.offsets, p.stance_threshold);
-            let hits = f.feet.iter().zip(desired.iter()).filter(|(ft, d)| ft.in_contact == **d).count();
+            let hits = f
+                .feet
+                .iter()
+                .zip(desired.iter())
+                .filter(|(ft, d)| ft.in_contact == **d)
+                .count();
             hits as f32 / 2.0
         }
         RewardTerm::GaitReference(p) => {
@@ -229,13 +260,18 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
             let two_pi = 2.0 * std::f32::consts::PI;
             let bump = |side: usize| {
                 let o = p.offsets.get(side).copied().unwrap_or(0.0);
-                if moving { (c.phase_rad + two_pi * o).sin().max(0.0) } else { 0.0 }
+                if moving {
+                    (c.phase_rad + two_pi * o).sin().max(0.0)
+                } else {
+                    0.0
+                }
             };
             let bumps = [bump(0), bump(1)];
             let mut sq = 0.0;
             for (j, q) in f.joint_pos_rad.iter().enumerate() {
                 let q0 = c.joints.default_pos_rad.get(j).copied().unwrap_or(0.0);
-                let q_ref = q0 + gait_reference_offset(p, c.joints.names.get(j).map(String::as_str), bumps);
+                let q_ref =
+                    q0 + gait_reference_offset(p, c.joints.names.get(j).map(String::as_str), bumps);
                 sq += (q - q_ref) * (q - q_ref);
             }
             (-sq.sqrt() / p.sigma_rad).exp()
@@ -293,7 +329,11 @@ pub fn term_value(term: &RewardTerm, c: &RewardContext<'_>, scratch: &mut Vec<(f
 pub fn gait_reference_offset(p: &GaitReferenceParams, name: Option<&str>, bumps: [f32; 2]) -> f32 {
     let Some(name) = name else { return 0.0 };
     let lower = name.to_ascii_lowercase();
-    let Some(side) = p.side_suffixes.iter().position(|s| lower.ends_with(&s.to_ascii_lowercase())) else {
+    let Some(side) = p
+        .side_suffixes
+        .iter()
+        .position(|s| lower.ends_with(&s.to_ascii_lowercase()))
+    else {
         return 0.0;
     };
     let offset = p
@@ -362,13 +402,21 @@ impl RewardManager {
     /// A manager for `num_envs` envs with the terms of `rewards` (in order).
     pub fn new(rewards: &TermMap<RewardEntry>, num_envs: usize) -> Self {
         let names: Vec<String> = rewards.names().map(str::to_string).collect();
-        let kinds = rewards.iter().map(|(_, e)| e.term.kind().to_string()).collect();
+        let kinds = rewards
+            .iter()
+            .map(|(_, e)| e.term.kind().to_string())
+            .collect();
         let weights = rewards.iter().map(|(_, e)| e.weight).collect();
         let terms = rewards.iter().map(|(_, e)| e.term.clone()).collect();
         let n = names.len();
         Self {
             terms,
-            table: TermTable { names, kinds, weights, raw: vec![0.0; num_envs * n] },
+            table: TermTable {
+                names,
+                kinds,
+                weights,
+                raw: vec![0.0; num_envs * n],
+            },
             episode_sums: vec![0.0; num_envs * n],
             finished: vec![0.0; n],
             finished_count: 0,
@@ -388,7 +436,9 @@ impl RewardManager {
         if !weight.is_finite() {
             return false;
         }
-        let Some(i) = self.table.names.iter().position(|n| n == name) else { return false };
+        let Some(i) = self.table.names.iter().position(|n| n == name) else {
+            return false;
+        };
         match self.table.weights.get_mut(i) {
             Some(w) => {
                 *w = weight;
@@ -425,7 +475,10 @@ impl RewardManager {
         let n = self.terms.len();
         let len = episode_secs.max(1e-6) as f64;
         for i in 0..n {
-            if let (Some(s), Some(acc)) = (self.episode_sums.get_mut(env * n + i), self.finished.get_mut(i)) {
+            if let (Some(s), Some(acc)) = (
+                self.episode_sums.get_mut(env * n + i),
+                self.finished.get_mut(i),
+            ) {
                 *acc += *s / len;
                 *s = 0.0;
             }

@@ -18,7 +18,9 @@ fn splitmix64(x: &mut u64) -> u64 {
 impl EnvRng {
     /// The stream of env `env` under `seed` (`stream` separates uses, e.g. noise vs events).
     pub fn new(seed: u64, env: u64, stream: u64) -> Self {
-        let mut x = seed ^ env.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ stream.wrapping_mul(0x8CB9_2BA7_2F3D_8DD7);
+        let mut x = seed
+            ^ env.wrapping_mul(0xD1B5_4A32_D192_ED03)
+            ^ stream.wrapping_mul(0x8CB9_2BA7_2F3D_8DD7);
         let a = splitmix64(&mut x);
         let b = splitmix64(&mut x);
         let mut s = [a as u32, (a >> 32) as u32, b as u32, (b >> 32) as u32];

@@ -64,7 +64,10 @@ impl RobotFrame {
     }
     /// Foot position relative to the CoM.
     pub fn foot_from_com(&self, foot: usize) -> [f32; 3] {
-        self.feet.get(foot).map(|f| sub(f.pos_m, self.com_m)).unwrap_or([0.0; 3])
+        self.feet
+            .get(foot)
+            .map(|f| sub(f.pos_m, self.com_m))
+            .unwrap_or([0.0; 3])
     }
 }
 
@@ -102,7 +105,10 @@ impl FootHistory {
     }
     /// Reset at episode start (feet on the ground).
     pub fn reset(&mut self) {
-        *self = Self { was_in_contact: true, ..Self::default() };
+        *self = Self {
+            was_in_contact: true,
+            ..Self::default()
+        };
     }
 }
 

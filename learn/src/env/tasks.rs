@@ -27,11 +27,17 @@ pub const TASKS: &[&str] = &[
 /// case-insensitive).
 pub fn canonical_task_name(name: &str) -> Option<&'static str> {
     let stripped = name.strip_prefix("Mjlab-").unwrap_or(name);
-    TASKS.iter().copied().find(|t| t.eq_ignore_ascii_case(stripped))
+    TASKS
+        .iter()
+        .copied()
+        .find(|t| t.eq_ignore_ascii_case(stripped))
 }
 
 fn unknown_task(name: &str) -> ConfigError {
-    ConfigError::UnknownTask { name: name.to_string(), known: TASKS.join(", ") }
+    ConfigError::UnknownTask {
+        name: name.to_string(),
+        known: TASKS.join(", "),
+    }
 }
 
 fn entry(weight: f32, term: RewardTerm) -> RewardEntry {
@@ -44,32 +50,72 @@ fn entry(weight: f32, term: RewardTerm) -> RewardEntry {
 /// disabled geoms and is a constant 1 (spec §4.2 note).
 fn regularisation(rewards: &mut TermMap<RewardEntry>) {
     let r = rewards;
-    r.insert("upright", entry(1.0, RewardTerm::Upright(TrackParams { std_sq: 0.2 })));
+    r.insert(
+        "upright",
+        entry(1.0, RewardTerm::Upright(TrackParams { std_sq: 0.2 })),
+    );
     r.insert("pose", entry(1.0, RewardTerm::Pose(PoseParams::default())));
-    r.insert("dof_pos_limits", entry(-1.0, RewardTerm::DofPosLimits(LimitParams::default())));
-    r.insert("action_rate_l2", entry(-0.25, RewardTerm::ActionRateL2(NoParams {})));
+    r.insert(
+        "dof_pos_limits",
+        entry(-1.0, RewardTerm::DofPosLimits(LimitParams::default())),
+    );
+    r.insert(
+        "action_rate_l2",
+        entry(-0.25, RewardTerm::ActionRateL2(NoParams {})),
+    );
     r.insert(
         "foot_clearance",
         entry(
             -4.0,
-            RewardTerm::FootClearance(FootHeightParams { target_height_m: 0.15, command_threshold: 0.05 }),
+            RewardTerm::FootClearance(FootHeightParams {
+                target_height_m: 0.15,
+                command_threshold: 0.05,
+            }),
         ),
     );
     r.insert(
         "foot_swing_height",
         entry(
             -0.25,
-            RewardTerm::FootSwingHeight(FootHeightParams { target_height_m: 0.10, command_threshold: 0.05 }),
+            RewardTerm::FootSwingHeight(FootHeightParams {
+                target_height_m: 0.10,
+                command_threshold: 0.05,
+            }),
         ),
     );
-    r.insert("soft_landing", entry(-1e-5, RewardTerm::SoftLanding(NoParams {})));
-    r.insert("foot_gait", entry(1.0, RewardTerm::FootGait(FootGaitParams::default())));
-    r.insert("stand_still", entry(-4.0, RewardTerm::StandStill(GatedParams { command_threshold: 0.1 })));
+    r.insert(
+        "soft_landing",
+        entry(-1e-5, RewardTerm::SoftLanding(NoParams {})),
+    );
+    r.insert(
+        "foot_gait",
+        entry(1.0, RewardTerm::FootGait(FootGaitParams::default())),
+    );
+    r.insert(
+        "stand_still",
+        entry(
+            -4.0,
+            RewardTerm::StandStill(GatedParams {
+                command_threshold: 0.1,
+            }),
+        ),
+    );
     r.insert(
         "foot_flat_orientation",
-        entry(1.0, RewardTerm::FootFlatOrientation(SigmaParams { sigma: 0.15 })),
+        entry(
+            1.0,
+            RewardTerm::FootFlatOrientation(SigmaParams { sigma: 0.15 }),
+        ),
     );
-    r.insert("feet_too_near", entry(-0.5, RewardTerm::FeetTooNear(DistanceParams { min_distance_m: 0.15 })));
+    r.insert(
+        "feet_too_near",
+        entry(
+            -0.5,
+            RewardTerm::FeetTooNear(DistanceParams {
+                min_distance_m: 0.15,
+            }),
+        ),
+    );
 }
 
 /// The biped's deviations from the Themis regularisation numbers (README "Design decisions"):
@@ -78,14 +124,26 @@ fn regularisation(rewards: &mut TermMap<RewardEntry>) {
 /// ≈ exp(−4) with the walking σ of 0.1 rad — and a 0.15 m swing clearance is beyond a gait
 /// this small; 0.08 m is about 10 % of the leg length, as 0.15 m is for Themis.
 fn biped_regularisation(rewards: &mut TermMap<RewardEntry>) {
-    if let Some(RewardEntry { term: RewardTerm::Pose(p), .. }) = rewards.get_mut("pose") {
-        for (joint, sigma) in [("hip_pitch", [0.025, 0.3, 0.4]), ("knee", [0.05, 0.6, 0.8]), ("ankle", [0.05, 0.3, 0.4])] {
+    if let Some(RewardEntry {
+        term: RewardTerm::Pose(p),
+        ..
+    }) = rewards.get_mut("pose")
+    {
+        for (joint, sigma) in [
+            ("hip_pitch", [0.025, 0.3, 0.4]),
+            ("knee", [0.05, 0.6, 0.8]),
+            ("ankle", [0.05, 0.3, 0.4]),
+        ] {
             if let Some(s) = p.sigma_rad.get_mut(joint) {
                 *s = sigma;
             }
         }
     }
-    if let Some(RewardEntry { term: RewardTerm::FootClearance(p), .. }) = rewards.get_mut("foot_clearance") {
+    if let Some(RewardEntry {
+        term: RewardTerm::FootClearance(p),
+        ..
+    }) = rewards.get_mut("foot_clearance")
+    {
         p.target_height_m = 0.08;
     }
 }
@@ -93,42 +151,98 @@ fn biped_regularisation(rewards: &mut TermMap<RewardEntry>) {
 /// The MPC landmark terms (spec §4.1, the released code's weights).
 fn mpc_terms(rewards: &mut TermMap<RewardEntry>) {
     let r = rewards;
-    r.insert("mpc_com", entry(2.0, RewardTerm::MpcCom(LandmarkExpParams { w: 1.0 })));
-    r.insert("mpc_lin_vel", entry(2.0, RewardTerm::MpcLinVel(LandmarkExpParams { w: 4.0 })));
-    r.insert("mpc_ang_vel", entry(4.0, RewardTerm::MpcAngVel(LandmarkExpParams { w: 2.0 })));
-    r.insert("mpc_ang_mom", entry(0.05, RewardTerm::MpcAngMom(MpcAngMomParams::default())));
-    r.insert("mpc_foot", entry(1.0, RewardTerm::MpcFoot(SigmaParams { sigma: 0.2 })));
+    r.insert(
+        "mpc_com",
+        entry(2.0, RewardTerm::MpcCom(LandmarkExpParams { w: 1.0 })),
+    );
+    r.insert(
+        "mpc_lin_vel",
+        entry(2.0, RewardTerm::MpcLinVel(LandmarkExpParams { w: 4.0 })),
+    );
+    r.insert(
+        "mpc_ang_vel",
+        entry(4.0, RewardTerm::MpcAngVel(LandmarkExpParams { w: 2.0 })),
+    );
+    r.insert(
+        "mpc_ang_mom",
+        entry(0.05, RewardTerm::MpcAngMom(MpcAngMomParams::default())),
+    );
+    r.insert(
+        "mpc_foot",
+        entry(1.0, RewardTerm::MpcFoot(SigmaParams { sigma: 0.2 })),
+    );
     r.insert("mpc_grf", entry(0.002, RewardTerm::MpcGrf(NoParams {})));
 }
 
 /// The pure-RL baseline terms that MPC-RL replaces (spec §4.3).
 fn baseline_terms(rewards: &mut TermMap<RewardEntry>) {
     let r = rewards;
-    r.insert("track_linear_velocity", entry(2.0, RewardTerm::TrackLinVel(TrackParams { std_sq: 0.25 })));
-    r.insert("track_angular_velocity", entry(2.0, RewardTerm::TrackAngVel(TrackParams { std_sq: 0.5 })));
-    r.insert("angular_momentum", entry(-0.02, RewardTerm::AngularMomentum(NoParams {})));
-    r.insert("body_ang_vel", entry(-0.05, RewardTerm::BodyAngVel(NoParams {})));
-    r.insert("foot_slip", entry(-0.1, RewardTerm::FootSlip(GatedParams { command_threshold: 0.05 })));
+    r.insert(
+        "track_linear_velocity",
+        entry(2.0, RewardTerm::TrackLinVel(TrackParams { std_sq: 0.25 })),
+    );
+    r.insert(
+        "track_angular_velocity",
+        entry(2.0, RewardTerm::TrackAngVel(TrackParams { std_sq: 0.5 })),
+    );
+    r.insert(
+        "angular_momentum",
+        entry(-0.02, RewardTerm::AngularMomentum(NoParams {})),
+    );
+    r.insert(
+        "body_ang_vel",
+        entry(-0.05, RewardTerm::BodyAngVel(NoParams {})),
+    );
+    r.insert(
+        "foot_slip",
+        entry(
+            -0.1,
+            RewardTerm::FootSlip(GatedParams {
+                command_threshold: 0.05,
+            }),
+        ),
+    );
 }
 
 fn terminations(robot: RobotKind) -> TermMap<TerminationTerm> {
     let mut t = TermMap::new();
     t.insert("time_out", TerminationTerm::TimeOut);
-    t.insert("fell_over", TerminationTerm::BadOrientation { limit_angle_rad: 70f32.to_radians() });
+    t.insert(
+        "fell_over",
+        TerminationTerm::BadOrientation {
+            limit_angle_rad: 70f32.to_radians(),
+        },
+    );
     let bodies = match robot {
-        RobotKind::Biped => vec!["pelvis".to_string(), "torso".to_string(), "base".to_string(), "shin".to_string(), "tibia".to_string()],
+        RobotKind::Biped => vec![
+            "pelvis".to_string(),
+            "torso".to_string(),
+            "base".to_string(),
+            "shin".to_string(),
+            "tibia".to_string(),
+        ],
         RobotKind::Themis => vec!["BASE_LINK".to_string(), "TIBIA".to_string()],
     };
-    t.insert("illegal_contact", TerminationTerm::IllegalContact { bodies });
+    t.insert(
+        "illegal_contact",
+        TerminationTerm::IllegalContact { bodies },
+    );
     t
 }
 
 /// The preset of a registered task (or alias).
 pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
     let canonical = canonical_task_name(name).ok_or_else(|| unknown_task(name))?;
-    let robot = if canonical.ends_with("Biped") { RobotKind::Biped } else { RobotKind::Themis };
+    let robot = if canonical.ends_with("Biped") {
+        RobotKind::Biped
+    } else {
+        RobotKind::Themis
+    };
     let with_mpc = canonical.starts_with("MPC-Guided");
-    let mut cfg = TaskConfig { task: canonical.to_string(), ..TaskConfig::default() };
+    let mut cfg = TaskConfig {
+        task: canonical.to_string(),
+        ..TaskConfig::default()
+    };
     cfg.env.scene.robot = robot;
     cfg.env.terminations = terminations(robot);
     let mut rewards = TermMap::new();
@@ -188,9 +302,18 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             // episodes end in a fall and the mean episode is 7 s of 20; without pushes the
             // episodes reach 19 s by 1.1M env steps (README "Design decisions").
             cfg.env.curriculum.push_stages = vec![
-                PushStage { start_step: 0, scale: 0.0 },
-                PushStage { start_step: 6000, scale: 0.5 },
-                PushStage { start_step: 12_000, scale: 1.0 },
+                PushStage {
+                    start_step: 0,
+                    scale: 0.0,
+                },
+                PushStage {
+                    start_step: 6000,
+                    scale: 0.5,
+                },
+                PushStage {
+                    start_step: 12_000,
+                    scale: 1.0,
+                },
             ];
             // 100 ADMM iterations instead of 200: the landmark rewards of the capped plans are
             // within 0.5 % (mpc_com, mpc_lin_vel, mpc_ang_vel) and 6 % (mpc_ang_mom) of fully
@@ -233,9 +356,12 @@ pub fn apply_override_args(base: &TaskConfig, args: &[String]) -> Result<TaskCon
         message: e.to_string(),
     })?;
     apply_overrides(&mut table, &overrides)?;
-    let cfg: TaskConfig = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
-        ConfigError::Parse { source_name: "overrides".to_string(), message: e.to_string() }
-    })?;
+    let cfg: TaskConfig = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Parse {
+            source_name: "overrides".to_string(),
+            message: e.to_string(),
+        })?;
     cfg.validate()?;
     Ok(cfg)
 }

@@ -14,7 +14,9 @@ pub struct TermMap<V> {
 
 impl<V> Default for TermMap<V> {
     fn default() -> Self {
-        Self { entries: Vec::new() }
+        Self {
+            entries: Vec::new(),
+        }
     }
 }
 
@@ -43,7 +45,10 @@ impl<V> TermMap<V> {
     }
     /// The entry named `name`, mutably.
     pub fn get_mut(&mut self, name: &str) -> Option<&mut V> {
-        self.entries.iter_mut().find(|(n, _)| n == name).map(|(_, v)| v)
+        self.entries
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
     }
     /// Entries in order.
     pub fn iter(&self) -> impl Iterator<Item = (&str, &V)> {

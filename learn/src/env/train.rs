@@ -23,7 +23,10 @@ use super::png::write_chart;
 use super::tasks;
 
 fn io_err(path: &Path, e: std::io::Error) -> EnvError {
-    EnvError::Io { path: path.display().to_string(), message: e.to_string() }
+    EnvError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
 }
 
 fn learner<E: std::fmt::Display>(e: E) -> EnvError {
@@ -51,7 +54,11 @@ pub fn to_ppo_config(cfg: &TaskConfig) -> PpoConfig {
     let al = &a.algorithm;
     let g = &mut p.algorithm;
     g.learning_rate = al.learning_rate;
-    g.schedule = if al.schedule == "fixed" { LrSchedule::Fixed } else { LrSchedule::Adaptive };
+    g.schedule = if al.schedule == "fixed" {
+        LrSchedule::Fixed
+    } else {
+        LrSchedule::Adaptive
+    };
     g.desired_kl = al.desired_kl;
     g.gamma = al.gamma;
     g.lam = al.lam;
@@ -79,12 +86,21 @@ pub fn utc_stamp(unix_secs: u64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
-    format!("{y:04}-{m:02}-{d:02}_{:02}-{:02}-{:02}", rem / 3600, (rem / 60) % 60, rem % 60)
+    format!(
+        "{y:04}-{m:02}-{d:02}_{:02}-{:02}-{:02}",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
 }
 
 /// The experiment folder name of a config (`agent.experiment_name`, else the task).
 pub fn experiment_name(cfg: &TaskConfig) -> String {
-    if cfg.agent.experiment_name.is_empty() { cfg.task.clone() } else { cfg.agent.experiment_name.clone() }
+    if cfg.agent.experiment_name.is_empty() {
+        cfg.task.clone()
+    } else {
+        cfg.agent.experiment_name.clone()
+    }
 }
 
 /// The newest run directory (by name) that holds a checkpoint; a run directory made for the
@@ -96,12 +112,19 @@ fn latest_run_with_checkpoint(exp_dir: &Path) -> Option<PathBuf> {
         .filter(|p| p.is_dir())
         .collect();
     runs.sort();
-    runs.into_iter().rev().find(|r| latest_checkpoint(r).is_some())
+    runs.into_iter()
+        .rev()
+        .find(|r| latest_checkpoint(r).is_some())
 }
 
 /// Checkpoint number of `model_<i>.pt`.
 pub fn checkpoint_iteration(path: &Path) -> Option<u32> {
-    path.file_name()?.to_str()?.strip_prefix("model_")?.strip_suffix(".pt")?.parse().ok()
+    path.file_name()?
+        .to_str()?
+        .strip_prefix("model_")?
+        .strip_suffix(".pt")?
+        .parse()
+        .ok()
 }
 
 /// The latest `model_<i>.pt` (highest i) in a run directory.
@@ -125,18 +148,26 @@ pub fn resume_checkpoint(cfg: &TaskConfig, runs_dir: &Path) -> Result<PathBuf, E
         })?
     } else {
         let p = Path::new(&cfg.agent.load_run);
-        if p.is_absolute() || p.exists() { p.to_path_buf() } else { exp_dir.join(p) }
+        if p.is_absolute() || p.exists() {
+            p.to_path_buf()
+        } else {
+            exp_dir.join(p)
+        }
     };
     let ck = if cfg.agent.load_checkpoint.is_empty() {
         latest_checkpoint(&run).ok_or_else(|| EnvError::Io {
             path: run.display().to_string(),
-            message: "no model_<i>.pt checkpoint in the run (agent.load_checkpoint is empty)".into(),
+            message: "no model_<i>.pt checkpoint in the run (agent.load_checkpoint is empty)"
+                .into(),
         })?
     } else {
         run.join(&cfg.agent.load_checkpoint)
     };
     if !ck.is_file() {
-        return Err(EnvError::Io { path: ck.display().to_string(), message: "checkpoint not found (agent.load_checkpoint)".into() });
+        return Err(EnvError::Io {
+            path: ck.display().to_string(),
+            message: "checkpoint not found (agent.load_checkpoint)".into(),
+        });
     }
     Ok(ck)
 }
@@ -176,12 +207,28 @@ pub struct TrainSummary {
 }
 
 fn metric_columns(cfg: &TaskConfig) -> Vec<String> {
-    let mut c: Vec<String> = cfg.env.rewards.names().map(|n| format!("Episode_Reward/{n}")).collect();
-    c.extend(cfg.env.terminations.names().map(|n| format!("Episode_Termination/{n}")));
+    let mut c: Vec<String> = cfg
+        .env
+        .rewards
+        .names()
+        .map(|n| format!("Episode_Reward/{n}"))
+        .collect();
+    c.extend(
+        cfg.env
+            .terminations
+            .names()
+            .map(|n| format!("Episode_Termination/{n}")),
+    );
     c.push("Metrics/track_lin_vel".into());
     c.push("Metrics/track_ang_vel".into());
     if cfg.env.mpc.enabled {
-        for n in ["failures", "failure_rate", "max_iterations_rate", "mean_iterations", "solve_ms"] {
+        for n in [
+            "failures",
+            "failure_rate",
+            "max_iterations_rate",
+            "mean_iterations",
+            "solve_ms",
+        ] {
             c.push(format!("Mpc/{n}"));
         }
     }
@@ -247,7 +294,9 @@ pub fn write_curves(run_dir: &Path) -> Result<usize, EnvError> {
     let csv = run_dir.join("metrics.csv");
     let text = std::fs::read_to_string(&csv).map_err(|e| io_err(&csv, e))?;
     let mut lines = text.lines();
-    let Some(header) = lines.next() else { return Ok(0) };
+    let Some(header) = lines.next() else {
+        return Ok(0);
+    };
     let cols: Vec<&str> = header.split(',').collect();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let dir = run_dir.join("curves");
@@ -278,7 +327,11 @@ pub type Progress<'p> = dyn FnMut(&IterationReport<'_>, &mut ManagerEnv) + Send 
 
 /// Runs PPO on the task of `cfg` (resolved and validated), writing a run directory under
 /// `runs_dir`. `progress` is called after every iteration.
-pub fn train(cfg: &TaskConfig, runs_dir: &Path, progress: &mut Progress<'_>) -> Result<TrainSummary, EnvError> {
+pub fn train(
+    cfg: &TaskConfig,
+    runs_dir: &Path,
+    progress: &mut Progress<'_>,
+) -> Result<TrainSummary, EnvError> {
     let env = ManagerEnv::new(cfg)?;
     train_with_env(cfg, env, runs_dir, progress)
 }
@@ -298,7 +351,10 @@ pub fn train_with_env(
 /// Creates a new run directory `runs_dir/<experiment>/<UTC time>[_<run_name>][-k]/` (`-k` when
 /// the name is taken) and returns it.
 pub fn new_run_dir(cfg: &TaskConfig, runs_dir: &Path) -> Result<PathBuf, EnvError> {
-    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
     let mut name = utc_stamp(now);
     if !cfg.agent.run_name.is_empty() {
         name = format!("{name}_{}", cfg.agent.run_name);
@@ -413,7 +469,12 @@ impl Trainer {
     /// Starts a run of `cfg` (resolved and validated; the env's config) on `env` in `run_dir`
     /// (made with [`new_run_dir`] under `runs_dir`): builds the learner (or loads the resume
     /// checkpoint, `agent.resume`), writes `config.toml` and the `metrics.csv` header.
-    pub fn new(cfg: &TaskConfig, mut env: ManagerEnv, runs_dir: &Path, run_dir: PathBuf) -> Result<Self, EnvError> {
+    pub fn new(
+        cfg: &TaskConfig,
+        mut env: ManagerEnv,
+        runs_dir: &Path,
+        run_dir: PathBuf,
+    ) -> Result<Self, EnvError> {
         let start = Instant::now();
         let threads = cfg.agent.num_threads;
         let pool = if threads > 0 {
@@ -421,7 +482,11 @@ impl Trainer {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
-                    .map_err(|e| EnvError::Learner(format!("thread pool of {threads} (agent.num_threads): {e}")))?,
+                    .map_err(|e| {
+                        EnvError::Learner(format!(
+                            "thread pool of {threads} (agent.num_threads): {e}"
+                        ))
+                    })?,
             )
         } else {
             None
@@ -430,12 +495,17 @@ impl Trainer {
             if cfg.agent.resume {
                 let ck = resume_checkpoint(cfg, runs_dir)?;
                 let spec = env.spec().clone();
-                let r = OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
+                let r =
+                    OnPolicyRunner::load_checkpoint(&ck, &spec, Some(&mut env)).map_err(learner)?;
                 // Curricula continue where the checkpointed run was.
                 env.set_global_step(u64::from(r.iteration()) * cfg.agent.num_steps_per_env as u64);
                 Ok((r, Some(ck)))
             } else {
-                Ok((OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed).map_err(learner)?, None))
+                Ok((
+                    OnPolicyRunner::new(env.spec(), to_ppo_config(cfg), cfg.agent.seed)
+                        .map_err(learner)?,
+                    None,
+                ))
             }
         })?;
         let cfg_path = run_dir.join("config.toml");
@@ -485,14 +555,17 @@ impl Trainer {
         gate: Option<&mut StepGate<'_>>,
         progress: &mut Progress<'_>,
     ) -> Result<IterationMetrics, EnvError> {
-        let Self { runner, env, pool, .. } = self;
+        let Self {
+            runner, env, pool, ..
+        } = self;
         let m = in_pool(pool.as_ref(), || match gate {
             Some(gate) => runner.learn_iteration(&mut Gated { env, gate }),
             None => runner.learn_iteration(env),
         })
         .map_err(learner)?;
         let wall = self.start.elapsed().as_secs_f64();
-        writeln!(self.csv, "{}", csv_row(&m, wall, &self.extra)).map_err(|e| io_err(&self.csv_path, e))?;
+        writeln!(self.csv, "{}", csv_row(&m, wall, &self.extra))
+            .map_err(|e| io_err(&self.csv_path, e))?;
         let it = self.runner.iteration();
         progress(
             &IterationReport {
@@ -515,7 +588,9 @@ impl Trainer {
 
     fn save_checkpoint(&mut self, it: u32) -> Result<(), EnvError> {
         let p = self.run_dir.join(checkpoint_file_name(it));
-        self.runner.save_checkpoint(&p, Some(&self.env)).map_err(learner)?;
+        self.runner
+            .save_checkpoint(&p, Some(&self.env))
+            .map_err(learner)?;
         self.last_ck = Some(p);
         self.saved_at = it;
         Ok(())
@@ -568,7 +643,17 @@ impl Trainer {
         if self.saved_at != it {
             self.save_checkpoint(it)?;
         }
-        let Self { runner, env, run_dir, csv, last_ck, by_clock, resumed_from, start, .. } = self;
+        let Self {
+            runner,
+            env,
+            run_dir,
+            csv,
+            last_ck,
+            by_clock,
+            resumed_from,
+            start,
+            ..
+        } = self;
         drop(csv);
         write_curves(&run_dir)?;
         let last_checkpoint = last_ck.unwrap_or_else(|| run_dir.join(checkpoint_file_name(it)));
@@ -587,7 +672,11 @@ impl Trainer {
 
 /// The config a checkpoint was trained with: `config.toml` beside it if present, else the
 /// task preset; then the overrides.
-pub fn config_for_checkpoint(task: &str, checkpoint: &Path, overrides: &[String]) -> Result<TaskConfig, EnvError> {
+pub fn config_for_checkpoint(
+    task: &str,
+    checkpoint: &Path,
+    overrides: &[String],
+) -> Result<TaskConfig, EnvError> {
     let beside = checkpoint.parent().map(|d| d.join("config.toml"));
     let base = match beside {
         Some(p) if p.is_file() => {
@@ -634,7 +723,11 @@ pub fn load_policy(checkpoint: &Path) -> Result<OnPolicyRunner, EnvError> {
 
 /// Fails when a loaded policy's actor inputs or action count do not match the env's (names the
 /// checkpoint and both shapes).
-pub fn check_policy_fits(env: &ManagerEnv, runner: &OnPolicyRunner, checkpoint: &Path) -> Result<(), EnvError> {
+pub fn check_policy_fits(
+    env: &ManagerEnv,
+    runner: &OnPolicyRunner,
+    checkpoint: &Path,
+) -> Result<(), EnvError> {
     let want = runner.env_spec().group("actor").map(|g| g.dim);
     let have = env.spec().group("actor").map(|g| g.dim);
     if want != have || runner.env_spec().action_dim != env.spec().action_dim {
@@ -691,7 +784,11 @@ pub fn play_with_hooks(
         env.add_hook(h);
     }
     let n = env.spec().num_envs;
-    let mut rep = PlayReport { steps, num_envs: n, ..PlayReport::default() };
+    let mut rep = PlayReport {
+        steps,
+        num_envs: n,
+        ..PlayReport::default()
+    };
     let mut sq = [0.0f64; 3];
     let mut count = 0u64;
     let mut reward = 0.0f64;
@@ -708,14 +805,21 @@ pub fn play_with_hooks(
     rep.rmse = sq.map(|s| (s / c).sqrt());
     rep.mean_step_reward = reward / (steps.max(1) as f64 * n.max(1) as f64);
     let log = env.drain_log();
-    let get = |k: &str| log.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(0.0);
+    let get = |k: &str| {
+        log.iter()
+            .find(|(n, _)| n == k)
+            .map(|(_, v)| *v)
+            .unwrap_or(0.0)
+    };
     rep.tracking = [get("Metrics/track_lin_vel"), get("Metrics/track_ang_vel")];
     Ok(rep)
 }
 
 fn accumulate_errors(env: &ManagerEnv, sq: &mut [f64; 3], count: &mut u64) {
     for e in 0..env.spec().num_envs {
-        let (Some(f), Some(cmd)) = (env.frame(e), env.commands().get(e)) else { continue };
+        let (Some(f), Some(cmd)) = (env.frame(e), env.commands().get(e)) else {
+            continue;
+        };
         if env.episode_step(e) == 0 {
             continue;
         }
@@ -742,7 +846,11 @@ pub struct VelocityRow {
 }
 
 /// Velocity-tracking RMSE (spec §7.1) for the training ranges and ranges 50 % wider.
-pub fn eval_velocity_rmse(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Result<Vec<VelocityRow>, EnvError> {
+pub fn eval_velocity_rmse(
+    cfg: &TaskConfig,
+    checkpoint: &Path,
+    steps: u32,
+) -> Result<Vec<VelocityRow>, EnvError> {
     let base = cfg.env.commands.twist.ranges.clone();
     let widen = |r: [f32; 2]| [1.5 * r[0], 1.5 * r[1]];
     let ood = VelocityRanges {
@@ -772,7 +880,12 @@ pub fn eval_velocity_rmse(cfg: &TaskConfig, checkpoint: &Path, steps: u32) -> Re
             let a = runner.act_inference(&obs, n).map_err(learner)?;
             let r = env.step(&a);
             falls += r.terminated.iter().filter(|t| **t).count() as u64;
-            ended += r.terminated.iter().zip(r.truncated).filter(|(a, b)| **a || **b).count() as u64;
+            ended += r
+                .terminated
+                .iter()
+                .zip(r.truncated)
+                .filter(|(a, b)| **a || **b)
+                .count() as u64;
             accumulate_errors(&env, &mut sq, &mut count);
         }
         let still_running = (0..n).filter(|&e| env.episode_step(e) > 0).count() as u64;
@@ -829,9 +942,15 @@ pub fn eval_push_recovery(
         for k in 0..end_step {
             if k == push_step {
                 for (e, mag) in magnitudes_n.iter().enumerate() {
-                    let yaw = env.frame(e).map(|f| super::math::yaw_of(f.base_quat_xyzw)).unwrap_or(0.0);
+                    let yaw = env
+                        .frame(e)
+                        .map(|f| super::math::yaw_of(f.base_quat_xyzw))
+                        .unwrap_or(0.0);
                     let a = yaw + (dir as f32).to_radians();
-                    let push = mpcrl_sim::Push::Force { force_world_n: [mag * a.cos(), mag * a.sin(), 0.0], duration_secs };
+                    let push = mpcrl_sim::Push::Force {
+                        force_world_n: [mag * a.cos(), mag * a.sin(), 0.0],
+                        duration_secs,
+                    };
                     env.push(e, push)?;
                 }
             }
@@ -842,7 +961,11 @@ pub fn eval_push_recovery(
                 *f |= *t;
             }
         }
-        let mut order: Vec<(f32, bool)> = magnitudes_n.iter().copied().zip(fell.iter().copied()).collect();
+        let mut order: Vec<(f32, bool)> = magnitudes_n
+            .iter()
+            .copied()
+            .zip(fell.iter().copied())
+            .collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut largest = 0.0;
         for (m, f) in &order {
@@ -851,7 +974,11 @@ pub fn eval_push_recovery(
             }
             largest = *m;
         }
-        rows.push(PushRow { direction_deg: dir, largest_survived_n: largest, tried_n: order.iter().map(|o| o.0).collect() });
+        rows.push(PushRow {
+            direction_deg: dir,
+            largest_survived_n: largest,
+            tried_n: order.iter().map(|o| o.0).collect(),
+        });
     }
     Ok(rows)
 }

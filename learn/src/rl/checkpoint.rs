@@ -125,23 +125,38 @@ impl Checkpoint {
     pub fn read(path: &Path) -> RlResult<Self> {
         let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
         let head = bytes.get(..20).ok_or_else(|| {
-            ck_err(path, format!("file is {} bytes, shorter than the 20-byte preamble", bytes.len()))
+            ck_err(
+                path,
+                format!(
+                    "file is {} bytes, shorter than the 20-byte preamble",
+                    bytes.len()
+                ),
+            )
         })?;
         if head.get(..8) != Some(MAGIC.as_slice()) {
-            return Err(ck_err(path, "magic: expected `MPCRLCK1` (not an mpcrl checkpoint)".to_string()));
+            return Err(ck_err(
+                path,
+                "magic: expected `MPCRLCK1` (not an mpcrl checkpoint)".to_string(),
+            ));
         }
         let mut v = [0u8; 4];
         v.copy_from_slice(head.get(8..12).unwrap_or(&[0; 4]));
         let version = u32::from_le_bytes(v);
         if version != FORMAT_VERSION {
-            return Err(ck_err(path, format!("format version: expected {FORMAT_VERSION}, got {version}")));
+            return Err(ck_err(
+                path,
+                format!("format version: expected {FORMAT_VERSION}, got {version}"),
+            ));
         }
         let mut h = [0u8; 8];
         h.copy_from_slice(head.get(12..20).unwrap_or(&[0; 8]));
         let hlen = usize::try_from(u64::from_le_bytes(h)).unwrap_or(usize::MAX);
-        let hbytes = bytes
-            .get(20..20usize.saturating_add(hlen))
-            .ok_or_else(|| ck_err(path, format!("header: expected {hlen} bytes, file truncated")))?;
+        let hbytes = bytes.get(20..20usize.saturating_add(hlen)).ok_or_else(|| {
+            ck_err(
+                path,
+                format!("header: expected {hlen} bytes, file truncated"),
+            )
+        })?;
         let header: CheckpointHeader = serde_json::from_slice(hbytes)
             .map_err(|e| ck_err(path, format!("header JSON: {e}")))?;
         let mut pos = 20 + hlen;
@@ -149,7 +164,13 @@ impl Checkpoint {
         for s in &header.sections {
             let nbytes = s.len.saturating_mul(4);
             let raw = bytes.get(pos..pos.saturating_add(nbytes)).ok_or_else(|| {
-                ck_err(path, format!("section `{}`: expected {} f32 values, file truncated", s.name, s.len))
+                ck_err(
+                    path,
+                    format!(
+                        "section `{}`: expected {} f32 values, file truncated",
+                        s.name, s.len
+                    ),
+                )
             })?;
             let vals = raw
                 .chunks_exact(4)
@@ -158,9 +179,17 @@ impl Checkpoint {
             arrays.push((s.name.clone(), vals));
             pos += nbytes;
         }
-        let env_bytes = bytes.get(pos..pos.saturating_add(header.env_state_len)).ok_or_else(|| {
-            ck_err(path, format!("env state: expected {} bytes, file truncated", header.env_state_len))
-        })?;
+        let env_bytes = bytes
+            .get(pos..pos.saturating_add(header.env_state_len))
+            .ok_or_else(|| {
+                ck_err(
+                    path,
+                    format!(
+                        "env state: expected {} bytes, file truncated",
+                        header.env_state_len
+                    ),
+                )
+            })?;
         if pos + header.env_state_len != bytes.len() {
             return Err(ck_err(
                 path,
@@ -190,7 +219,10 @@ impl Checkpoint {
         if v.len() != len {
             return Err(ck_err(
                 &self.path,
-                format!("section `{name}`: expected {len} values for this network, got {}", v.len()),
+                format!(
+                    "section `{name}`: expected {len} values for this network, got {}",
+                    v.len()
+                ),
             ));
         }
         Ok(v)
@@ -255,25 +287,53 @@ impl Checkpoint {
                     Ok(())
                 }
                 (None, None) => Ok(()),
-                _ => Err(ck_err(&ck.path, format!("{prefix}: enabled in the config but not saved, or vice versa"))),
+                _ => Err(ck_err(
+                    &ck.path,
+                    format!("{prefix}: enabled in the config but not saved, or vice versa"),
+                )),
             }
         };
         let policy = &mut runner.ppo.policy;
-        load_norm(&mut self, &mut policy.actor_normalizer, "actor_normalizer", h.actor_normalizer_count)?;
-        load_norm(&mut self, &mut policy.critic_normalizer, "critic_normalizer", h.critic_normalizer_count)?;
+        load_norm(
+            &mut self,
+            &mut policy.actor_normalizer,
+            "actor_normalizer",
+            h.actor_normalizer_count,
+        )?;
+        load_norm(
+            &mut self,
+            &mut policy.critic_normalizer,
+            "critic_normalizer",
+            h.critic_normalizer_count,
+        )?;
         runner.rng = Rng::from_state(h.rng);
         runner.iteration = h.iteration;
         runner.total_env_steps = h.total_env_steps;
         if h.episode_cur_reward_bits.len() != env_spec.num_envs
             || h.episode_cur_length.len() != env_spec.num_envs
         {
-            return Err(ck_err(&self.path, format!("episode statistics: expected {} envs", env_spec.num_envs)));
+            return Err(ck_err(
+                &self.path,
+                format!("episode statistics: expected {} envs", env_spec.num_envs),
+            ));
         }
         runner.episodes = EpisodeTracker {
-            cur_reward: h.episode_cur_reward_bits.iter().map(|&b| f64::from_bits(b)).collect(),
+            cur_reward: h
+                .episode_cur_reward_bits
+                .iter()
+                .map(|&b| f64::from_bits(b))
+                .collect(),
             cur_length: h.episode_cur_length.clone(),
-            rewards: h.episode_rewards_bits.iter().map(|&b| f64::from_bits(b)).collect::<VecDeque<_>>(),
-            lengths: h.episode_lengths_bits.iter().map(|&b| f64::from_bits(b)).collect::<VecDeque<_>>(),
+            rewards: h
+                .episode_rewards_bits
+                .iter()
+                .map(|&b| f64::from_bits(b))
+                .collect::<VecDeque<_>>(),
+            lengths: h
+                .episode_lengths_bits
+                .iter()
+                .map(|&b| f64::from_bits(b))
+                .collect::<VecDeque<_>>(),
         };
         runner.env_started = false;
         if let (Some(env), Some(state)) = (env, self.env_state.as_ref())
@@ -322,7 +382,12 @@ impl OnPolicyRunner {
             actor_normalizer_count: policy.actor_normalizer.as_ref().map(|n| n.count),
             critic_normalizer_count: policy.critic_normalizer.as_ref().map(|n| n.count),
             env_started: self.env_started,
-            episode_cur_reward_bits: self.episodes.cur_reward.iter().map(|v| v.to_bits()).collect(),
+            episode_cur_reward_bits: self
+                .episodes
+                .cur_reward
+                .iter()
+                .map(|v| v.to_bits())
+                .collect(),
             episode_cur_length: self.episodes.cur_length.clone(),
             episode_rewards_bits: self.episodes.rewards.iter().map(|v| v.to_bits()).collect(),
             episode_lengths_bits: self.episodes.lengths.iter().map(|v| v.to_bits()).collect(),
@@ -335,7 +400,8 @@ impl OnPolicyRunner {
                 .collect(),
             env_state_len: env_state.len(),
         };
-        let json = serde_json::to_vec(&header).map_err(|e| ck_err(path, format!("header JSON: {e}")))?;
+        let json =
+            serde_json::to_vec(&header).map_err(|e| ck_err(path, format!("header JSON: {e}")))?;
         let total: usize = arrays.iter().map(|(_, a)| a.len() * 4).sum();
         let mut out = Vec::with_capacity(20 + json.len() + total + env_state.len());
         out.extend_from_slice(MAGIC);

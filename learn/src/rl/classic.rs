@@ -165,7 +165,11 @@ impl VecEnv for CartPole {
         let pole_ml = POLE_MASS_KG * POLE_HALF_LENGTH_M;
         for e in 0..self.spec.num_envs {
             let a = actions.get(e).copied().unwrap_or(0.0);
-            let a = if a.is_finite() { a.clamp(-1.0, 1.0) } else { 0.0 };
+            let a = if a.is_finite() {
+                a.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
             let force = a * FORCE_MAX_N;
             let Some(s) = self
                 .state
@@ -280,7 +284,9 @@ impl VecEnv for CartPole {
         };
         let saved_n = u64_at(take(8)?);
         if saved_n != n as u64 {
-            return Err(format!("cartpole state: saved for {saved_n} envs, env has {n}"));
+            return Err(format!(
+                "cartpole state: saved for {saved_n} envs, env has {n}"
+            ));
         }
         let mut state = vec![0.0f32; n * 4];
         for v in state.iter_mut() {

@@ -204,7 +204,10 @@ fn count(path: &str, v: usize) -> RlResult<()> {
 
 fn widths(path: &str, dims: &[usize]) -> RlResult<()> {
     match dims.iter().position(|&d| d == 0) {
-        Some(i) => Err(bad(&format!("{path}[{i}]"), "layer width must be ≥ 1, got 0".to_string())),
+        Some(i) => Err(bad(
+            &format!("{path}[{i}]"),
+            "layer width must be ≥ 1, got 0".to_string(),
+        )),
         None => Ok(()),
     }
 }
@@ -217,10 +220,16 @@ impl PpoConfig {
             return Err(bad("save_interval", "must be ≥ 1, got 0".to_string()));
         }
         if self.actor_obs_group.is_empty() {
-            return Err(bad("actor_obs_group", "must name an observation group".to_string()));
+            return Err(bad(
+                "actor_obs_group",
+                "must name an observation group".to_string(),
+            ));
         }
         if self.critic_obs_group.is_empty() {
-            return Err(bad("critic_obs_group", "must name an observation group".to_string()));
+            return Err(bad(
+                "critic_obs_group",
+                "must name an observation group".to_string(),
+            ));
         }
         widths("actor.hidden_dims", &self.actor.hidden_dims)?;
         positive("actor.init_noise_std", self.actor.init_noise_std)?;
@@ -310,8 +319,8 @@ impl PpoConfig {
     }
 
     fn from_overlay(user: toml::Value) -> RlResult<Self> {
-        let base =
-            toml::Value::try_from(PpoConfig::default()).map_err(|e| RlError::Parse(e.to_string()))?;
+        let base = toml::Value::try_from(PpoConfig::default())
+            .map_err(|e| RlError::Parse(e.to_string()))?;
         let merged = overlay_value(base, user, "")?;
         let cfg: PpoConfig = merged
             .try_into()
@@ -382,7 +391,10 @@ fn overlay_value(base: toml::Value, user: toml::Value, path: &str) -> RlResult<t
             if let (toml::Value::Integer(_), toml::Value::Integer(i)) = (&b, &u)
                 && *i < 0
             {
-                return Err(bad(path, format!("must be a non-negative integer, got {i}")));
+                return Err(bad(
+                    path,
+                    format!("must be a non-negative integer, got {i}"),
+                ));
             }
             Ok(u)
         }

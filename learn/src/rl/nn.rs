@@ -52,7 +52,8 @@ pub fn exp_nonpositive(x: f32) -> f32 {
         + r * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0
-                    + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+                    + r * (1.0 / 24.0
+                        + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
     let scale = f32::from_bits((n_int.wrapping_add(127) as u32) << 23);
     p * scale
 }
@@ -100,10 +101,7 @@ impl Activation {
             Activation::Relu => grad.iter_mut().zip(y).for_each(|(g, &y)| {
                 *g = if y > 0.0 { *g } else { 0.0 };
             }),
-            Activation::Tanh => grad
-                .iter_mut()
-                .zip(y)
-                .for_each(|(g, &y)| *g *= 1.0 - y * y),
+            Activation::Tanh => grad.iter_mut().zip(y).for_each(|(g, &y)| *g *= 1.0 - y * y),
             Activation::Identity => {}
         }
     }
@@ -141,8 +139,16 @@ pub(crate) fn gemm(
         c.iter_mut().take(m * n).for_each(|v| *v *= beta);
         return Ok(());
     }
-    let (rsa, csa) = if a_t { (1, m as isize) } else { (k as isize, 1) };
-    let (rsb, csb) = if b_t { (1, k as isize) } else { (n as isize, 1) };
+    let (rsa, csa) = if a_t {
+        (1, m as isize)
+    } else {
+        (k as isize, 1)
+    };
+    let (rsb, csb) = if b_t {
+        (1, k as isize)
+    } else {
+        (n as isize, 1)
+    };
     // SAFETY: the largest offsets touched are (m−1)·rsa + (k−1)·csa < m·k ≤ a.len(),
     // (k−1)·rsb + (n−1)·csb < k·n ≤ b.len() and (m−1)·n + (n−1) < m·n ≤ c.len(), all checked
     // above; `c` is a unique borrow, so it does not alias `a` or `b`.
@@ -310,7 +316,18 @@ impl Mlp {
         for _ in 0..batch {
             out.extend_from_slice(b);
         }
-        gemm(batch, w.len() / out_dim.max(1), out_dim, 1.0, input, false, w, false, 1.0, out)?;
+        gemm(
+            batch,
+            w.len() / out_dim.max(1),
+            out_dim,
+            1.0,
+            input,
+            false,
+            w,
+            false,
+            1.0,
+            out,
+        )?;
         if l + 1 < self.layers.len() {
             self.shape.activation.apply(out);
         }
@@ -363,7 +380,9 @@ impl Network for Mlp {
         let n = self.layers.len();
         let mut acts = std::mem::take(&mut self.acts);
         acts.resize_with(n + 1, Vec::new);
-        let first = acts.first_mut().ok_or_else(|| shape_err("mlp acts", 1, 0))?;
+        let first = acts
+            .first_mut()
+            .ok_or_else(|| shape_err("mlp acts", 1, 0))?;
         first.clear();
         first.extend_from_slice(input);
         for l in 0..n {
@@ -391,7 +410,11 @@ impl Network for Mlp {
             return Err(shape_err("mlp grads", self.params.len(), grads.len()));
         }
         if self.acts.len() != self.layers.len() + 1 {
-            return Err(shape_err("mlp activations (forward_train first)", self.layers.len() + 1, self.acts.len()));
+            return Err(shape_err(
+                "mlp activations (forward_train first)",
+                self.layers.len() + 1,
+                self.acts.len(),
+            ));
         }
         let mut g = std::mem::take(&mut self.grad_a);
         let mut g_prev = std::mem::take(&mut self.grad_b);
@@ -412,7 +435,18 @@ impl Network for Mlp {
             let dw = grads
                 .get_mut(lay.w_offset..lay.w_offset + w_len)
                 .ok_or_else(|| shape_err("mlp dW", w_len, 0))?;
-            gemm(lay.in_dim, batch, lay.out_dim, 1.0, x, true, &g, false, 1.0, dw)?;
+            gemm(
+                lay.in_dim,
+                batch,
+                lay.out_dim,
+                1.0,
+                x,
+                true,
+                &g,
+                false,
+                1.0,
+                dw,
+            )?;
             let db = grads
                 .get_mut(lay.b_offset..lay.b_offset + lay.out_dim)
                 .ok_or_else(|| shape_err("mlp db", lay.out_dim, 0))?;
@@ -420,7 +454,18 @@ impl Network for Mlp {
             if self.ones.len() < batch {
                 self.ones.resize(batch, 1.0);
             }
-            gemm(1, batch, lay.out_dim, 1.0, &self.ones, false, &g, false, 1.0, db)?;
+            gemm(
+                1,
+                batch,
+                lay.out_dim,
+                1.0,
+                &self.ones,
+                false,
+                &g,
+                false,
+                1.0,
+                db,
+            )?;
             if l > 0 {
                 // dx = g·Wᵀ : [B × out]·[out × in]
                 let w = self
@@ -429,7 +474,18 @@ impl Network for Mlp {
                     .ok_or_else(|| shape_err("mlp W", w_len, 0))?;
                 g_prev.clear();
                 g_prev.resize(batch * lay.in_dim, 0.0);
-                gemm(batch, lay.out_dim, lay.in_dim, 1.0, &g, false, w, true, 0.0, &mut g_prev)?;
+                gemm(
+                    batch,
+                    lay.out_dim,
+                    lay.in_dim,
+                    1.0,
+                    &g,
+                    false,
+                    w,
+                    true,
+                    0.0,
+                    &mut g_prev,
+                )?;
                 std::mem::swap(&mut g, &mut g_prev);
             }
         }

@@ -41,7 +41,10 @@ impl EmpiricalNormalizer {
         let rate = batch as f64 / self.count as f64;
         let mut mean_x = vec![0.0f64; dim];
         for row in x.chunks_exact(dim) {
-            mean_x.iter_mut().zip(row).for_each(|(m, &v)| *m += v as f64);
+            mean_x
+                .iter_mut()
+                .zip(row)
+                .for_each(|(m, &v)| *m += v as f64);
         }
         mean_x.iter_mut().for_each(|m| *m /= batch as f64);
         let mut var_x = vec![0.0f64; dim];
@@ -74,7 +77,10 @@ impl EmpiricalNormalizer {
 
     /// The denominators `std + eps`, per feature (as the ONNX export uses them).
     pub fn denominators(&self) -> Vec<f32> {
-        self.var.iter().map(|v| v.max(0.0).sqrt() + self.eps).collect()
+        self.var
+            .iter()
+            .map(|v| v.max(0.0).sqrt() + self.eps)
+            .collect()
     }
 
     /// Normalises a `[batch × dim]` buffer in place.

@@ -222,7 +222,13 @@ fn value_info(name: &str, width: usize) -> ValueInfoProto {
     }
 }
 
-fn node(op: &str, name: &str, inputs: &[&str], output: &str, attribute: Vec<AttributeProto>) -> NodeProto {
+fn node(
+    op: &str,
+    name: &str,
+    inputs: &[&str],
+    output: &str,
+    attribute: Vec<AttributeProto>,
+) -> NodeProto {
     NodeProto {
         input: inputs.iter().map(|s| s.to_string()).collect(),
         output: vec![output.to_string()],
@@ -247,8 +253,20 @@ pub fn actor_model(actor: &Mlp, normalizer: Option<&EmpiricalNormalizer>) -> RlR
         }
         inits.push(tensor("obs_mean", &[n.dim()], &n.mean));
         inits.push(tensor("obs_std_plus_eps", &[n.dim()], &n.denominators()));
-        nodes.push(node("Sub", "normalize_sub", &[&cur, "obs_mean"], "obs_centered", vec![]));
-        nodes.push(node("Div", "normalize_div", &["obs_centered", "obs_std_plus_eps"], "obs_normalized", vec![]));
+        nodes.push(node(
+            "Sub",
+            "normalize_sub",
+            &[&cur, "obs_mean"],
+            "obs_centered",
+            vec![],
+        ));
+        nodes.push(node(
+            "Div",
+            "normalize_div",
+            &["obs_centered", "obs_std_plus_eps"],
+            "obs_normalized",
+            vec![],
+        ));
         cur = "obs_normalized".to_string();
     }
     let n_layers = actor.layers().len();
@@ -261,8 +279,18 @@ pub fn actor_model(actor: &Mlp, normalizer: Option<&EmpiricalNormalizer>) -> RlR
         inits.push(tensor(&wn, &[lay.in_dim, lay.out_dim], w));
         inits.push(tensor(&bn, &[lay.out_dim], b));
         let last = l + 1 == n_layers;
-        let gemm_out = if last { OUTPUT_NAME.to_string() } else { format!("layer{l}.linear") };
-        nodes.push(node("Gemm", &format!("layer{l}.gemm"), &[&cur, &wn, &bn], &gemm_out, vec![]));
+        let gemm_out = if last {
+            OUTPUT_NAME.to_string()
+        } else {
+            format!("layer{l}.linear")
+        };
+        nodes.push(node(
+            "Gemm",
+            &format!("layer{l}.gemm"),
+            &[&cur, &wn, &bn],
+            &gemm_out,
+            vec![],
+        ));
         cur = gemm_out;
         if !last {
             let act_out = format!("layer{l}.act");
@@ -281,7 +309,13 @@ pub fn actor_model(actor: &Mlp, normalizer: Option<&EmpiricalNormalizer>) -> RlR
                 Activation::Tanh => ("Tanh", vec![]),
                 Activation::Identity => ("Identity", vec![]),
             };
-            nodes.push(node(op, &format!("layer{l}.{}", op.to_lowercase()), &[&cur], &act_out, attrs));
+            nodes.push(node(
+                op,
+                &format!("layer{l}.{}", op.to_lowercase()),
+                &[&cur],
+                &act_out,
+                attrs,
+            ));
             cur = act_out;
         }
     }

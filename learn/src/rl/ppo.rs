@@ -258,10 +258,18 @@ impl ActorCritic {
             let s2 = -adv * clipped;
             surrogate_sum += s1.max(s2) as f64;
             let w1 = max_share(s1, s2);
-            let inside = if ratio >= 1.0 - eps && ratio <= 1.0 + eps { 1.0 } else { 0.0 };
+            let inside = if ratio >= 1.0 - eps && ratio <= 1.0 + eps {
+                1.0
+            } else {
+                0.0
+            };
             let d_ratio = -adv * (w1 + (1.0 - w1) * inside);
             // (A zero upstream gradient stays zero even when the ratio overflowed to ∞.)
-            let d_logp = if d_ratio == 0.0 { 0.0 } else { inv_b * d_ratio * ratio };
+            let d_logp = if d_ratio == 0.0 {
+                0.0
+            } else {
+                inv_b * d_ratio * ratio
+            };
             for (((g, &m), &a), (s, gs)) in gmu_i
                 .iter_mut()
                 .zip(mu_i)
@@ -301,7 +309,11 @@ impl ActorCritic {
                 let delta = v - old_v;
                 let vc = old_v + delta.clamp(-eps, eps);
                 let l2 = (vc - ret) * (vc - ret);
-                let inside = if delta >= -eps && delta <= eps { 1.0 } else { 0.0 };
+                let inside = if delta >= -eps && delta <= eps {
+                    1.0
+                } else {
+                    0.0
+                };
                 let dl2 = 2.0 * (vc - ret) * inside;
                 let w1 = max_share(l1, l2);
                 (l1.max(l2), w1 * dl1 + (1.0 - w1) * dl2)
@@ -410,8 +422,14 @@ mod tests {
         assert_ne!(before, after, "finite data moves the parameters");
         let (before, after, stats) = tiny_update(f32::NAN);
         assert_eq!(stats.skipped_nonfinite_steps, 4);
-        assert_eq!(before, after, "NaN advantages must not touch the parameters");
-        assert!(stats.surrogate_loss.is_nan(), "the NaN stays visible in the metrics");
+        assert_eq!(
+            before, after,
+            "NaN advantages must not touch the parameters"
+        );
+        assert!(
+            stats.surrogate_loss.is_nan(),
+            "the NaN stays visible in the metrics"
+        );
     }
 
     #[test]
@@ -506,8 +524,10 @@ impl Ppo {
         let mut stats = UpdateStats::default();
         let (mut ao, mut co, mut act, mut mu_old, mut sig_old) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let (mut lp_old, mut v_old, mut ret, mut adv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let (mut sum_v, mut sum_s, mut sum_e, mut sum_kl, mut sum_gn) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut lp_old, mut v_old, mut ret, mut adv) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut sum_v, mut sum_s, mut sum_e, mut sum_kl, mut sum_gn) =
+            (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for _epoch in 0..algo.num_learning_epochs {
             for m in 0..algo.num_mini_batches {
                 let idx = perm

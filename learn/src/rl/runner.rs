@@ -117,10 +117,14 @@ impl OnPolicyRunner {
         let da = group_dim(env_spec, &config.actor_obs_group, "actor_obs_group")?;
         let dc = group_dim(env_spec, &config.critic_obs_group, "critic_obs_group")?;
         if env_spec.num_envs == 0 {
-            return Err(RlError::EnvMismatch("env spec has num_envs = 0".to_string()));
+            return Err(RlError::EnvMismatch(
+                "env spec has num_envs = 0".to_string(),
+            ));
         }
         if env_spec.action_dim == 0 {
-            return Err(RlError::EnvMismatch("env spec has action_dim = 0".to_string()));
+            return Err(RlError::EnvMismatch(
+                "env spec has action_dim = 0".to_string(),
+            ));
         }
         let mut rng = Rng::seed_from_u64(seed);
         let policy = ActorCritic::new(&config, da, dc, env_spec.action_dim, &mut rng);
@@ -215,8 +219,16 @@ impl OnPolicyRunner {
             )));
         }
         for (field, group, dim) in [
-            ("actor_obs_group", &self.config.actor_obs_group, self.storage.actor_obs_dim),
-            ("critic_obs_group", &self.config.critic_obs_group, self.storage.critic_obs_dim),
+            (
+                "actor_obs_group",
+                &self.config.actor_obs_group,
+                self.storage.actor_obs_dim,
+            ),
+            (
+                "critic_obs_group",
+                &self.config.critic_obs_group,
+                self.storage.critic_obs_dim,
+            ),
         ] {
             let d = group_dim(s, group, field)?;
             if d != dim {
@@ -264,9 +276,12 @@ impl OnPolicyRunner {
                 let mut sq = 0.0f32;
                 for a in 0..a_dim {
                     let j = e * a_dim + a;
-                    let (Some(&m), Some(&s), Some(act), Some(sr)) =
-                        (mu.get(j), sigma.get(a), actions.get_mut(j), sigma_rows.get_mut(j))
-                    else {
+                    let (Some(&m), Some(&s), Some(act), Some(sr)) = (
+                        mu.get(j),
+                        sigma.get(a),
+                        actions.get_mut(j),
+                        sigma_rows.get_mut(j),
+                    ) else {
                         return Err(shape_err("action buffers", n * a_dim, j));
                     };
                     let z = self.rng.normal_f32();
@@ -334,7 +349,9 @@ impl OnPolicyRunner {
                 sigma: &sigma_rows,
             })?;
             // rsl_rl updates the normalisers with the observations that follow each step.
-            if self.ppo.policy.actor_normalizer.is_some() || self.ppo.policy.critic_normalizer.is_some() {
+            if self.ppo.policy.actor_normalizer.is_some()
+                || self.ppo.policy.critic_normalizer.is_some()
+            {
                 let next_a = obs(env, &actor_group, n * self.storage.actor_obs_dim)?;
                 let next_c = obs(env, &critic_group, n * self.storage.critic_obs_dim)?;
                 if let Some(nm) = self.ppo.policy.actor_normalizer.as_mut() {
@@ -404,19 +421,25 @@ impl OnPolicyRunner {
 }
 
 fn obs(env: &dyn VecEnv, group: &str, expected: usize) -> RlResult<Vec<f32>> {
-    let o = env.observations(group).ok_or_else(|| RlError::MissingObsGroup {
-        group: group.to_string(),
-        field: "observations".to_string(),
-        available: env
-            .spec()
-            .obs_groups
-            .iter()
-            .map(|g| g.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", "),
-    })?;
+    let o = env
+        .observations(group)
+        .ok_or_else(|| RlError::MissingObsGroup {
+            group: group.to_string(),
+            field: "observations".to_string(),
+            available: env
+                .spec()
+                .obs_groups
+                .iter()
+                .map(|g| g.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })?;
     if o.len() != expected {
-        return Err(shape_err(&format!("observations `{group}`"), expected, o.len()));
+        return Err(shape_err(
+            &format!("observations `{group}`"),
+            expected,
+            o.len(),
+        ));
     }
     Ok(o.to_vec())
 }

@@ -115,12 +115,24 @@ impl RolloutStorage {
     /// Appends one step; errors when full or on a shape mismatch.
     pub fn add(&mut self, t: &Transition<'_>) -> RlResult<()> {
         if self.step >= self.num_steps {
-            return Err(shape_err("rollout storage steps (full)", self.num_steps, self.step + 1));
+            return Err(shape_err(
+                "rollout storage steps (full)",
+                self.num_steps,
+                self.step + 1,
+            ));
         }
         let n = self.num_envs;
         let checks = [
-            ("transition actor_obs", t.actor_obs.len(), n * self.actor_obs_dim),
-            ("transition critic_obs", t.critic_obs.len(), n * self.critic_obs_dim),
+            (
+                "transition actor_obs",
+                t.actor_obs.len(),
+                n * self.actor_obs_dim,
+            ),
+            (
+                "transition critic_obs",
+                t.critic_obs.len(),
+                n * self.critic_obs_dim,
+            ),
             ("transition actions", t.actions.len(), n * self.action_dim),
             ("transition rewards", t.rewards.len(), n),
             ("transition dones", t.dones.len(), n),
@@ -209,7 +221,11 @@ pub fn compute_gae(
 ) -> RlResult<(Vec<f32>, Vec<f32>)> {
     let tn = rewards.len();
     if num_envs == 0 || tn % num_envs != 0 {
-        return Err(shape_err("gae rewards (multiple of num_envs)", num_envs, tn));
+        return Err(shape_err(
+            "gae rewards (multiple of num_envs)",
+            num_envs,
+            tn,
+        ));
     }
     if dones.len() != tn {
         return Err(shape_err("gae dones", tn, dones.len()));

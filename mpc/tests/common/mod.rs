@@ -43,7 +43,9 @@ pub fn random_ltv(rng: &mut Rng, nx: usize, nu: usize, n: usize) -> MpcProblem {
         e: vec![(0..nx).map(|_| rng.uniform(-0.05, 0.05)).collect()],
         x0: (0..nx).map(|_| rng.uniform(-1.0, 1.0)).collect(),
         u_prev: (0..nu).map(|_| rng.uniform(-0.2, 0.2)).collect(),
-        x_ref: (0..n).map(|_| (0..nx).map(|_| rng.uniform(-0.5, 0.5)).collect()).collect(),
+        x_ref: (0..n)
+            .map(|_| (0..nx).map(|_| rng.uniform(-0.5, 0.5)).collect())
+            .collect(),
         u_ref: vec![vec![0.0; nu]; n],
         weights: Weights {
             q_diag: (0..nx).map(|_| rng.uniform(1.0, 10.0)).collect(),
@@ -107,7 +109,12 @@ pub fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
     let mut rng = Rng(seed);
     (0..envs)
         .map(|_| {
-            mpcrl_mpc::centroidal::build_centroidal_problem(&params, &random_centroidal_input(&mut rng, &params), &[0.0; 12]).0
+            mpcrl_mpc::centroidal::build_centroidal_problem(
+                &params,
+                &random_centroidal_input(&mut rng, &params),
+                &[0.0; 12],
+            )
+            .0
         })
         .collect()
 }
