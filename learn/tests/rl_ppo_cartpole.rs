@@ -21,8 +21,20 @@ fn small_config() -> PpoConfig {
 
 #[test]
 fn ppo_solves_cartpole() {
+    solve(small_config());
+}
+
+/// The same with every mini-batch followed by its mirror image (x, ẋ, θ, θ̇, force → negated).
+#[test]
+fn ppo_with_mirror_augmentation_solves_cartpole() {
+    let mut c = small_config();
+    c.algorithm.symmetry.data_augmentation = true;
+    solve(c);
+}
+
+fn solve(config: PpoConfig) {
     let mut env = CartPole::new(64, 200);
-    let mut runner = OnPolicyRunner::new(env.spec(), small_config(), 42).expect("runner");
+    let mut runner = OnPolicyRunner::new(env.spec(), config, 42).expect("runner");
     let mut best = 0.0f64;
     let mut solved_at = None;
     for it in 0..150 {

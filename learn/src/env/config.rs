@@ -1070,6 +1070,9 @@ pub struct AlgorithmConfig {
     pub max_grad_norm: f32,
     /// Default true.
     pub use_clipped_value_loss: bool,
+    /// Left–right mirror augmentation (rsl_rl `symmetry_cfg`): `data_augmentation = true`
+    /// follows every mini-batch by its mirror image (`learn/src/env/mirror.rs`). Default off.
+    pub symmetry: crate::rl::config::SymmetryConfig,
 }
 
 impl Default for AlgorithmConfig {
@@ -1087,6 +1090,7 @@ impl Default for AlgorithmConfig {
             desired_kl: 0.01,
             max_grad_norm: 1.0,
             use_clipped_value_loss: true,
+            symmetry: crate::rl::config::SymmetryConfig::default(),
         }
     }
 }

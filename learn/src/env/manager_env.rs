@@ -24,12 +24,14 @@ use super::config::{RobotKind, TaskConfig, TerminationTerm};
 use super::error::EnvError;
 use super::gait::{GaitClock, LEFT, RIGHT, command_speed};
 use super::math::{quat_rotate_inv, yaw_of};
+use super::mirror;
 use super::mpc_term::MpcCommandTerm;
 use super::observations::{ObsGroup, ObsInputs};
 use super::plan::{Landmarks, PlanHistory};
 use super::rewards::{RewardContext, RewardManager, TermTable};
 use super::rng::EnvRng;
 use super::state::{FootHistory, FootState, JointInfo, RobotFrame};
+use crate::rl::symmetry::Symmetry;
 use crate::rl::vec_env::{EnvSpec, StepResult, VecEnv};
 
 /// What a per-step hook sees (for recordings and viewers; `learn` knows no recorder).
@@ -803,6 +805,34 @@ impl ManagerEnv {
 impl VecEnv for ManagerEnv {
     fn spec(&self) -> &EnvSpec {
         &self.spec
+    }
+
+    fn symmetry(&self) -> Result<Symmetry, String> {
+        let names: Vec<String> = self.model.joints.iter().map(|j| j.name.clone()).collect();
+        // Axes in the root frame at zero joint angles (the chain of parent-from-body rotations).
+        let root_from_body = |mut b: usize| {
+            let mut pose = mpcrl_sim::Pose3::IDENTITY;
+            while let Some(body) = self.model.bodies.get(b) {
+                let Some(parent) = body.parent else { break };
+                pose = body.parent_from_body.compose(&pose);
+                b = parent;
+            }
+            pose
+        };
+        let axes: Vec<[f32; 3]> = self
+            .model
+            .joints
+            .iter()
+            .map(|j| root_from_body(j.body).rotate_vector(j.axis_body))
+            .collect();
+        let joints = mirror::joint_mirror(&names, &axes)
+            .map_err(|e| format!("robot `{}` has no left-right mirror: {e}", self.model.name))?;
+        let obs = &self.cfg.env.observations;
+        Ok(Symmetry {
+            actor_obs: mirror::group_mirror(obs.actor.terms.iter().map(|(_, e)| e.kind), &joints),
+            critic_obs: mirror::group_mirror(obs.critic.terms.iter().map(|(_, e)| e.kind), &joints),
+            actions: joints,
+        })
     }
 
     fn reset_all(&mut self, seed: u64) {

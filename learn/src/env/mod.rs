@@ -11,6 +11,7 @@ pub mod error;
 pub mod gait;
 pub mod manager_env;
 pub mod math;
+pub mod mirror;
 pub mod mpc_term;
 pub mod observations;
 pub mod overrides;

@@ -64,6 +64,7 @@ pub fn to_ppo_config(cfg: &TaskConfig) -> PpoConfig {
     g.lam = al.lam;
     g.clip_param = al.clip_param;
     g.use_clipped_value_loss = al.use_clipped_value_loss;
+    g.symmetry = al.symmetry.clone();
     g.value_loss_coef = al.value_loss_coef;
     g.entropy_coef = al.entropy_coef;
     g.max_grad_norm = al.max_grad_norm;
@@ -415,6 +416,9 @@ impl VecEnv for Gated<'_, '_> {
     }
     fn drain_log(&mut self) -> Vec<(String, f64)> {
         self.env.drain_log()
+    }
+    fn symmetry(&self) -> Result<crate::rl::symmetry::Symmetry, String> {
+        self.env.symmetry()
     }
     fn save_state(&self) -> Option<Vec<u8>> {
         self.env.save_state()

@@ -137,6 +137,25 @@ impl CartPole {
 }
 
 impl VecEnv for CartPole {
+    /// Reflection through the track's centre: x, ẋ, θ, θ̇ and the force all change sign; the
+    /// critic's episode-time fraction does not.
+    fn symmetry(&self) -> Result<crate::rl::symmetry::Symmetry, String> {
+        use crate::rl::symmetry::{SignedPermutation, Symmetry};
+        let neg = |n: usize, keep: usize| {
+            SignedPermutation::new(
+                (0..n + keep).collect(),
+                (0..n + keep)
+                    .map(|i| if i < n { -1.0 } else { 1.0 })
+                    .collect(),
+            )
+        };
+        Ok(Symmetry {
+            actor_obs: neg(4, 0).map_err(|e| e.to_string())?,
+            critic_obs: neg(4, 1).map_err(|e| e.to_string())?,
+            actions: neg(1, 0).map_err(|e| e.to_string())?,
+        })
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

@@ -102,6 +102,17 @@ pub struct AlgorithmConfig {
     pub num_mini_batches: usize,
     /// Normalise advantages per mini-batch instead of over the whole rollout. Default `false`.
     pub normalize_advantage_per_mini_batch: bool,
+    /// Left–right mirror symmetry (rsl_rl `symmetry_cfg`). Default off.
+    pub symmetry: SymmetryConfig,
+}
+
+/// Mirror-symmetry options of the PPO update ([`crate::rl::symmetry`]).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SymmetryConfig {
+    /// Follow every mini-batch by its mirror image (rsl_rl `use_data_augmentation`): twice the
+    /// samples per gradient step, from the env's mirror maps. Default `false`.
+    pub data_augmentation: bool,
 }
 
 impl Default for AlgorithmConfig {
@@ -122,6 +133,7 @@ impl Default for AlgorithmConfig {
             num_learning_epochs: 5,
             num_mini_batches: 4,
             normalize_advantage_per_mini_batch: false,
+            symmetry: SymmetryConfig::default(),
         }
     }
 }

@@ -45,6 +45,9 @@ pub enum RlError {
         /// Actual element count.
         got: usize,
     },
+    /// A mirror map (symmetry augmentation) that is not a signed involution.
+    #[error("mirror map: {0}")]
+    Mirror(String),
     /// The env spec changed between the runner's creation and a step or checkpoint load.
     #[error("env spec mismatch: {0}")]
     EnvMismatch(String),

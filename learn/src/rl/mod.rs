@@ -10,4 +10,5 @@ pub mod ppo;
 pub mod rng;
 pub mod runner;
 pub mod storage;
+pub mod symmetry;
 pub mod vec_env;

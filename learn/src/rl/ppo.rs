@@ -3,11 +3,12 @@
 //! epochs × mini-batches update.
 
 use crate::rl::config::{AlgorithmConfig, LrSchedule, PpoConfig};
-use crate::rl::error::{RlResult, shape_err};
+use crate::rl::error::{RlError, RlResult, shape_err};
 use crate::rl::nn::{Adam, Mlp, MlpShape, Network, clip_grad_norm};
 use crate::rl::normalizer::EmpiricalNormalizer;
 use crate::rl::rng::Rng;
 use crate::rl::storage::{RolloutStorage, normalize};
+use crate::rl::symmetry::Symmetry;
 
 /// `0.5·ln(2π)`.
 const HALF_LN_TAU: f32 = 0.918_938_5;
@@ -414,6 +415,108 @@ mod tests {
         (before, ppo.policy.actor.params().to_vec(), stats)
     }
 
+    /// 4 envs × 2 steps, 3 observation and 2 action dims, asymmetric old σ.
+    fn rollout(num_envs: usize) -> RolloutStorage {
+        let n = num_envs * 2;
+        let mut st = RolloutStorage::new(num_envs, 2, 3, 3, 2);
+        st.actor_obs = (0..n * 3).map(|i| (i as f32 * 0.61).sin()).collect();
+        st.critic_obs = (0..n * 3).map(|i| (i as f32 * 0.23).cos()).collect();
+        st.actions = (0..n * 2).map(|i| (i as f32 * 0.37).sin()).collect();
+        st.mu = (0..n * 2).map(|i| 0.2 * (i as f32 * 0.71).cos()).collect();
+        st.sigma = (0..n).flat_map(|_| [0.5, 1.2]).collect();
+        st.log_probs = (0..n).map(|i| -2.0 - 0.1 * i as f32).collect();
+        st.values = (0..n).map(|i| 0.05 * i as f32).collect();
+        st.returns = (0..n).map(|i| 1.0 + 0.1 * i as f32).collect();
+        st.advantages = (0..n).map(|i| (i as f32 * 1.3).sin()).collect();
+        st.step = 2;
+        st
+    }
+
+    #[test]
+    fn augmentation_equals_training_on_the_explicitly_mirrored_batch() {
+        use crate::rl::symmetry::{SignedPermutation, Symmetry};
+        let mut cfg = PpoConfig::default();
+        cfg.actor.hidden_dims = vec![5];
+        cfg.critic.hidden_dims = vec![5];
+        cfg.algorithm.num_mini_batches = 1;
+        cfg.algorithm.num_learning_epochs = 1;
+        let mut rng = Rng::seed_from_u64(9);
+        let policy = ActorCritic::new(&cfg, 3, 3, 2, &mut rng);
+        // Observation mirror (a, b, c) → (−a, c, b); action mirror (u, v) → (v, u).
+        let sym = Symmetry {
+            actor_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
+            critic_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
+            actions: SignedPermutation::new(vec![1, 0], vec![1.0, 1.0]).unwrap(),
+        };
+        let st = rollout(4);
+        // The same rollout with its mirror image appended as four more envs, written by hand.
+        let mut big = rollout(8);
+        let n = 8;
+        big.actor_obs = st.actor_obs.clone();
+        big.critic_obs = st.critic_obs.clone();
+        for r in 0..n {
+            let (a, c) = (
+                &st.actor_obs[r * 3..r * 3 + 3],
+                &st.critic_obs[r * 3..r * 3 + 3],
+            );
+            big.actor_obs.extend_from_slice(&[-a[0], a[2], a[1]]);
+            big.critic_obs.extend_from_slice(&[-c[0], c[2], c[1]]);
+        }
+        big.actions = st.actions.clone();
+        big.mu = st.mu.clone();
+        big.sigma = st.sigma.clone();
+        for r in 0..n {
+            big.actions
+                .extend_from_slice(&[st.actions[r * 2 + 1], st.actions[r * 2]]);
+            big.mu.extend_from_slice(&[st.mu[r * 2 + 1], st.mu[r * 2]]);
+            big.sigma
+                .extend_from_slice(&[st.sigma[r * 2 + 1], st.sigma[r * 2]]);
+        }
+        for (dst, src) in [
+            (&mut big.log_probs, &st.log_probs),
+            (&mut big.values, &st.values),
+            (&mut big.returns, &st.returns),
+            (&mut big.advantages, &st.advantages),
+        ] {
+            *dst = src.iter().chain(src.iter()).copied().collect();
+        }
+
+        let mut algo = cfg.algorithm.clone();
+        algo.symmetry.data_augmentation = true;
+        let mut with_aug = Ppo::new(policy.clone(), algo.clone());
+        let missing = with_aug
+            .update(&st, &mut Rng::seed_from_u64(1))
+            .unwrap_err()
+            .to_string();
+        assert!(missing.contains("mirror maps"), "{missing}");
+        with_aug.symmetry = Some(sym);
+        let a = with_aug.update(&st, &mut Rng::seed_from_u64(1)).unwrap();
+        let mut plain = Ppo::new(policy.clone(), cfg.algorithm.clone());
+        let b = plain.update(&big, &mut Rng::seed_from_u64(1)).unwrap();
+        assert_eq!(a.num_updates, 1);
+        let close = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-5);
+        assert!(close(
+            with_aug.policy.actor.params(),
+            plain.policy.actor.params()
+        ));
+        assert!(close(
+            with_aug.policy.critic.params(),
+            plain.policy.critic.params()
+        ));
+        assert!(close(&with_aug.policy.std, &plain.policy.std));
+        assert!(
+            (a.surrogate_loss - b.surrogate_loss).abs() < 1e-5 && (a.kl - b.kl).abs() < 1e-6,
+            "{a:?} vs {b:?}"
+        );
+        // And it is a different update from the plain one on the original rollout alone.
+        let mut alone = Ppo::new(policy, cfg.algorithm.clone());
+        alone.update(&st, &mut Rng::seed_from_u64(1)).unwrap();
+        assert!(!close(
+            alone.policy.actor.params(),
+            plain.policy.actor.params()
+        ));
+    }
+
     #[test]
     fn nonfinite_gradients_are_skipped_and_counted() {
         let (before, after, stats) = tiny_update(1.0);
@@ -474,10 +577,58 @@ pub struct Ppo {
     pub optimizer: Adam,
     /// PPO settings.
     pub algo: AlgorithmConfig,
+    /// The env's mirror maps, required when `algo.symmetry.data_augmentation` is on (the runner
+    /// sets them from [`crate::rl::vec_env::VecEnv::symmetry`]).
+    pub symmetry: Option<Symmetry>,
 }
 
-fn gather(src: &[f32], idx: &[usize], dim: usize, dst: &mut Vec<f32>) -> RlResult<()> {
-    dst.clear();
+/// The rollout arrays a mini-batch is gathered from: the stored ones, or their mirror images.
+struct RolloutView<'a> {
+    actor_obs: &'a [f32],
+    critic_obs: &'a [f32],
+    actions: &'a [f32],
+    mu: &'a [f32],
+    sigma: &'a [f32],
+}
+
+/// The mirror image of the whole rollout, normalised with the same statistics as the original.
+struct MirroredRollout {
+    actor_obs: Vec<f32>,
+    critic_obs: Vec<f32>,
+    actions: Vec<f32>,
+    mu: Vec<f32>,
+    sigma: Vec<f32>,
+}
+
+impl MirroredRollout {
+    fn new(sym: &Symmetry, policy: &ActorCritic, storage: &RolloutStorage) -> RlResult<Self> {
+        sym.check_dims(
+            storage.actor_obs_dim,
+            storage.critic_obs_dim,
+            storage.action_dim,
+        )?;
+        Ok(Self {
+            actor_obs: policy.normalize_actor_obs(&sym.actor_obs.apply_rows(&storage.actor_obs)?),
+            critic_obs: policy
+                .normalize_critic_obs(&sym.critic_obs.apply_rows(&storage.critic_obs)?),
+            actions: sym.actions.apply_rows(&storage.actions)?,
+            mu: sym.actions.apply_rows(&storage.mu)?,
+            sigma: sym.actions.permute_rows(&storage.sigma)?,
+        })
+    }
+    fn view(&self) -> RolloutView<'_> {
+        RolloutView {
+            actor_obs: &self.actor_obs,
+            critic_obs: &self.critic_obs,
+            actions: &self.actions,
+            mu: &self.mu,
+            sigma: &self.sigma,
+        }
+    }
+}
+
+/// Appends the rows `idx` of `src` (`dim` values each) to `dst`.
+fn gather_append(src: &[f32], idx: &[usize], dim: usize, dst: &mut Vec<f32>) -> RlResult<()> {
     for &i in idx {
         let row = src
             .get(i * dim..(i + 1) * dim)
@@ -485,6 +636,11 @@ fn gather(src: &[f32], idx: &[usize], dim: usize, dst: &mut Vec<f32>) -> RlResul
         dst.extend_from_slice(row);
     }
     Ok(())
+}
+
+fn gather(src: &[f32], idx: &[usize], dim: usize, dst: &mut Vec<f32>) -> RlResult<()> {
+    dst.clear();
+    gather_append(src, idx, dim, dst)
 }
 
 impl Ppo {
@@ -495,6 +651,7 @@ impl Ppo {
             policy,
             optimizer,
             algo,
+            symmetry: None,
         }
     }
 
@@ -519,6 +676,28 @@ impl Ppo {
         // Normalise the whole rollout once with the current (frozen) statistics.
         let actor_obs = self.policy.normalize_actor_obs(&storage.actor_obs);
         let critic_obs = self.policy.normalize_critic_obs(&storage.critic_obs);
+        let original = RolloutView {
+            actor_obs: &actor_obs,
+            critic_obs: &critic_obs,
+            actions: &storage.actions,
+            mu: &storage.mu,
+            sigma: &storage.sigma,
+        };
+        let mirrored = if algo.symmetry.data_augmentation {
+            let sym = self.symmetry.as_ref().ok_or_else(|| {
+                RlError::Mirror(
+                    "algorithm.symmetry.data_augmentation is on but the learner has no mirror maps"
+                        .to_string(),
+                )
+            })?;
+            Some(MirroredRollout::new(sym, &self.policy, storage)?)
+        } else {
+            None
+        };
+        let views: Vec<RolloutView<'_>> = std::iter::once(original)
+            .chain(mirrored.as_ref().map(MirroredRollout::view))
+            .collect();
+        let copies = views.len();
         let perm = rng.permutation(mb_size * algo.num_mini_batches);
         let mut grads = self.policy.zero_grads();
         let mut stats = UpdateStats::default();
@@ -533,20 +712,33 @@ impl Ppo {
                 let idx = perm
                     .get(m * mb_size..(m + 1) * mb_size)
                     .ok_or_else(|| shape_err("minibatch indices", (m + 1) * mb_size, perm.len()))?;
-                gather(&actor_obs, idx, da, &mut ao)?;
-                gather(&critic_obs, idx, dc, &mut co)?;
-                gather(&storage.actions, idx, a_dim, &mut act)?;
-                gather(&storage.mu, idx, a_dim, &mut mu_old)?;
-                gather(&storage.sigma, idx, a_dim, &mut sig_old)?;
-                gather(&storage.log_probs, idx, 1, &mut lp_old)?;
-                gather(&storage.values, idx, 1, &mut v_old)?;
-                gather(&storage.returns, idx, 1, &mut ret)?;
+                for buf in [&mut ao, &mut co, &mut act, &mut mu_old, &mut sig_old] {
+                    buf.clear();
+                }
+                for v in &views {
+                    gather_append(v.actor_obs, idx, da, &mut ao)?;
+                    gather_append(v.critic_obs, idx, dc, &mut co)?;
+                    gather_append(v.actions, idx, a_dim, &mut act)?;
+                    gather_append(v.mu, idx, a_dim, &mut mu_old)?;
+                    gather_append(v.sigma, idx, a_dim, &mut sig_old)?;
+                }
                 gather(&storage.advantages, idx, 1, &mut adv)?;
                 if algo.normalize_advantage_per_mini_batch {
                     normalize(&mut adv);
                 }
+                // A mirrored sample keeps its original's old log-probability, value, return and
+                // advantage (module docs of `symmetry`).
+                gather(&storage.log_probs, idx, 1, &mut lp_old)?;
+                gather(&storage.values, idx, 1, &mut v_old)?;
+                gather(&storage.returns, idx, 1, &mut ret)?;
+                for buf in [&mut lp_old, &mut v_old, &mut ret, &mut adv] {
+                    let n = buf.len();
+                    for _ in 1..copies {
+                        buf.extend_from_within(0..n);
+                    }
+                }
                 let mb = MiniBatch {
-                    size: mb_size,
+                    size: mb_size * copies,
                     actor_obs: &ao,
                     critic_obs: &co,
                     actions: &act,

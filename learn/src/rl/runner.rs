@@ -245,6 +245,19 @@ impl OnPolicyRunner {
     /// [`OnPolicyRunner::mark_env_started`].
     pub fn learn_iteration(&mut self, env: &mut dyn VecEnv) -> RlResult<IterationMetrics> {
         self.check_env(env)?;
+        if self.config.algorithm.symmetry.data_augmentation && self.ppo.symmetry.is_none() {
+            let sym = env.symmetry().map_err(|why| {
+                RlError::Mirror(format!(
+                    "algorithm.symmetry.data_augmentation = true, but {why}"
+                ))
+            })?;
+            sym.check_dims(
+                self.storage.actor_obs_dim,
+                self.storage.critic_obs_dim,
+                self.spec.action_dim,
+            )?;
+            self.ppo.symmetry = Some(sym);
+        }
         if !self.env_started {
             env.reset_all(self.seed.wrapping_add(self.iteration as u64));
             self.env_started = true;

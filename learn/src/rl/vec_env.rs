@@ -67,6 +67,11 @@ pub trait VecEnv {
     fn drain_log(&mut self) -> Vec<(String, f64)> {
         Vec::new()
     }
+    /// The env's left–right mirror maps (actor observations, critic observations, actions), for
+    /// symmetry augmentation; an error saying why (the default) when the env has none.
+    fn symmetry(&self) -> Result<crate::rl::symmetry::Symmetry, String> {
+        Err("this env defines no mirror symmetry".to_string())
+    }
     /// The env's complete dynamic state (bodies, RNGs, episode counters, observation buffers)
     /// as opaque bytes, for checkpoints that resume bit-identically; `None` (the default) when
     /// the env does not support it, in which case a resumed run re-seeds the env instead.
