@@ -112,6 +112,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         target_values: &v_old,
         returns: &ret,
         advantages: &adv,
+        kl_rows: b,
     };
     let mut grads = ac.zero_grads();
     let terms = ac.loss_and_grad(&mb, algo, &mut grads)?;

@@ -270,6 +270,7 @@ fn ppo_loss_gradient_end_to_end_matches_finite_differences() {
         target_values: &b.v_old,
         returns: &b.ret,
         advantages: &b.adv,
+        kl_rows: n,
     };
     let mut grads = ac.zero_grads();
     let terms = ac

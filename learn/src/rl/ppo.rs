@@ -74,6 +74,10 @@ pub struct MiniBatch<'a> {
     pub returns: &'a [f32],
     /// `[B]` advantages.
     pub advantages: &'a [f32],
+    /// The leading rows the KL statistic (adaptive learning rate) is taken over: `size`, or the
+    /// original samples of a mirror-augmented batch, whose mirror images are judged against the
+    /// mirror of the old policy and would report its asymmetry as policy change (as rsl_rl).
+    pub kl_rows: usize,
 }
 
 /// The loss terms of one mini-batch.
@@ -228,8 +232,10 @@ impl ActorCritic {
 
         // Actor: surrogate gradient w.r.t. mu and sigma.
         let mu = self.actor.forward_train(mb.actor_obs, b)?.to_vec();
-        let kl = if mb.old_mu.len() == b * a_dim && mb.old_sigma.len() == b * a_dim {
-            mean_kl(&mu, &sigma, mb.old_mu, mb.old_sigma, a_dim)
+        let kl_rows = mb.kl_rows.min(b);
+        let kl = if mb.old_mu.len() == b * a_dim && mb.old_sigma.len() == b * a_dim && kl_rows > 0 {
+            let n = kl_rows * a_dim;
+            mean_kl(&mu[..n], &sigma, &mb.old_mu[..n], &mb.old_sigma[..n], a_dim)
         } else {
             0.0
         };
@@ -443,10 +449,12 @@ mod tests {
         let mut rng = Rng::seed_from_u64(9);
         let policy = ActorCritic::new(&cfg, 3, 3, 2, &mut rng);
         // Observation mirror (a, b, c) → (−a, c, b); action mirror (u, v) → (v, u).
-        let sym = Symmetry {
-            actor_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
-            critic_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
-            actions: SignedPermutation::new(vec![1, 0], vec![1.0, 1.0]).unwrap(),
+        let plain_sym = || {
+            Some(Symmetry {
+                actor_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
+                critic_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
+                actions: SignedPermutation::new(vec![1, 0], vec![1.0, 1.0]).unwrap(),
+            })
         };
         let st = rollout(4);
         // The same rollout with its mirror image appended as four more envs, written by hand.
@@ -481,6 +489,9 @@ mod tests {
             *dst = src.iter().chain(src.iter()).copied().collect();
         }
 
+        // A fixed learning rate for the equality: the adaptive rule reads the KL, which the
+        // augmented update takes over the original samples only (checked below).
+        cfg.algorithm.schedule = LrSchedule::Fixed;
         let mut algo = cfg.algorithm.clone();
         algo.symmetry.data_augmentation = true;
         let mut with_aug = Ppo::new(policy.clone(), algo.clone());
@@ -489,7 +500,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(missing.contains("mirror maps"), "{missing}");
-        with_aug.symmetry = Some(sym);
+        with_aug.symmetry = plain_sym();
         let a = with_aug.update(&st, &mut Rng::seed_from_u64(1)).unwrap();
         let mut plain = Ppo::new(policy.clone(), cfg.algorithm.clone());
         let b = plain.update(&big, &mut Rng::seed_from_u64(1)).unwrap();
@@ -505,16 +516,36 @@ mod tests {
         ));
         assert!(close(&with_aug.policy.std, &plain.policy.std));
         assert!(
-            (a.surrogate_loss - b.surrogate_loss).abs() < 1e-5 && (a.kl - b.kl).abs() < 1e-6,
+            (a.surrogate_loss - b.surrogate_loss).abs() < 1e-5,
             "{a:?} vs {b:?}"
         );
         // And it is a different update from the plain one on the original rollout alone.
-        let mut alone = Ppo::new(policy, cfg.algorithm.clone());
+        let mut alone = Ppo::new(policy.clone(), cfg.algorithm.clone());
         alone.update(&st, &mut Rng::seed_from_u64(1)).unwrap();
         assert!(!close(
             alone.policy.actor.params(),
             plain.policy.actor.params()
         ));
+        // Adaptive schedule: the augmented update's KL is the original samples' KL (the same as
+        // an update on the original rollout alone), not the whole batch's.
+        let mut adaptive = algo.clone();
+        adaptive.schedule = LrSchedule::Adaptive;
+        let mut with_aug = Ppo::new(policy.clone(), adaptive.clone());
+        with_aug.symmetry = plain_sym();
+        let ka = with_aug.update(&st, &mut Rng::seed_from_u64(1)).unwrap().kl;
+        adaptive.symmetry.data_augmentation = false;
+        let kb = Ppo::new(policy.clone(), adaptive.clone())
+            .update(&st, &mut Rng::seed_from_u64(1))
+            .unwrap()
+            .kl;
+        let kc = Ppo::new(policy, adaptive)
+            .update(&big, &mut Rng::seed_from_u64(1))
+            .unwrap()
+            .kl;
+        assert!(
+            (ka - kb).abs() < 1e-7 && (ka - kc).abs() > 1e-4,
+            "{ka} {kb} {kc}"
+        );
     }
 
     #[test]
@@ -748,6 +779,7 @@ impl Ppo {
                     target_values: &v_old,
                     returns: &ret,
                     advantages: &adv,
+                    kl_rows: mb_size,
                 };
                 grads.zero();
                 let terms = self.policy.loss_and_grad(&mb, &algo, &mut grads)?;
