@@ -19,7 +19,7 @@
 //! if it is −R·a (pitch joints, axis y) it is +θ. Joints without a side (a head yaw) are their
 //! own partner. Axes are read in the child-body frames, so paired bodies must be mirror images
 //! with frames parallel to the base at the default pose (true of both shipped robots; the test
-//! `mirror_symmetry.rs` checks the maps against mirrored physics).
+//! `env_mirror_symmetry.rs` checks the maps against mirrored physics).
 //!
 //! The gait clock's mirror uses the clock's convention that the two feet are half a period
 //! apart, and the rule that a walk starting with v_y < 0 starts at φ = π (`gait.rs`).
