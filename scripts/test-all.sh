@@ -23,6 +23,10 @@ fi
 python3 -m pip install --quiet --disable-pip-version-check -r scripts/requirements-test.txt
 
 bash scripts/check-deps.sh
+# Style: rustfmt defaults (ARCHITECTURE.md); skipped where the toolchain has no rustfmt.
+if cargo fmt --version >/dev/null 2>&1; then
+  cargo fmt --all --check
+fi
 
 # Mesa wants a private runtime dir and a writable shader cache.
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/mpcrl-xdg.XXXXXX)}"
