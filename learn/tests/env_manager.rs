@@ -313,3 +313,54 @@ fn push_curriculum_scales_the_interval_pushes_by_stage() {
         Some(0.5)
     );
 }
+
+#[test]
+fn evaluation_and_play_ignore_the_training_command_curriculum() {
+    use mpcrl_learn::env::config::{CommandStage, TaskConfig, VelocityRanges};
+    // A curriculum whose first stage commands nothing but walking forward at 0.5 m/s, with a
+    // resample every 0.1 s so that the stage applies within the first steps.
+    let mut cfg =
+        tasks::resolve("Locomotion-Biped", &args(&["--env.scene.num-envs", "16"])).unwrap();
+    cfg.env.commands.twist.resampling_time_range_secs = [0.1, 0.1];
+    cfg.env.curriculum.command_stages = vec![CommandStage {
+        start_step: 0,
+        ranges: VelocityRanges {
+            lin_vel_x_m_s: [0.5, 0.5],
+            lin_vel_y_m_s: [0.0, 0.0],
+            ang_vel_z_rad_s: [0.0, 0.0],
+            heading_rad: [0.0, 0.0],
+        },
+    }];
+    let run = |c: &TaskConfig| {
+        let mut env = ManagerEnv::new(c).unwrap();
+        let a = vec![0.0; 16 * env.spec().action_dim];
+        for _ in 0..8 {
+            env.step(&a);
+        }
+        env.commands().to_vec()
+    };
+    let trained = run(&cfg);
+    assert!(
+        trained.iter().all(|c| c[1] == 0.0 && c[2] == 0.0),
+        "stage 0 applies in training: {trained:?}"
+    );
+    // The evaluation draws from its own ranges: lateral and yaw commands appear.
+    let full = VelocityRanges::default();
+    let c = run(&mpcrl_learn::env::train::velocity_eval_config(
+        &cfg,
+        full.clone(),
+    ));
+    assert!(
+        c.iter().any(|c| c[1].abs() > 0.05) && c.iter().any(|c| c[2].abs() > 0.05),
+        "{c:?}"
+    );
+    assert!(
+        c.iter()
+            .all(|c| c[0] >= full.lin_vel_x_m_s[0] && c[0] <= full.lin_vel_x_m_s[1])
+    );
+    // Play mode likewise: its forward range [−0.75, 1.5] m/s, not the stage's 0.5.
+    let mut play = cfg.clone();
+    tasks::to_play_mode(&mut play);
+    let p = run(&play);
+    assert!(p.iter().any(|c| (c[0] - 0.5).abs() > 0.05), "{p:?}");
+}

@@ -371,10 +371,13 @@ pub fn resolve(task: &str, override_args: &[String]) -> Result<TaskConfig, Confi
     apply_override_args(&preset(task)?, override_args)
 }
 
-/// Play variant (spec §3.7): no pushes, no observation noise, play command ranges. The
+/// Play variant (spec §3.7): no pushes, no observation noise, play command ranges, no
+/// curricula (they are training schedules; a command stage would replace the play ranges). The
 /// falling terminations (tilt, illegal contact) stay on, so `play` and the evaluation
 /// protocols count falls as terminations.
 pub fn to_play_mode(cfg: &mut TaskConfig) {
+    cfg.env.curriculum.command_stages.clear();
+    cfg.env.curriculum.push_stages.clear();
     cfg.env.events.push_robot.enabled = false;
     cfg.env.observations.actor.enable_noise = false;
     cfg.env.observations.critic.enable_noise = false;

@@ -850,6 +850,21 @@ pub struct VelocityRow {
 }
 
 /// Velocity-tracking RMSE (spec §7.1) for the training ranges and ranges 50 % wider.
+/// The env config of one velocity-RMSE evaluation: commands drawn from `ranges` only (no
+/// standing or heading-controlled envs, and no command curriculum, whose stage 0 would
+/// otherwise replace the ranges at the evaluation's step 0), no pushes, no observation noise.
+pub fn velocity_eval_config(cfg: &TaskConfig, ranges: VelocityRanges) -> TaskConfig {
+    let mut c = cfg.clone();
+    c.env.events.push_robot.enabled = false;
+    c.env.observations.actor.enable_noise = false;
+    c.env.commands.twist.ranges = ranges;
+    c.env.commands.twist.rel_standing_envs = 0.0;
+    c.env.commands.twist.rel_heading_envs = 0.0;
+    c.env.curriculum.command_stages.clear();
+    c.env.curriculum.push_stages.clear();
+    c
+}
+
 pub fn eval_velocity_rmse(
     cfg: &TaskConfig,
     checkpoint: &Path,
@@ -865,12 +880,7 @@ pub fn eval_velocity_rmse(
     };
     let mut rows = Vec::new();
     for (label, ranges) in [("in-distribution", base), ("ood +50 %", ood)] {
-        let mut c = cfg.clone();
-        c.env.events.push_robot.enabled = false;
-        c.env.observations.actor.enable_noise = false;
-        c.env.commands.twist.ranges = ranges;
-        c.env.commands.twist.rel_standing_envs = 0.0;
-        c.env.commands.twist.rel_heading_envs = 0.0;
+        let c = velocity_eval_config(cfg, ranges);
         let mut env = ManagerEnv::new(&c)?;
         let runner = load_policy(checkpoint)?;
         check_policy_fits(&env, &runner, checkpoint)?;
