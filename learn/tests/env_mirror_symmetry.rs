@@ -60,7 +60,6 @@ fn mirror_mismatch(
         5,
     )
     .unwrap();
-    let mut worst = 0.0f32;
     let mut parts = [0.0f32; 7];
     for k in 0..STEPS {
         let t = k as f32 * 0.02;
@@ -74,33 +73,6 @@ fn mirror_mismatch(
         let (s0, s1) = (sim.sensors(0).unwrap(), sim.sensors(1).unwrap());
         let q_m = check.apply_rows(&s0.joint_pos_rad).unwrap();
         let qd_m = check.apply_rows(&s0.joint_vel_radps).unwrap();
-        let d0 = max_abs_diff(&q_m, &s1.joint_pos_rad);
-        parts[0] = parts[0].max(d0);
-        worst = worst.max(d0);
-        let d1 = 0.1 * max_abs_diff(&qd_m, &s1.joint_vel_radps);
-        parts[1] = parts[1].max(d1);
-        worst = worst.max(d1);
-        let d2 = max_abs_diff(
-            &axial(s0.base_angvel_body_radps),
-            &s1.base_angvel_body_radps,
-        );
-        parts[2] = parts[2].max(d2);
-        worst = worst.max(d2);
-        let d3 = max_abs_diff(
-            &polar(s0.projected_gravity_body),
-            &s1.projected_gravity_body,
-        );
-        parts[3] = parts[3].max(d3);
-        worst = worst.max(d3);
-        let d4 = max_abs_diff(&polar(s0.base_linvel_body_mps), &s1.base_linvel_body_mps);
-        parts[4] = parts[4].max(d4);
-        worst = worst.max(d4);
-        let d5 = max_abs_diff(
-            &axial(s0.angular_momentum_com_world_kgm2ps),
-            &s1.angular_momentum_com_world_kgm2ps,
-        );
-        parts[5] = parts[5].max(d5);
-        worst = worst.max(d5);
         // Feet swap; their world positions mirror through the x–z plane.
         let f0: Vec<f32> = s0
             .feet
@@ -109,10 +81,29 @@ fn mirror_mismatch(
             .flat_map(|f| polar(f.pos_world_m))
             .collect();
         let f1: Vec<f32> = s1.feet.iter().flat_map(|f| f.pos_world_m).collect();
-        let d6 = max_abs_diff(&f0, &f1);
-        parts[6] = parts[6].max(d6);
-        worst = worst.max(d6);
+        let diffs = [
+            max_abs_diff(&q_m, &s1.joint_pos_rad),
+            0.1 * max_abs_diff(&qd_m, &s1.joint_vel_radps),
+            max_abs_diff(
+                &axial(s0.base_angvel_body_radps),
+                &s1.base_angvel_body_radps,
+            ),
+            max_abs_diff(
+                &polar(s0.projected_gravity_body),
+                &s1.projected_gravity_body,
+            ),
+            max_abs_diff(&polar(s0.base_linvel_body_mps), &s1.base_linvel_body_mps),
+            max_abs_diff(
+                &axial(s0.angular_momentum_com_world_kgm2ps),
+                &s1.angular_momentum_com_world_kgm2ps,
+            ),
+            max_abs_diff(&f0, &f1),
+        ];
+        for (p, d) in parts.iter_mut().zip(diffs) {
+            *p = p.max(d);
+        }
     }
+    let worst = parts.iter().copied().fold(0.0f32, f32::max);
     eprintln!("mismatch by quantity (q, q̇/10, ω, g, v, L, feet): {parts:?}");
     worst
 }
