@@ -449,7 +449,7 @@ mod tests {
         let mut rng = Rng::seed_from_u64(9);
         let policy = ActorCritic::new(&cfg, 3, 3, 2, &mut rng);
         // Observation mirror (a, b, c) → (−a, c, b); action mirror (u, v) → (v, u).
-        let plain_sym = || {
+        let mirror_maps = || {
             Some(Symmetry {
                 actor_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
                 critic_obs: SignedPermutation::new(vec![0, 2, 1], vec![-1.0, 1.0, 1.0]).unwrap(),
@@ -500,7 +500,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(missing.contains("mirror maps"), "{missing}");
-        with_aug.symmetry = plain_sym();
+        with_aug.symmetry = mirror_maps();
         let a = with_aug.update(&st, &mut Rng::seed_from_u64(1)).unwrap();
         let mut plain = Ppo::new(policy.clone(), cfg.algorithm.clone());
         let b = plain.update(&big, &mut Rng::seed_from_u64(1)).unwrap();
@@ -531,7 +531,7 @@ mod tests {
         let mut adaptive = algo.clone();
         adaptive.schedule = LrSchedule::Adaptive;
         let mut with_aug = Ppo::new(policy.clone(), adaptive.clone());
-        with_aug.symmetry = plain_sym();
+        with_aug.symmetry = mirror_maps();
         let ka = with_aug.update(&st, &mut Rng::seed_from_u64(1)).unwrap().kl;
         adaptive.symmetry.data_augmentation = false;
         let kb = Ppo::new(policy.clone(), adaptive.clone())
