@@ -7,7 +7,7 @@
 //! 3. the RL env's planner (compact biped, 256 envs, warm, its tolerance) over a closed loop
 //!    with model mismatch, old settings (dense, no compaction) vs the current defaults.
 
-use mpcrl_mpc::bench::{advance_along_plans, next_problems, random_inputs};
+use mpcrl_mpc::bench::{advance_along_plans, errors_against, next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem,
@@ -166,16 +166,7 @@ fn accuracy(problems: &[MpcProblem], sols: &[mpcrl_mpc::EnvSolution]) -> f64 {
     let rel = sols
         .iter()
         .zip(&exact)
-        .filter_map(|(a, r)| {
-            let (ua, ur) = (a.u.first()?, r.u.first()?);
-            let d = ua
-                .iter()
-                .zip(ur)
-                .map(|(p, q)| (p - q) * (p - q))
-                .sum::<f64>()
-                .sqrt();
-            Some(d / ur.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0))
-        })
+        .filter_map(|(a, r)| Some(errors_against(a, r)?.0))
         .collect();
     median(rel)
 }

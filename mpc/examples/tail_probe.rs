@@ -9,7 +9,7 @@
 //!   percentile, envs not there by 300);
 //! - with the residual stop (eps 3e-2, cap 200): iterations (median, 90th percentile, share at
 //!   the cap) and the accuracy reached (median relative u₀ error, median CoM error).
-use mpcrl_mpc::bench::{next_problems, random_inputs};
+use mpcrl_mpc::bench::{errors_against, next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalParams, ClarabelSettings, EnvSolution, MpcProblem, PiMpcSettings, PiMpcSolver,
@@ -19,23 +19,7 @@ use mpcrl_mpc::{
 const GRID_MAX: u32 = 300;
 
 fn errors(sol: &EnvSolution, r: &EnvSolution) -> (f64, f64) {
-    let (Some(ua), Some(ur)) = (sol.u.first(), r.u.first()) else {
-        return (f64::NAN, f64::NAN);
-    };
-    let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let d = ua
-        .iter()
-        .zip(ur)
-        .map(|(p, q)| (p - q) * (p - q))
-        .sum::<f64>()
-        .sqrt();
-    let mut e: f64 = 0.0;
-    for (xa, xr) in sol.x.iter().zip(&r.x) {
-        for (p, q) in xa.iter().zip(xr).take(3) {
-            e = e.max((p - q).abs());
-        }
-    }
-    (d / nr.max(1.0), e)
+    errors_against(sol, r).unwrap_or((f64::NAN, f64::NAN))
 }
 
 fn pct(mut v: Vec<f64>, p: f64) -> f64 {

@@ -260,27 +260,31 @@ fn accuracy(
     let mut com: f64 = 0.0;
     let mut com_env = Vec::new();
     for (a, r) in sols.iter().zip(&refs) {
-        let (Some(ua), Some(ur)) = (a.u.first(), r.u.first()) else {
+        let Some((u0_rel, com_err)) = errors_against(a, r) else {
             continue;
         };
-        let nr = ur.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let d = ua
-            .iter()
-            .zip(ur)
-            .map(|(p, q)| (p - q) * (p - q))
-            .sum::<f64>()
-            .sqrt();
-        rel.push(d / nr.max(1.0));
-        let mut e: f64 = 0.0;
-        for (xa, xr) in a.x.iter().zip(&r.x) {
-            for (p, q) in xa.iter().zip(xr).take(3) {
-                e = e.max((p - q).abs());
-            }
-        }
-        com = com.max(e);
-        com_env.push(e);
+        rel.push(u0_rel);
+        com = com.max(com_err);
+        com_env.push(com_err);
     }
     Ok((median(rel), com, median(com_env), secs))
+}
+
+/// One env's accuracy against an exact solution: the relative first-input error
+/// ‖u₀ − u₀*‖ / max(‖u₀*‖, 1) and the largest CoM error (the first three states) over the
+/// trajectory, in metres. `None` when either solution has no inputs.
+pub fn errors_against(sol: &EnvSolution, exact: &EnvSolution) -> Option<(f64, f64)> {
+    let (ua, ur) = (sol.u.first()?, exact.u.first()?);
+    let norm = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x * x).sum::<f64>().sqrt();
+    let d = norm(&mut ua.iter().zip(ur).map(|(p, q)| p - q));
+    let nr = norm(&mut ur.iter().copied());
+    let mut com: f64 = 0.0;
+    for (xa, xr) in sol.x.iter().zip(&exact.x) {
+        for (p, q) in xa.iter().zip(xr).take(3) {
+            com = com.max((p - q).abs());
+        }
+    }
+    Some((d / nr.max(1.0), com))
 }
 
 fn timed_solve(
