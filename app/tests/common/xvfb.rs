@@ -37,29 +37,50 @@ pub struct Xvfb {
 }
 
 impl Xvfb {
-    /// Starts a server on display `base + pid % 300` (each test file passes its own `base`, so
-    /// test binaries running at once never share a display) and waits for its socket.
+    /// Starts a server on the first free display from `base + pid % 300` on (each test file
+    /// passes its own `base`, so test binaries running at once start apart) and waits for its
+    /// socket. A display whose lock file exists is skipped, and a server that exits at once
+    /// (display taken after all) is replaced by one on the next display: a killed server's
+    /// stale socket would otherwise look like a running one.
     pub fn start(base: u32) -> Self {
-        let display = format!(":{}", base + std::process::id() % 300);
-        let server = Command::new("Xvfb")
-            .args([
-                display.as_str(),
-                "-screen",
-                "0",
-                "1440x900x24",
-                "-nolisten",
-                "tcp",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start Xvfb");
-        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{}", &display[1..]));
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while !socket.exists() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(50));
+        let first = base + std::process::id() % 300;
+        for n in first..first + 64 {
+            if Path::new(&format!("/tmp/.X{n}-lock")).exists() {
+                continue;
+            }
+            let display = format!(":{n}");
+            let mut server = Command::new("Xvfb")
+                .args([
+                    display.as_str(),
+                    "-screen",
+                    "0",
+                    "1440x900x24",
+                    "-nolisten",
+                    "tcp",
+                ])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("start Xvfb");
+            let lock = PathBuf::from(format!("/tmp/.X{n}-lock"));
+            let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
+            let deadline = Instant::now() + Duration::from_secs(10);
+            let mut exited = false;
+            while Instant::now() < deadline {
+                if server.try_wait().ok().flatten().is_some() {
+                    exited = true;
+                    break;
+                }
+                if socket.exists() && lock.exists() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            if !exited {
+                return Self { display, server };
+            }
         }
-        Self { display, server }
+        panic!("no free X display in {first}..{}", first + 64);
     }
 
     /// `mpcrl <args>` on this display (stdout/stderr piped).
@@ -84,7 +105,18 @@ impl Xvfb {
 }
 
 impl Drop for Xvfb {
+    /// SIGTERM first, so that the server removes its lock file and socket; SIGKILL after 2 s.
     fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .arg(self.server.id().to_string())
+            .status();
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < deadline {
+            if self.server.try_wait().ok().flatten().is_some() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
         let _ = self.server.kill();
         let _ = self.server.wait();
     }
