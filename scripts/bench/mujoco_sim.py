@@ -11,7 +11,8 @@ for mujoco.rollout (C loop). With --mpcrl BIN it also runs `BIN bench sim` on th
 one thread, interleaved with MuJoCo for --rounds rounds, and prints the CPU-time ratio
 mpcrl / MuJoCo rollout per round and its median. Usage:
   python3 scripts/bench/mujoco_sim.py --robot sim/models/biped12.xml --envs 1,64 --env-steps 6400 \
-      --mpcrl target/release/mpcrl --rounds 3
+      --mpcrl target/release/mpcrl --rounds 3 [--joints multibody,impulse]
+(--joints times each mpcrl joint representation in every round.)
 """
 import statistics
 import subprocess
@@ -116,34 +117,40 @@ def main():
     ap.add_argument("--env-steps", type=int, default=6400)
     ap.add_argument("--mpcrl", help="path of the mpcrl binary to compare against")
     ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--joints", default="multibody",
+                    help="comma-separated mpcrl joint representations (multibody, impulse), each timed per round")
     a = ap.parse_args()
     m = setup(a.robot)
     envs = [int(x) for x in a.envs.split(",")]
     print(f"mujoco {mujoco.__version__} robot {a.robot} nu {m.nu} nv {m.nv} mass {sum(m.body_mass):.2f} kg")
-    ratios = {n: [] for n in envs}
+    joints = [j for j in a.joints.split(",") if j]
+    ratios = {(n, j): [] for n in envs for j in joints}
     for rnd in range(a.rounds):
         print(f"--- round {rnd + 1}")
-        print(f"{'envs':>6} {'python CPU us/step':>20} {'python wall us/step':>20} {'rollout CPU us/step':>20} {'rollout wall us/step':>21} {'mpcrl CPU us/step':>18} {'ratio':>7}")
+        print(f"{'envs':>6} {'python CPU us/step':>20} {'python wall us/step':>20} {'rollout CPU us/step':>20} {'rollout wall us/step':>21} {'joints':>10} {'mpcrl CPU us/step':>18} {'ratio':>7}")
         for n in envs:
             steps = max(20, a.env_steps // n)
             pc, pw, _ = python_loop(m, n, steps)
             r = c_rollout(m, n, steps, a.threads)
             rc, rw = (f"{r[0]:.1f}", f"{r[1]:.1f}") if r else ("n/a", "n/a")
-            mc, ratio = "n/a", "n/a"
-            if a.mpcrl:
-                out = subprocess.run([a.mpcrl, "bench", "sim", "--robot", a.robot, "--envs", str(n), "--threads", "1",
-                                      "--env-steps", str(a.env_steps)], capture_output=True, text=True, check=True).stdout
-                row = [ln.split() for ln in out.splitlines() if ln.split() and ln.split()[0] == str(n)]
-                if row:
-                    cpu = float(row[-1][3])
-                    base = r[0] if r else pc
-                    ratios[n].append(cpu / base)
-                    mc, ratio = f"{cpu:.1f}", f"{cpu / base:.2f}"
-            print(f"{n:>6} {pc:>20.1f} {pw:>20.1f} {rc:>20} {rw:>21} {mc:>18} {ratio:>7}")
+            for j in joints if a.mpcrl else ["-"]:
+                mc, ratio = "n/a", "n/a"
+                if a.mpcrl:
+                    out = subprocess.run([a.mpcrl, "bench", "sim", "--robot", a.robot, "--envs", str(n), "--threads", "1",
+                                          "--env-steps", str(a.env_steps), "--joints", j],
+                                         capture_output=True, text=True, check=True).stdout
+                    row = [ln.split() for ln in out.splitlines() if ln.split() and ln.split()[0] == str(n)]
+                    if row:
+                        cpu = float(row[-1][3])
+                        base = r[0] if r else pc
+                        ratios[(n, j)].append(cpu / base)
+                        mc, ratio = f"{cpu:.1f}", f"{cpu / base:.2f}"
+                print(f"{n:>6} {pc:>20.1f} {pw:>20.1f} {rc:>20} {rw:>21} {j:>10} {mc:>18} {ratio:>7}")
     if a.mpcrl:
-        for n in envs:
-            if ratios[n]:
-                print(f"envs {n}: median mpcrl/MuJoCo CPU ratio {statistics.median(ratios[n]):.2f} over {len(ratios[n])} rounds")
+        for (n, j), rs in ratios.items():
+            if rs:
+                print(f"envs {n}, {j} joints: median mpcrl/MuJoCo CPU ratio {statistics.median(rs):.2f} "
+                      f"(range {min(rs):.2f}-{max(rs):.2f}) over {len(rs)} rounds")
 
 
 if __name__ == "__main__":

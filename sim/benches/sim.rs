@@ -27,7 +27,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get(3)
         .and_then(|s| s.parse().ok())
         .unwrap_or(6400usize);
-    let mut config = SimConfig::default();
+    let mut config = match std::env::var("MPCRL_BENCH_JOINTS").as_deref() {
+        Ok("impulse") => SimConfig::default().impulse_joints(),
+        _ => SimConfig::default(),
+    };
     if let Some(v) = std::env::var("MPCRL_BENCH_STAB")
         .ok()
         .and_then(|v| v.parse().ok())

@@ -57,6 +57,9 @@ pub struct BenchRow {
     pub wall_us_per_env_step: f64,
     /// Physics steps per control step.
     pub decimation: u32,
+    /// Largest |joint velocity| over all envs after the last step, rad/s: a sanity check that
+    /// the timed run did not blow up (a stable run stays at a few rad/s).
+    pub max_joint_speed_radps: f32,
 }
 
 /// Process CPU time (user + system, all threads), seconds, from `/proc/self/stat`.
@@ -134,6 +137,14 @@ fn bench_one(
         _ => None,
     };
     let total = (n * opts.control_steps) as f64;
+    let mut max_joint_speed_radps = 0.0f32;
+    for e in 0..n {
+        if let Some(s) = sim.sensors(e) {
+            for v in &s.joint_vel_radps {
+                max_joint_speed_radps = max_joint_speed_radps.max(v.abs());
+            }
+        }
+    }
     Ok(BenchRow {
         envs: n,
         threads,
@@ -141,5 +152,6 @@ fn bench_one(
         cpu_us_per_env_step: cpu.map(|c| c / total * 1e6),
         wall_us_per_env_step: wall / total * 1e6,
         decimation: config.decimation,
+        max_joint_speed_radps,
     })
 }

@@ -21,6 +21,11 @@ pub struct SimConfig {
     /// rapier `num_internal_stabilization_iterations` (the unbiased position-correction pass).
     /// Default 1 (rapier's default).
     pub stabilization_iterations: usize,
+    /// How the robot's joints are simulated. Default multibody (see [`JointRepresentation`]).
+    pub joint_representation: JointRepresentation,
+    /// rapier `warmstart_joints`: start each step's joint impulses from the last step's.
+    /// Default false (rapier's default; [`SimConfig::impulse_joints`] sets it).
+    pub warmstart_joints: bool,
     /// Gravity magnitude along −z, m/s². Default 9.81.
     pub gravity_mps2: f32,
     /// Action scale: `q* = q_default + scale · a`. Default 0.5 (spec §3.2).
@@ -48,6 +53,8 @@ impl Default for SimConfig {
             solver_iterations: 1,
             internal_pgs_iterations: 2,
             stabilization_iterations: 1,
+            joint_representation: JointRepresentation::Multibody,
+            warmstart_joints: false,
             gravity_mps2: 9.81,
             action_scale: 0.5,
             friction: None,
@@ -58,6 +65,36 @@ impl Default for SimConfig {
             contact_threshold_n: 1.0,
         }
     }
+}
+
+impl SimConfig {
+    /// This configuration with impulse joints at the solver settings that hold a PD stand
+    /// (4 solver iterations × 4 internal PGS iterations, warm-started joints; compute.md §2:
+    /// 4:1, 2:4 and 1:8 fell, 8:1 and 4:2 sagged).
+    pub fn impulse_joints(mut self) -> Self {
+        self.joint_representation = JointRepresentation::Impulse;
+        self.solver_iterations = 4;
+        self.internal_pgs_iterations = 4;
+        self.warmstart_joints = true;
+        self
+    }
+}
+
+/// Joint representation in rapier.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum JointRepresentation {
+    /// Reduced coordinates (`MultibodyJointSet`): joints are exact, the PD motors are implicit,
+    /// armature and damping are the model's; each solver iteration rebuilds the dense mass
+    /// matrix, so the cost grows quickly with the joint count. Holds a stand at 1 iteration.
+    #[default]
+    Multibody,
+    /// Maximal coordinates (`ImpulseJointSet`): every body is free and the joints are
+    /// constraints solved with the contacts. Cheaper per iteration on large trees, needs
+    /// ≈ 4 × 4 iterations to hold a stand ([`SimConfig::impulse_joints`]). Joint damping is
+    /// added to the motor's damping; joint armature is not simulated (rapier's impulse joints
+    /// have none).
+    Impulse,
 }
 
 /// Ground model.

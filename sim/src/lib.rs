@@ -24,7 +24,8 @@ mod world;
 
 pub use batch::BatchSim;
 pub use config::{
-    GroundConfig, PushConfig, RandomPush, RandomizationConfig, ResetConfig, SimConfig,
+    GroundConfig, JointRepresentation, PushConfig, RandomPush, RandomizationConfig, ResetConfig,
+    SimConfig,
 };
 pub use debug_draw::{DebugDraw, DebugPrimitive, DebugRecorder, NoDebugDraw, Rgba, draw_sensors};
 pub use error::{MjcfError, SimError};

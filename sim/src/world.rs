@@ -2,9 +2,9 @@
 //! sensor extraction. Worlds share nothing, so a batch can step them on any thread.
 
 use rapier3d::dynamics::{
-    CCDSolver, CoefficientCombineRule, GenericJointBuilder, ImpulseJointSet, IntegrationParameters,
-    IslandManager, JointAxesMask, JointAxis, MotorModel, MultibodyIndex, MultibodyJointSet,
-    RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SoftBodySet,
+    CCDSolver, CoefficientCombineRule, GenericJointBuilder, ImpulseJointHandle, ImpulseJointSet,
+    IntegrationParameters, IslandManager, JointAxesMask, JointAxis, MotorModel, MultibodyIndex,
+    MultibodyJointSet, RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SoftBodySet,
 };
 use rapier3d::geometry::{
     BroadPhaseBvh, ColliderBuilder, ColliderHandle, ColliderSet, Group, InteractionGroups,
@@ -14,7 +14,7 @@ use rapier3d::math::{Pose, Rotation, Vector};
 use rapier3d::parry::mass_properties::MassProperties;
 use rapier3d::pipeline::PhysicsPipeline;
 
-use crate::config::{GroundConfig, RandomPush, SimConfig};
+use crate::config::{GroundConfig, JointRepresentation, RandomPush, SimConfig};
 use crate::error::SimError;
 use crate::math::{Pose3, from_pose, mat_from, rotate_inertia, to_arr, to_pose};
 use crate::model::{BodyJoint, PdGains, RobotModel, ShapeKind};
@@ -153,6 +153,8 @@ pub(crate) struct EnvWorld {
     mb: Option<MultibodyIndex>,
     /// per joint (action order): (multibody link id, assembly dof index)
     joint_links: Vec<(usize, usize)>,
+    /// per joint (action order), with impulse joints: the constraint and its frames
+    hinges: Vec<ImpulseHinge>,
     /// inertia about CoM in body axes, per body (after randomisation)
     inertia_body: Vec<crate::math::Mat3x3>,
     pub env: EnvParams,
@@ -164,6 +166,20 @@ pub(crate) struct EnvWorld {
     pub next_random_push_secs: f32,
     pub rng: Rng,
     last_dt: f32,
+}
+
+/// A hinge simulated as an impulse joint: what the sensors and the PD update need.
+#[derive(Clone, Copy)]
+struct ImpulseHinge {
+    handle: ImpulseJointHandle,
+    parent: RigidBodyHandle,
+    child: RigidBodyHandle,
+    /// joint frame in the parent body's frame (its x axis is the hinge axis)
+    parent_from_joint: Pose,
+    /// joint frame in the child body's frame
+    child_from_joint: Pose,
+    /// passive joint damping, added to the motor's damping
+    damping_nms_per_rad: f32,
 }
 
 fn model_err(model: &RobotModel, message: impl Into<String>) -> SimError {
@@ -281,6 +297,27 @@ impl EnvWorld {
                 inertia[k][k] = inertia[k][k].max(1.0e-8);
             }
             inertia_body.push(inertia);
+            if cfg.joint_representation == JointRepresentation::Impulse {
+                // Impulse joints have no armature: the hinge's armature is added to the child
+                // body's inertia about the hinge axis (through its CoM), which gives a single
+                // joint the same effective inertia and keeps near-massless links between two
+                // hinges (Themis' ankle link: 0.05 kg, 8e-6 kg·m²) from stalling the solver.
+                // The momentum sensors keep the physical inertia (as armature is joint-space
+                // inertia with multibody joints).
+                if let BodyJoint::Hinge { joint } = b.joint {
+                    if let Some(j) = model.joints.get(joint) {
+                        let a = j.axis_body;
+                        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+                        if n > 0.0 {
+                            for r in 0..3 {
+                                for c in 0..3 {
+                                    inertia[r][c] += j.armature_kgm2 * a[r] * a[c] / (n * n);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
             let mprops =
                 MassProperties::with_inertia_matrix(Vector::from(com), mass, mat_from(&inertia));
             let pose = poses.get(i).copied().unwrap_or(Pose::IDENTITY);
@@ -336,7 +373,11 @@ impl EnvWorld {
         }
 
         // Joints.
+        let impulse = cfg.joint_representation == JointRepresentation::Impulse;
+        let mut impulse_joints = ImpulseJointSet::new();
         let mut joint_body_handles = Vec::new();
+        let mut hinge_frames = Vec::new();
+        let mut hinge_handles = Vec::new();
         for (i, b) in model.bodies.iter().enumerate().skip(1) {
             let (Some(parent), Some(&child_h)) = (b.parent, body_handles.get(i)) else {
                 return Err(model_err(
@@ -360,6 +401,7 @@ impl EnvWorld {
                         ));
                     };
                     let gains = env.gains.get(*joint).copied().unwrap_or(j.pd);
+                    let extra_damping = if impulse { j.damping_nms_per_rad } else { 0.0 };
                     let ra = Rotation::from_rotation_arc(
                         Vector::X,
                         Vector::from(j.axis_body).normalize(),
@@ -375,13 +417,14 @@ impl EnvWorld {
                             JointAxis::AngX,
                             env.joint_pos_rad.get(*joint).copied().unwrap_or(0.0),
                             gains.kp_nm_per_rad,
-                            gains.kd_nms_per_rad,
+                            gains.kd_nms_per_rad + extra_damping,
                         )
                         .motor_max_force(JointAxis::AngX, gains.effort_limit_nm);
                     if let Some(r) = j.range_rad {
                         gb = gb.limits(JointAxis::AngX, r);
                     }
                     joint_body_handles.push((*joint, child_h));
+                    hinge_frames.push((*joint, parent_h, child_h, frame1, frame2, extra_damping));
                     gb.build()
                 }
                 BodyJoint::Ball { anchor_body_m, .. } => {
@@ -399,14 +442,48 @@ impl EnvWorld {
                     ));
                 }
             };
-            multibody_joints
-                .insert(parent_h, child_h, joint, true)
-                .ok_or_else(|| {
-                    model_err(
+            if impulse {
+                let handle = impulse_joints.insert(parent_h, child_h, joint, true);
+                if matches!(b.joint, BodyJoint::Hinge { .. }) {
+                    hinge_handles.push(handle);
+                }
+            } else {
+                multibody_joints
+                    .insert(parent_h, child_h, joint, true)
+                    .ok_or_else(|| {
+                        model_err(
+                            model,
+                            format!("rapier refused the joint of body {}", b.name),
+                        )
+                    })?;
+            }
+        }
+        let mut hinges = Vec::new();
+        if impulse {
+            let mut by_joint: Vec<Option<ImpulseHinge>> = vec![None; model.joints.len()];
+            for (&(ji, parent, child, frame1, frame2, damping), &handle) in
+                hinge_frames.iter().zip(&hinge_handles)
+            {
+                if let Some(slot) = by_joint.get_mut(ji) {
+                    *slot = Some(ImpulseHinge {
+                        handle,
+                        parent,
+                        child,
+                        parent_from_joint: frame1,
+                        child_from_joint: frame2,
+                        damping_nms_per_rad: damping,
+                    });
+                }
+            }
+            for (ji, h) in by_joint.into_iter().enumerate() {
+                let Some(h) = h else {
+                    return Err(model_err(
                         model,
-                        format!("rapier refused the joint of body {}", b.name),
-                    )
-                })?;
+                        format!("joint {ji} is not the hinge of any body"),
+                    ));
+                };
+                hinges.push(h);
+            }
         }
 
         let mut joint_links = vec![(0usize, 0usize); model.joints.len()];
@@ -481,7 +558,7 @@ impl EnvWorld {
                 }
             }
         }
-        if model.joints.is_empty() {
+        if model.joints.is_empty() || impulse {
             mb_index = None;
         } else if mb_index.is_none() {
             return Err(model_err(
@@ -537,6 +614,7 @@ impl EnvWorld {
             num_solver_iterations: cfg.solver_iterations.max(1),
             num_internal_pgs_iterations: cfg.internal_pgs_iterations.max(1),
             num_internal_stabilization_iterations: cfg.stabilization_iterations,
+            warmstart_joints: cfg.warmstart_joints,
             ..IntegrationParameters::default()
         };
         let mut rng = rng;
@@ -549,7 +627,7 @@ impl EnvWorld {
         Ok(Self {
             bodies,
             colliders,
-            impulse_joints: ImpulseJointSet::new(),
+            impulse_joints,
             multibody_joints,
             islands: IslandManager::new(),
             broad_phase: BroadPhaseBvh::new(),
@@ -563,6 +641,7 @@ impl EnvWorld {
             body_handles,
             mb: mb_index,
             joint_links,
+            hinges,
             inertia_body,
             env,
             targets_rad,
@@ -597,6 +676,28 @@ impl EnvWorld {
     }
 
     fn apply_velocity_push(&mut self, dv: [f32; 3], dw: [f32; 3]) {
+        if !self.hinges.is_empty() {
+            // Maximal coordinates: the whole robot gets the rigid velocity change of its base
+            // (what adding Δv, Δω to a multibody's root velocity does).
+            let (dv, dw) = (Vector::from(dv), Vector::from(dw));
+            let Some(c0) = self
+                .body_handles
+                .first()
+                .and_then(|h| self.bodies.get(*h))
+                .map(|rb| rb.center_of_mass())
+            else {
+                return;
+            };
+            for h in &self.body_handles {
+                if let Some(rb) = self.bodies.get_mut(*h) {
+                    let v = rb.linvel() + dv + dw.cross(rb.center_of_mass() - c0);
+                    let w = rb.angvel() + dw;
+                    rb.set_linvel(v, true);
+                    rb.set_angvel(w, true);
+                }
+            }
+            return;
+        }
         let Some(mbi) = self.mb else {
             if let Some(rb) = self
                 .body_handles
@@ -696,6 +797,19 @@ impl EnvWorld {
                         );
                     }
                 }
+            }
+        }
+        for (ji, h) in self.hinges.iter().enumerate() {
+            let (Some(target), Some(g)) = (self.targets_rad.get(ji), self.env.gains.get(ji)) else {
+                continue;
+            };
+            if let Some(joint) = self.impulse_joints.get_mut(h.handle, true) {
+                joint.data.set_motor_position(
+                    JointAxis::AngX,
+                    *target,
+                    g.kp_nm_per_rad,
+                    g.kd_nms_per_rad + h.damping_nms_per_rad,
+                );
             }
         }
         for _ in 0..cfg.decimation.max(1) {
@@ -839,6 +953,40 @@ impl EnvWorld {
                     *x = (g.kp_nm_per_rad * (t - q) - g.kd_nms_per_rad * qd)
                         .clamp(-g.effort_limit_nm, g.effort_limit_nm);
                 }
+            }
+        }
+
+        for (ji, h) in self.hinges.iter().enumerate() {
+            let (Some(rb1), Some(rb2)) = (self.bodies.get(h.parent), self.bodies.get(h.child))
+            else {
+                continue;
+            };
+            let world_from_j1 = *rb1.position() * h.parent_from_joint;
+            let world_from_j2 = *rb2.position() * h.child_from_joint;
+            // Relative rotation of the child's joint frame in the parent's; the locked axes keep
+            // it a rotation about x.
+            let rel = world_from_j1.rotation.inverse() * world_from_j2.rotation;
+            let (x, w) = if rel.w < 0.0 {
+                (-rel.x, -rel.w)
+            } else {
+                (rel.x, rel.w)
+            };
+            let q = 2.0 * x.atan2(w);
+            let axis_world = world_from_j1.rotation * Vector::X;
+            let qd = (rb2.angvel() - rb1.angvel()).dot(axis_world);
+            if let Some(x) = s.joint_pos_rad.get_mut(ji) {
+                *x = q;
+            }
+            if let Some(x) = s.joint_vel_radps.get_mut(ji) {
+                *x = qd;
+            }
+            if let (Some(x), Some(g), Some(t)) = (
+                s.joint_torque_nm.get_mut(ji),
+                self.env.gains.get(ji),
+                self.targets_rad.get(ji),
+            ) {
+                *x = (g.kp_nm_per_rad * (t - q) - g.kd_nms_per_rad * qd)
+                    .clamp(-g.effort_limit_nm, g.effort_limit_nm);
             }
         }
 

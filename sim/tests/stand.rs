@@ -27,8 +27,12 @@ struct StandResult {
 }
 
 fn stand(model: RobotModel, seconds: f32) -> StandResult {
+    stand_with(model, SimConfig::default(), seconds)
+}
+
+fn stand_with(model: RobotModel, config: SimConfig, seconds: f32) -> StandResult {
     let model = Arc::new(model);
-    let mut sim = BatchSim::new(model.clone(), SimConfig::default(), 1, 11).expect("sim builds");
+    let mut sim = BatchSim::new(model.clone(), config, 1, 11).expect("sim builds");
     let q0 = model.default_joint_pos_rad();
     let s0 = sim.sensors(0).expect("env 0").clone();
     let steps = (seconds / sim.control_dt_secs()).round() as usize;
@@ -110,4 +114,23 @@ fn reference_themis_mjcf_stands_for_5_s() {
         "standing root height {} (spec 1.17 m)",
         r.z0
     );
+}
+
+#[test]
+fn biped_stands_for_5_s_with_impulse_joints() {
+    let r = stand_with(
+        robots::biped().expect("biped loads"),
+        SimConfig::default().impulse_joints(),
+        5.0,
+    );
+    check("biped, impulse joints", &r);
+    assert!((r.z0 - 0.984).abs() < 0.01, "biped root starts at {}", r.z0);
+}
+
+#[test]
+fn themis_class_stands_for_5_s_with_impulse_joints() {
+    let mut m = robots::themis().expect("themis loads");
+    stand_gains(&mut m);
+    let r = stand_with(m, SimConfig::default().impulse_joints(), 5.0);
+    check("themis28, impulse joints", &r);
 }

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::Args;
 use mpcrl_sim::bench::{BenchOptions, run_bench};
-use mpcrl_sim::{SimConfig, robots};
+use mpcrl_sim::{JointRepresentation, SimConfig, robots};
 
 /// Arguments of `mpcrl bench sim`.
 #[derive(Debug, Args)]
@@ -23,12 +23,26 @@ pub struct BenchSimArgs {
     /// control steps.
     #[arg(long, default_value_t = 6400)]
     pub env_steps: usize,
-    /// rapier solver iterations.
-    #[arg(long, default_value_t = 1)]
-    pub solver_iterations: usize,
-    /// rapier internal PGS iterations.
-    #[arg(long, default_value_t = 2)]
-    pub pgs_iterations: usize,
+    /// Joint representation: `multibody` (the default: 1 solver iteration, 2 internal PGS
+    /// iterations) or `impulse` (4 × 4, warm-started joints).
+    #[arg(long, default_value = "multibody", value_parser = parse_joints)]
+    pub joints: JointRepresentation,
+    /// rapier solver iterations [default: the representation's].
+    #[arg(long)]
+    pub solver_iterations: Option<usize>,
+    /// rapier internal PGS iterations [default: the representation's].
+    #[arg(long)]
+    pub pgs_iterations: Option<usize>,
+}
+
+fn parse_joints(s: &str) -> Result<JointRepresentation, String> {
+    match s {
+        "multibody" => Ok(JointRepresentation::Multibody),
+        "impulse" => Ok(JointRepresentation::Impulse),
+        other => Err(format!(
+            "unknown joint representation `{other}` (expected `multibody` or `impulse`)"
+        )),
+    }
 }
 
 impl BenchSimArgs {
@@ -40,24 +54,36 @@ impl BenchSimArgs {
                 .with_context(|| format!("loading robot MJCF {path}"))?,
         };
         let model = Arc::new(model);
-        let config = SimConfig {
-            solver_iterations: self.solver_iterations,
-            internal_pgs_iterations: self.pgs_iterations,
-            ..SimConfig::default()
+        let mut config = match self.joints {
+            JointRepresentation::Multibody => SimConfig::default(),
+            JointRepresentation::Impulse => SimConfig::default().impulse_joints(),
         };
+        if let Some(n) = self.solver_iterations {
+            config.solver_iterations = n;
+        }
+        if let Some(n) = self.pgs_iterations {
+            config.internal_pgs_iterations = n;
+        }
         println!(
-            "robot {} ({} joints, {:.2} kg), physics dt {} s x decimation {}, solver {}:{}",
+            "robot {} ({} joints, {:.2} kg), physics dt {} s x decimation {}, {:?} joints, solver {}:{}{}",
             model.name,
             model.joints.len(),
             model.total_mass_kg(),
             config.physics_dt_secs,
             config.decimation,
+            config.joint_representation,
             config.solver_iterations,
-            config.internal_pgs_iterations
+            config.internal_pgs_iterations,
+            if config.warmstart_joints { ":w" } else { "" }
         );
         println!(
-            "{:>6} {:>7} {:>14} {:>16} {:>16}",
-            "envs", "threads", "env steps/s", "CPU us/env step", "wall us/env step"
+            "{:>6} {:>7} {:>14} {:>16} {:>16} {:>14}",
+            "envs",
+            "threads",
+            "env steps/s",
+            "CPU us/env step",
+            "wall us/env step",
+            "max |qd| rad/s"
         );
         for &threads in &self.threads {
             for &n in &self.envs {
@@ -72,8 +98,13 @@ impl BenchSimArgs {
                         .cpu_us_per_env_step
                         .map_or_else(|| "n/a".to_string(), |c| format!("{c:.1}"));
                     println!(
-                        "{:>6} {:>7} {:>14.1} {:>16} {:>16.1}",
-                        row.envs, row.threads, row.env_steps_per_sec, cpu, row.wall_us_per_env_step
+                        "{:>6} {:>7} {:>14.1} {:>16} {:>16.1} {:>14.1}",
+                        row.envs,
+                        row.threads,
+                        row.env_steps_per_sec,
+                        cpu,
+                        row.wall_us_per_env_step,
+                        row.max_joint_speed_radps
                     );
                 }
             }

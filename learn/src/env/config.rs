@@ -135,6 +135,11 @@ pub struct SceneConfig {
     pub num_envs: usize,
     /// Physics step. Default 0.005 s (spec §3.3).
     pub physics_dt_secs: f32,
+    /// rapier joint representation: `multibody` (default; 1 solver iteration, 2 PGS
+    /// iterations) or `impulse` (4 × 4, warm-started joints: 2.3× faster on the 28-joint
+    /// Themis-class tree, but its 0.05-kg ankle link goes unstable under random targets;
+    /// see `sim/README.md`, "Impulse joints").
+    pub joint_representation: mpcrl_sim::JointRepresentation,
 }
 
 impl Default for SceneConfig {
@@ -143,6 +148,7 @@ impl Default for SceneConfig {
             robot: RobotKind::Biped,
             num_envs: 64,
             physics_dt_secs: 0.005,
+            joint_representation: mpcrl_sim::JointRepresentation::Multibody,
         }
     }
 }

@@ -17,7 +17,7 @@
 use std::sync::Arc;
 
 use mpcrl_mpc::{CentroidalInput, HandInput};
-use mpcrl_sim::{BatchSim, RandomPush, RobotModel, Sensors, SimConfig};
+use mpcrl_sim::{BatchSim, JointRepresentation, RandomPush, RobotModel, Sensors, SimConfig};
 
 use super::commands::VelocityCommandTerm;
 use super::config::{RobotKind, TaskConfig, TerminationTerm};
@@ -137,11 +137,15 @@ pub fn robot_model(robot: RobotKind) -> Result<RobotModel, EnvError> {
 pub fn sim_config(cfg: &TaskConfig) -> SimConfig {
     let e = &cfg.env;
     let ev = &e.events;
+    let base = match e.scene.joint_representation {
+        JointRepresentation::Multibody => SimConfig::default(),
+        JointRepresentation::Impulse => SimConfig::default().impulse_joints(),
+    };
     let mut s = SimConfig {
         physics_dt_secs: e.scene.physics_dt_secs,
         decimation: e.decimation,
         action_scale: e.actions.joint_pos.scale,
-        ..SimConfig::default()
+        ..base
     };
     s.randomization.enabled = ev.startup.enabled;
     s.randomization.friction = ev.startup.foot_friction_range;
