@@ -384,6 +384,47 @@ pub struct JointPositionActionConfig {
     pub scale: f32,
     /// Raw actions are clipped to ±clip before scaling. Default 100 (effectively off, as mjlab).
     pub clip: f32,
+    /// A phase-clock stepping pattern added to the targets, q* = q⁰ + scale·a + ff(φ, cmd),
+    /// so that the policy learns a residual around stepping in place instead of discovering
+    /// stepping. Default none. The policy's own action (the residual) is what the action
+    /// observation, `action_rate_l2` and an exported actor see; a deployed controller adds the
+    /// same ff, a fixed function of the gait clock and the command (no MPC).
+    pub gait_feedforward: Option<GaitFeedforwardConfig>,
+}
+
+/// `gait_feedforward`: ff_j = b_side(φ)·offset_j, with the swing bump
+/// b = max(0, sin(φ + 2π·o_side)) of the gait clock (the half in which the MPC schedule swings
+/// that foot), offset_j from the first pattern of `swing_offsets_rad` contained in the joint
+/// name, side from the name's suffix; zero while standing (s_cmd ≤ `command_threshold`), where
+/// the clock also decays to rest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GaitFeedforwardConfig {
+    /// Mid-swing offset from the default pose [rad] by joint-name pattern (case-insensitive).
+    /// Default: the `gait_reference` fold halved (hip_pitch −0.15, knee +0.3, ankle_pitch
+    /// −0.15: ≈ 4 cm of foot lift on the biped, foot flat); the full fold played open loop
+    /// makes the biped fall within ≈ 2 s.
+    pub swing_offsets_rad: TermMap<f32>,
+    /// Name suffixes (case-insensitive) of the (left, right) leg's joints. Default ("_l", "_r").
+    pub side_suffixes: [String; 2],
+    /// Phase offsets (left, right) of the swing bump. Default (0.5, 0.0), as `foot_gait`.
+    pub offsets: [f32; 2],
+    /// No feedforward while s_cmd ≤ this [m/s or rad/s]. Default 0.1.
+    pub command_threshold: f32,
+}
+
+impl Default for GaitFeedforwardConfig {
+    fn default() -> Self {
+        Self {
+            swing_offsets_rad: [("hip_pitch", -0.15), ("knee", 0.3), ("ankle_pitch", -0.15)]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            side_suffixes: ["_l".to_string(), "_r".to_string()],
+            offsets: [0.5, 0.0],
+            command_threshold: 0.1,
+        }
+    }
 }
 
 impl Default for JointPositionActionConfig {
@@ -391,6 +432,7 @@ impl Default for JointPositionActionConfig {
         Self {
             scale: 0.5,
             clip: 100.0,
+            gait_feedforward: None,
         }
     }
 }
@@ -1227,6 +1269,24 @@ impl TaskConfig {
         }
         check_pos("env.actions.joint_pos.scale", e.actions.joint_pos.scale)?;
         check_pos("env.actions.joint_pos.clip", e.actions.joint_pos.clip)?;
+        if let Some(ff) = &e.actions.joint_pos.gait_feedforward {
+            let p = "env.actions.joint_pos.gait_feedforward";
+            for (name, v) in ff.swing_offsets_rad.iter() {
+                if !v.is_finite() {
+                    return Err(invalid(
+                        format!("{p}.swing_offsets_rad.{name}"),
+                        v,
+                        "a finite angle in rad",
+                    ));
+                }
+            }
+            for (i, o) in ff.offsets.iter().enumerate() {
+                if !o.is_finite() {
+                    return Err(invalid(format!("{p}.offsets[{i}]"), o, "a finite phase"));
+                }
+            }
+            check_nonneg(&format!("{p}.command_threshold"), ff.command_threshold)?;
+        }
         for (name, entry) in e.rewards.iter() {
             let p = format!("env.rewards.{name}");
             if !entry.weight.is_finite() {

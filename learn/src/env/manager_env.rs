@@ -20,7 +20,7 @@ use mpcrl_mpc::{CentroidalInput, HandInput};
 use mpcrl_sim::{BatchSim, JointRepresentation, RandomPush, RobotModel, Sensors, SimConfig};
 
 use super::commands::VelocityCommandTerm;
-use super::config::{RobotKind, TaskConfig, TerminationTerm};
+use super::config::{GaitFeedforwardConfig, RobotKind, TaskConfig, TerminationTerm};
 use super::error::EnvError;
 use super::gait::{GaitClock, LEFT, RIGHT, command_speed};
 use super::math::{quat_rotate_inv, yaw_of};
@@ -99,6 +99,10 @@ pub struct ManagerEnv {
     noise_rngs: Vec<EnvRng>,
     actions: Vec<f32>,
     prev_actions: Vec<f32>,
+    /// `actions.joint_pos.gait_feedforward`, resolved per joint, and the buffer of policy
+    /// action + feedforward / scale that the simulator gets.
+    feedforward: Option<Feedforward>,
+    sim_actions: Vec<f32>,
     episode_steps: Vec<u32>,
     reward_buf: Vec<f32>,
     terminated: Vec<bool>,
@@ -177,6 +181,54 @@ pub fn sim_config(cfg: &TaskConfig) -> SimConfig {
     s
 }
 
+/// The gait feedforward of one robot: per joint, the side whose swing bump moves it and its
+/// mid-swing offset in action units (offset / action scale).
+struct Feedforward {
+    per_joint: Vec<Option<(usize, f32)>>,
+    offsets: [f32; 2],
+    command_threshold: f32,
+}
+
+impl Feedforward {
+    fn new(cfg: &GaitFeedforwardConfig, model: &RobotModel, action_scale: f32) -> Self {
+        let per_joint = model
+            .joints
+            .iter()
+            .map(|j| {
+                super::rewards::swing_pattern(
+                    &cfg.swing_offsets_rad,
+                    &cfg.side_suffixes,
+                    Some(&j.name),
+                )
+                .map(|(side, offset)| (side, offset / action_scale))
+            })
+            .collect();
+        Self {
+            per_joint,
+            offsets: cfg.offsets,
+            command_threshold: cfg.command_threshold,
+        }
+    }
+
+    /// `dst = src + ff(φ)` for one env (`src` is the clipped policy action).
+    fn add(&self, phase_rad: f32, moving: bool, src: &[f32], dst: &mut [f32]) {
+        let two_pi = 2.0 * std::f32::consts::PI;
+        let bumps = self.offsets.map(|o| {
+            if moving {
+                (phase_rad + two_pi * o).sin().max(0.0)
+            } else {
+                0.0
+            }
+        });
+        for ((d, s), pj) in dst.iter_mut().zip(src).zip(&self.per_joint) {
+            *d = *s
+                + pj.map_or(0.0, |(side, off)| {
+                    off * bumps.get(side).copied().unwrap_or(0.0)
+                });
+        }
+    }
+}
+
 fn foot_index(model: &RobotModel, side: &str) -> Option<usize> {
     model.foot_sites.iter().position(|&site| {
         model
@@ -244,6 +296,13 @@ impl ManagerEnv {
     pub fn new(cfg: &TaskConfig) -> Result<Self, EnvError> {
         cfg.validate()?;
         let model = Arc::new(robot_model(cfg.env.scene.robot)?);
+        let feedforward = cfg
+            .env
+            .actions
+            .joint_pos
+            .gait_feedforward
+            .as_ref()
+            .map(|ff| Feedforward::new(ff, &model, cfg.env.actions.joint_pos.scale));
         let robot = cfg.env.scene.robot.name();
         let missing = |term: &str, needs: &str| EnvError::MissingRobotPart {
             task: cfg.task.clone(),
@@ -332,6 +391,8 @@ impl ManagerEnv {
             noise_rngs: (0..n).map(|i| EnvRng::new(seed, i as u64, 0x0B5)).collect(),
             actions: vec![0.0; n * nj],
             prev_actions: vec![0.0; n * nj],
+            feedforward,
+            sim_actions: vec![0.0; n * nj],
             episode_steps: vec![0; n],
             reward_buf: vec![0.0; n],
             terminated: vec![false; n],
@@ -647,7 +708,24 @@ impl ManagerEnv {
                 0.0
             };
         }
-        if let Err(e) = self.sim.step_actions(&self.actions) {
+        let sim_actions = match &self.feedforward {
+            None => &self.actions,
+            Some(ff) => {
+                for env in 0..n {
+                    let moving = self.command_speed(env) > ff.command_threshold;
+                    let phase = self.gait.phase_rad(env);
+                    let range = env * nj..(env + 1) * nj;
+                    if let (Some(dst), Some(src)) = (
+                        self.sim_actions.get_mut(range.clone()),
+                        self.actions.get(range),
+                    ) {
+                        ff.add(phase, moving, src, dst);
+                    }
+                }
+                &self.sim_actions
+            }
+        };
+        if let Err(e) = self.sim.step_actions(sim_actions) {
             tracing::warn!("env: sim step failed: {e}");
         }
         let dt = self.spec.step_dt_secs;
@@ -798,6 +876,11 @@ impl ManagerEnv {
     pub fn set_observation_noise(&mut self, on: bool) {
         self.actor.set_noise(on);
         self.critic.set_noise(on);
+    }
+
+    /// Gait clock phase φ of env `env` [rad] (what the clock observation shows).
+    pub fn gait_phase_rad(&self, env: usize) -> f32 {
+        self.gait.phase_rad(env)
     }
 
     /// Speed measure s_cmd of env `env`'s command.

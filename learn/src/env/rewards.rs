@@ -327,22 +327,30 @@ pub fn term_value(
 /// The swing offset of one joint: the first pattern of `swing_offsets_rad` contained in its
 /// name, times the bump of the side its suffix names (0 for a joint of neither side).
 pub fn gait_reference_offset(p: &GaitReferenceParams, name: Option<&str>, bumps: [f32; 2]) -> f32 {
-    let Some(name) = name else { return 0.0 };
-    let lower = name.to_ascii_lowercase();
-    let Some(side) = p
-        .side_suffixes
-        .iter()
-        .position(|s| lower.ends_with(&s.to_ascii_lowercase()))
-    else {
+    let Some((side, offset)) = swing_pattern(&p.swing_offsets_rad, &p.side_suffixes, name) else {
         return 0.0;
     };
-    let offset = p
-        .swing_offsets_rad
+    offset * bumps.get(side).copied().unwrap_or(0.0)
+}
+
+/// The (side, mid-swing offset) of a joint by name: the side whose suffix the name ends with
+/// (case-insensitive) and the first pattern of `offsets_rad` the name contains (0 if none);
+/// `None` for a joint of neither side.
+pub fn swing_pattern(
+    offsets_rad: &TermMap<f32>,
+    side_suffixes: &[String; 2],
+    name: Option<&str>,
+) -> Option<(usize, f32)> {
+    let lower = name?.to_ascii_lowercase();
+    let side = side_suffixes
+        .iter()
+        .position(|s| lower.ends_with(&s.to_ascii_lowercase()))?;
+    let offset = offsets_rad
         .iter()
         .find(|(pat, _)| lower.contains(&pat.to_ascii_lowercase()))
         .map(|(_, v)| *v)
         .unwrap_or(0.0);
-    offset * bumps.get(side).copied().unwrap_or(0.0)
+    Some((side, offset))
 }
 
 fn landmark_exp(
