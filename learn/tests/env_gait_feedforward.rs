@@ -12,7 +12,10 @@ fn env_with_feedforward(command: [f32; 3]) -> ManagerEnv {
         .map(|s| s.to_string())
         .collect();
     let mut cfg = tasks::resolve("Locomotion-Biped", &args).unwrap();
-    cfg.env.actions.joint_pos.gait_feedforward = Some(GaitFeedforwardConfig::default());
+    cfg.env.actions.joint_pos.gait_feedforward = GaitFeedforwardConfig {
+        enabled: true,
+        ..GaitFeedforwardConfig::default()
+    };
     cfg.env.events.push_robot.enabled = false;
     let mut env = ManagerEnv::new(&cfg).unwrap();
     for e in 0..2 {
@@ -98,4 +101,28 @@ fn action_observation_is_the_policy_action_and_standing_adds_nothing() {
     for j in 0..nj {
         assert_eq!(obs[od + 30 + j], a[nj + j], "last_action obs of joint {j}");
     }
+}
+
+#[test]
+fn dotted_flags_switch_it_on_and_bad_values_name_their_path() {
+    let a = |s: &[&str]| s.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let cfg = tasks::resolve(
+        "Locomotion-Biped",
+        &a(&["--env.actions.joint-pos.gait-feedforward.enabled", "true"]),
+    )
+    .unwrap();
+    assert!(cfg.env.actions.joint_pos.gait_feedforward.enabled);
+    let err = tasks::resolve(
+        "Locomotion-Biped",
+        &a(&[
+            "--env.actions.joint-pos.gait-feedforward.command-threshold",
+            "-1",
+        ]),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("env.actions.joint_pos.gait_feedforward.command_threshold"),
+        "{err}"
+    );
 }

@@ -543,6 +543,19 @@ impl ExportArgs {
     pub fn run(self) -> anyhow::Result<ExitCode> {
         train::export_onnx(&self.checkpoint, &self.onnx)?;
         println!("wrote {}", self.onnx.display());
+        // A policy trained with a gait feedforward outputs the residual around it.
+        let beside = self.checkpoint.parent().map(|d| d.join("config.toml"));
+        if let Some(text) = beside.and_then(|p| std::fs::read_to_string(p).ok()) {
+            if let Ok(cfg) = mpcrl_learn::env::tasks::from_toml_str(&text, "config.toml") {
+                if cfg.env.actions.joint_pos.gait_feedforward.enabled {
+                    println!(
+                        "note: trained with env.actions.joint_pos.gait_feedforward: the actor \
+                         outputs the residual; joint targets are q0 + scale * action + ff(phase, \
+                         command) (learn/README.md, \"Gait feedforward\")"
+                    );
+                }
+            }
+        }
         Ok(ExitCode::SUCCESS)
     }
 }

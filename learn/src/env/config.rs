@@ -389,7 +389,7 @@ pub struct JointPositionActionConfig {
     /// stepping. Default none. The policy's own action (the residual) is what the action
     /// observation, `action_rate_l2` and an exported actor see; a deployed controller adds the
     /// same ff, a fixed function of the gait clock and the command (no MPC).
-    pub gait_feedforward: Option<GaitFeedforwardConfig>,
+    pub gait_feedforward: GaitFeedforwardConfig,
 }
 
 /// `gait_feedforward`: ff_j = b_side(φ)·offset_j, with the swing bump
@@ -400,6 +400,8 @@ pub struct JointPositionActionConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GaitFeedforwardConfig {
+    /// Add the feedforward. Default false.
+    pub enabled: bool,
     /// Mid-swing offset from the default pose [rad] by joint-name pattern (case-insensitive).
     /// Default: the `gait_reference` fold halved (hip_pitch −0.15, knee +0.3, ankle_pitch
     /// −0.15: ≈ 4 cm of foot lift on the biped, foot flat); the full fold played open loop
@@ -416,6 +418,7 @@ pub struct GaitFeedforwardConfig {
 impl Default for GaitFeedforwardConfig {
     fn default() -> Self {
         Self {
+            enabled: false,
             swing_offsets_rad: [("hip_pitch", -0.15), ("knee", 0.3), ("ankle_pitch", -0.15)]
                 .into_iter()
                 .map(|(k, v)| (k.to_string(), v))
@@ -432,7 +435,7 @@ impl Default for JointPositionActionConfig {
         Self {
             scale: 0.5,
             clip: 100.0,
-            gait_feedforward: None,
+            gait_feedforward: GaitFeedforwardConfig::default(),
         }
     }
 }
@@ -1269,7 +1272,8 @@ impl TaskConfig {
         }
         check_pos("env.actions.joint_pos.scale", e.actions.joint_pos.scale)?;
         check_pos("env.actions.joint_pos.clip", e.actions.joint_pos.clip)?;
-        if let Some(ff) = &e.actions.joint_pos.gait_feedforward {
+        {
+            let ff = &e.actions.joint_pos.gait_feedforward;
             let p = "env.actions.joint_pos.gait_feedforward";
             for (name, v) in ff.swing_offsets_rad.iter() {
                 if !v.is_finite() {

@@ -296,13 +296,10 @@ impl ManagerEnv {
     pub fn new(cfg: &TaskConfig) -> Result<Self, EnvError> {
         cfg.validate()?;
         let model = Arc::new(robot_model(cfg.env.scene.robot)?);
-        let feedforward = cfg
-            .env
-            .actions
-            .joint_pos
-            .gait_feedforward
-            .as_ref()
-            .map(|ff| Feedforward::new(ff, &model, cfg.env.actions.joint_pos.scale));
+        let ff_cfg = &cfg.env.actions.joint_pos.gait_feedforward;
+        let feedforward = ff_cfg
+            .enabled
+            .then(|| Feedforward::new(ff_cfg, &model, cfg.env.actions.joint_pos.scale));
         let robot = cfg.env.scene.robot.name();
         let missing = |term: &str, needs: &str| EnvError::MissingRobotPart {
             task: cfg.task.clone(),
