@@ -871,6 +871,24 @@ impl EnvWorld {
         }
     }
 
+    /// Joint `ji`'s angle, rate and PD torque (clipped to the effort limit) into `s`.
+    fn write_joint(&self, s: &mut Sensors, ji: usize, q: f32, qd: f32) {
+        if let Some(x) = s.joint_pos_rad.get_mut(ji) {
+            *x = q;
+        }
+        if let Some(x) = s.joint_vel_radps.get_mut(ji) {
+            *x = qd;
+        }
+        if let (Some(x), Some(g), Some(t)) = (
+            s.joint_torque_nm.get_mut(ji),
+            self.env.gains.get(ji),
+            self.targets_rad.get(ji),
+        ) {
+            *x = (g.kp_nm_per_rad * (t - q) - g.kd_nms_per_rad * qd)
+                .clamp(-g.effort_limit_nm, g.effort_limit_nm);
+        }
+    }
+
     /// Fills `s` with the current state.
     pub(crate) fn sensors(&self, model: &RobotModel, cfg: &SimConfig, s: &mut Sensors) {
         s.time_secs = self.time_secs;
@@ -939,20 +957,7 @@ impl EnvWorld {
             for (ji, &(lid, dof)) in self.joint_links.iter().enumerate() {
                 let q = mb.link(lid).map(|l| l.joint().coords()[3]).unwrap_or(0.0);
                 let qd = v.get(dof).copied().unwrap_or(0.0);
-                if let Some(x) = s.joint_pos_rad.get_mut(ji) {
-                    *x = q;
-                }
-                if let Some(x) = s.joint_vel_radps.get_mut(ji) {
-                    *x = qd;
-                }
-                if let (Some(x), Some(g), Some(t)) = (
-                    s.joint_torque_nm.get_mut(ji),
-                    self.env.gains.get(ji),
-                    self.targets_rad.get(ji),
-                ) {
-                    *x = (g.kp_nm_per_rad * (t - q) - g.kd_nms_per_rad * qd)
-                        .clamp(-g.effort_limit_nm, g.effort_limit_nm);
-                }
+                self.write_joint(s, ji, q, qd);
             }
         }
 
@@ -974,20 +979,7 @@ impl EnvWorld {
             let q = 2.0 * x.atan2(w);
             let axis_world = world_from_j1.rotation * Vector::X;
             let qd = (rb2.angvel() - rb1.angvel()).dot(axis_world);
-            if let Some(x) = s.joint_pos_rad.get_mut(ji) {
-                *x = q;
-            }
-            if let Some(x) = s.joint_vel_radps.get_mut(ji) {
-                *x = qd;
-            }
-            if let (Some(x), Some(g), Some(t)) = (
-                s.joint_torque_nm.get_mut(ji),
-                self.env.gains.get(ji),
-                self.targets_rad.get(ji),
-            ) {
-                *x = (g.kp_nm_per_rad * (t - q) - g.kd_nms_per_rad * qd)
-                    .clamp(-g.effort_limit_nm, g.effort_limit_nm);
-            }
+            self.write_joint(s, ji, q, qd);
         }
 
         // Contacts.
