@@ -330,6 +330,7 @@ fn evaluation_and_play_ignore_the_training_command_curriculum() {
             ang_vel_z_rad_s: [0.0, 0.0],
             heading_rad: [0.0, 0.0],
         },
+        rel_standing_envs: None,
     }];
     let run = |c: &TaskConfig| {
         let mut env = ManagerEnv::new(c).unwrap();
@@ -363,4 +364,59 @@ fn evaluation_and_play_ignore_the_training_command_curriculum() {
     tasks::to_play_mode(&mut play);
     let p = run(&play);
     assert!(p.iter().any(|c| (c[0] - 0.5).abs() > 0.05), "{p:?}");
+}
+
+#[test]
+fn a_command_stage_sets_the_share_of_standing_envs() {
+    use mpcrl_learn::env::config::{CommandStage, VelocityRanges};
+    // Forward commands only (v_x ∈ [0.4, 0.6]), resampled every step; no standing envs until
+    // step 10, then all standing.
+    let mut cfg =
+        tasks::resolve("Locomotion-Biped", &args(&["--env.scene.num-envs", "16"])).unwrap();
+    cfg.env.commands.twist.resampling_time_range_secs = [0.02, 0.02];
+    cfg.env.commands.twist.rel_heading_envs = 0.0;
+    let ranges = VelocityRanges {
+        lin_vel_x_m_s: [0.4, 0.6],
+        lin_vel_y_m_s: [0.0, 0.0],
+        ang_vel_z_rad_s: [0.0, 0.0],
+        heading_rad: [0.0, 0.0],
+    };
+    cfg.env.curriculum.command_stages = vec![
+        CommandStage {
+            start_step: 0,
+            ranges: ranges.clone(),
+            rel_standing_envs: Some(0.0),
+        },
+        CommandStage {
+            start_step: 10,
+            ranges,
+            rel_standing_envs: Some(1.0),
+        },
+    ];
+    cfg.validate().unwrap();
+    let mut env = ManagerEnv::new(&cfg).unwrap();
+    let a = vec![0.0; 16 * env.spec().action_dim];
+    for _ in 0..8 {
+        env.step(&a);
+    }
+    assert!(
+        env.commands().iter().all(|c| c[0] >= 0.4),
+        "stage 0 has no standing envs: {:?}",
+        env.commands()
+    );
+    for _ in 0..6 {
+        env.step(&a);
+    }
+    assert!(
+        env.commands().iter().all(|c| *c == [0.0; 3]),
+        "stage 1 stands every env: {:?}",
+        env.commands()
+    );
+    // A share outside [0, 1] is an error naming the stage.
+    cfg.env.curriculum.command_stages[1].rel_standing_envs = Some(1.5);
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("env.curriculum.command_stages[1].rel_standing_envs"),
+        "{err}"
+    );
 }

@@ -64,6 +64,17 @@ impl VelocityCommandTerm {
         self.ranges = ranges;
     }
 
+    /// The share of standing envs at each resample.
+    pub fn rel_standing_envs(&self) -> f32 {
+        self.cfg.rel_standing_envs
+    }
+
+    /// Replaces the share of standing envs (curriculum hook); takes effect at the next
+    /// resample. The draws per resample are the same at every share.
+    pub fn set_rel_standing_envs(&mut self, share: f32) {
+        self.cfg.rel_standing_envs = share;
+    }
+
     /// Pins env `env` to a fixed command (`None` returns it to sampling).
     pub fn set_fixed(&mut self, env: usize, command: Option<[f32; 3]>) {
         if let Some(f) = self.fixed.get_mut(env) {

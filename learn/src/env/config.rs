@@ -945,6 +945,10 @@ pub struct CommandStage {
     pub start_step: u64,
     /// Command ranges from then on.
     pub ranges: VelocityRanges,
+    /// Share of standing envs from then on (`None`: `commands.twist.rel_standing_envs`).
+    /// Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rel_standing_envs: Option<f32>,
 }
 
 /// How landmark rewards match realised states with plans.
@@ -1409,6 +1413,12 @@ impl TaskConfig {
                 &format!("env.curriculum.command_stages[{i}].ranges"),
                 &st.ranges,
             )?;
+            if let Some(v) = st.rel_standing_envs {
+                check_unit(
+                    &format!("env.curriculum.command_stages[{i}].rel_standing_envs"),
+                    v,
+                )?;
+            }
         }
         check_increasing_starts(
             "env.curriculum.push_stages",

@@ -596,6 +596,12 @@ impl ManagerEnv {
             if self.commands.ranges() != &stage.ranges {
                 self.commands.set_ranges(stage.ranges.clone());
             }
+            let share = stage
+                .rel_standing_envs
+                .unwrap_or(self.cfg.env.commands.twist.rel_standing_envs);
+            if self.commands.rel_standing_envs() != share {
+                self.commands.set_rel_standing_envs(share);
+            }
         }
         let push_scale = self
             .cfg
