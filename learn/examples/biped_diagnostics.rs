@@ -7,7 +7,7 @@
 //! action, as PPO's rollouts do; `MPCRL_DIAG_WRITE_CONFIG=path.toml` writes the resolved config.
 use mpcrl_learn::env::config::{GaitReferenceParams, RewardEntry, RewardTerm};
 use mpcrl_learn::env::manager_env::ManagerEnv;
-use mpcrl_learn::env::rewards::gait_reference_offset;
+use mpcrl_learn::env::rewards::{gait_reference_offset, swing_bumps};
 use mpcrl_learn::env::tasks;
 use mpcrl_learn::env::train;
 use mpcrl_learn::rl::vec_env::VecEnv;
@@ -152,7 +152,6 @@ fn add_gait_reference(env: &ManagerEnv, p: &GaitReferenceParams, actions: &mut [
         return;
     };
     let od = obs.len() / n.max(1);
-    let two_pi = 2.0 * std::f32::consts::PI;
     for e in 0..n {
         // The actor observation ends with the clock (sin φ, cos φ).
         let (Some(s), Some(c)) = (obs.get(e * od + od - 2), obs.get(e * od + od - 1)) else {
@@ -160,14 +159,7 @@ fn add_gait_reference(env: &ManagerEnv, p: &GaitReferenceParams, actions: &mut [
         };
         let phase = s.atan2(*c);
         let moving = env.command_speed(e) > p.command_threshold;
-        let bumps = [0usize, 1].map(|side| {
-            let o = p.offsets.get(side).copied().unwrap_or(0.0);
-            if moving {
-                (phase + two_pi * o).sin().max(0.0)
-            } else {
-                0.0
-            }
-        });
+        let bumps = swing_bumps(phase, p.offsets, moving);
         for (j, name) in names.iter().enumerate().take(a_dim) {
             if let Some(a) = actions.get_mut(e * a_dim + j) {
                 *a += gait_reference_offset(p, Some(name), bumps) / scale;

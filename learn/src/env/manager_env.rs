@@ -212,14 +212,7 @@ impl Feedforward {
 
     /// `dst = src + ff(φ)` for one env (`src` is the clipped policy action).
     fn add(&self, phase_rad: f32, moving: bool, src: &[f32], dst: &mut [f32]) {
-        let two_pi = 2.0 * std::f32::consts::PI;
-        let bumps = self.offsets.map(|o| {
-            if moving {
-                (phase_rad + two_pi * o).sin().max(0.0)
-            } else {
-                0.0
-            }
-        });
+        let bumps = super::rewards::swing_bumps(phase_rad, self.offsets, moving);
         for ((d, s), pj) in dst.iter_mut().zip(src).zip(&self.per_joint) {
             *d = *s
                 + pj.map_or(0.0, |(side, off)| {

@@ -256,17 +256,7 @@ pub fn term_value(
             hits as f32 / 2.0
         }
         RewardTerm::GaitReference(p) => {
-            let moving = s_cmd > p.command_threshold;
-            let two_pi = 2.0 * std::f32::consts::PI;
-            let bump = |side: usize| {
-                let o = p.offsets.get(side).copied().unwrap_or(0.0);
-                if moving {
-                    (c.phase_rad + two_pi * o).sin().max(0.0)
-                } else {
-                    0.0
-                }
-            };
-            let bumps = [bump(0), bump(1)];
+            let bumps = swing_bumps(c.phase_rad, p.offsets, s_cmd > p.command_threshold);
             let mut sq = 0.0;
             for (j, q) in f.joint_pos_rad.iter().enumerate() {
                 let q0 = c.joints.default_pos_rad.get(j).copied().unwrap_or(0.0);
@@ -331,6 +321,19 @@ pub fn gait_reference_offset(p: &GaitReferenceParams, name: Option<&str>, bumps:
         return 0.0;
     };
     offset * bumps.get(side).copied().unwrap_or(0.0)
+}
+
+/// The (left, right) swing bumps max(0, sin(φ + 2π·o_side)) of the gait clock, zero for both
+/// sides while not moving.
+pub fn swing_bumps(phase_rad: f32, offsets: [f32; 2], moving: bool) -> [f32; 2] {
+    let two_pi = 2.0 * std::f32::consts::PI;
+    offsets.map(|o| {
+        if moving {
+            (phase_rad + two_pi * o).sin().max(0.0)
+        } else {
+            0.0
+        }
+    })
 }
 
 /// The (side, mid-swing offset) of a joint by name: the side whose suffix the name ends with
