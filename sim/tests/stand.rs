@@ -134,3 +134,17 @@ fn themis_class_stands_for_5_s_with_impulse_joints() {
     let r = stand_with(m, SimConfig::default().impulse_joints(), 5.0);
     check("themis28, impulse joints", &r);
 }
+
+/// The biped tasks step physics at 100 Hz (dt 0.01 s, decimation 2: the same 50-Hz control);
+/// the stand and the static force balance must hold there too.
+#[test]
+fn biped_stands_for_5_s_at_100_hz_physics() {
+    let config = SimConfig {
+        physics_dt_secs: 0.01,
+        decimation: 2,
+        ..SimConfig::default()
+    };
+    let r = stand_with(robots::biped().expect("biped loads"), config, 5.0);
+    check("biped, 100 Hz physics", &r);
+    assert!((r.z0 - 0.984).abs() < 0.01, "biped root starts at {}", r.z0);
+}
