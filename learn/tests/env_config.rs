@@ -190,7 +190,12 @@ fn bad_values_are_rejected_with_the_dotted_path() {
 #[test]
 fn toml_files_reject_unknown_keys_with_their_path() {
     let mut text = tasks::to_toml_string(&tasks::preset("Locomotion-Biped").unwrap()).unwrap();
-    text = text.replace("decimation = 4", "decimation = 4\ndecimations = 4");
+    text = text.replacen(
+        "episode_length_secs = ",
+        "decimations = 4\nepisode_length_secs = ",
+        1,
+    );
+    assert!(text.contains("decimations = 4"));
     let e = tasks::from_toml_str(&text, "bad.toml").unwrap_err();
     let msg = e.to_string();
     assert!(

@@ -104,14 +104,36 @@ fn action_observation_is_the_policy_action_and_standing_adds_nothing() {
 }
 
 #[test]
-fn dotted_flags_switch_it_on_and_bad_values_name_their_path() {
+fn biped_presets_use_it_and_dotted_flags_switch_it() {
     let a = |s: &[&str]| s.iter().map(|x| x.to_string()).collect::<Vec<_>>();
-    let cfg = tasks::resolve(
-        "Locomotion-Biped",
+    for task in ["Locomotion-Biped", "MPC-Guided-Locomotion-Biped"] {
+        let on = tasks::preset(task).unwrap();
+        assert!(on.env.actions.joint_pos.gait_feedforward.enabled, "{task}");
+        let off = tasks::resolve(
+            task,
+            &a(&["--env.actions.joint-pos.gait-feedforward.enabled", "false"]),
+        )
+        .unwrap();
+        assert!(
+            !off.env.actions.joint_pos.gait_feedforward.enabled,
+            "{task}"
+        );
+    }
+    let themis = tasks::resolve(
+        "Locomotion-Themis",
         &a(&["--env.actions.joint-pos.gait-feedforward.enabled", "true"]),
     )
     .unwrap();
-    assert!(cfg.env.actions.joint_pos.gait_feedforward.enabled);
+    assert!(
+        !tasks::preset("Locomotion-Themis")
+            .unwrap()
+            .env
+            .actions
+            .joint_pos
+            .gait_feedforward
+            .enabled
+    );
+    assert!(themis.env.actions.joint_pos.gait_feedforward.enabled);
     let err = tasks::resolve(
         "Locomotion-Biped",
         &a(&[

@@ -174,6 +174,29 @@ fn mpc_terms(rewards: &mut TermMap<RewardEntry>) {
     r.insert("mpc_grf", entry(0.002, RewardTerm::MpcGrf(NoParams {})));
 }
 
+/// The biped's landmark widths: `mpc_ang_vel` w = 0.5 (σ = 1.41 rad/s instead of 0.71) and
+/// `mpc_com` w = 10 m⁻² (σ = 0.32 m instead of 1 m). With the released widths the compact
+/// biped's angular-velocity landmark sits near zero under exploration noise and its CoM
+/// landmark is ≈ 1 whatever the robot does; on one fixed command these widths learnt a forward
+/// gait as fast as pure RL (v_x RMSE 0.308 against 0.502 at 1.64M env steps, README
+/// "Measured training runs (session 4)").
+fn biped_landmark_widths(rewards: &mut TermMap<RewardEntry>) {
+    if let Some(RewardEntry {
+        term: RewardTerm::MpcAngVel(p),
+        ..
+    }) = rewards.get_mut("mpc_ang_vel")
+    {
+        p.w = 0.5;
+    }
+    if let Some(RewardEntry {
+        term: RewardTerm::MpcCom(p),
+        ..
+    }) = rewards.get_mut("mpc_com")
+    {
+        p.w = 10.0;
+    }
+}
+
 /// The pure-RL baseline terms that MPC-RL replaces (spec §4.3).
 fn baseline_terms(rewards: &mut TermMap<RewardEntry>) {
     let r = rewards;
@@ -296,6 +319,22 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.agent.algorithm.num_mini_batches = 2;
             cfg.agent.algorithm.num_learning_epochs = 4;
             biped_regularisation(&mut cfg.env.rewards);
+            // Physics at 100 Hz (dt 0.01 s, decimation 2: the same 50-Hz policy). The spec's
+            // 200 Hz is Themis' GPU setting; on this CPU the biped's env step costs 130–144 µs
+            // at 100 Hz against 291–332 µs at 200 Hz, it stands as well (sim test
+            // `biped_stands_for_5_s_at_100_hz_physics`) and fell as often under random actions
+            // (README "Design decisions"), so an hour of training sees twice the env steps.
+            cfg.env.scene.physics_dt_secs = 0.01;
+            cfg.env.decimation = 2;
+            if with_mpc {
+                biped_landmark_widths(&mut cfg.env.rewards);
+            }
+            // Gait feedforward (the phase clock's swing fold added to the joint targets; the
+            // policy learns a residual): at equal env steps it tracked better in both measured
+            // pairs, v_x RMSE 0.446 vs 0.475 (200 Hz, 6M steps) and 0.446 vs 0.488 (100 Hz,
+            // 2.46M), README "Measured training runs (session 6)". Both biped presets use it,
+            // so the pure-RL comparison keeps the same action space.
+            cfg.env.actions.joint_pos.gait_feedforward.enabled = true;
             // Push curriculum: no pushes for the first 6000 policy steps per env (1.5M env
             // steps, about 13 minutes of the default run on 2 cores), half-size pushes until
             // 12000, then the spec's. With full pushes from the start, 95–100 % of the early
