@@ -94,3 +94,31 @@ fn normalisers_track_the_observations_after_each_step() {
         plain.policy().actor_normalizer.is_none() && plain.policy().critic_normalizer.is_none()
     );
 }
+
+/// The rollout's actions, log-probabilities and means were computed with the normaliser
+/// statistics of the collection; the update must see the same normalised observations, so its
+/// first forward pass (taken before any gradient step) reproduces them: KL ≈ 0. With the
+/// statistics updated during the rollout and the raw observations re-normalised at update
+/// time, the first mini-batch of a fresh run saw a KL of order 1e-2 from the statistics alone.
+#[test]
+fn first_update_forward_pass_sees_the_collection_policy() {
+    let mut cfg = PpoConfig::default();
+    cfg.num_steps_per_env = 16;
+    cfg.actor.hidden_dims = vec![16];
+    cfg.critic.hidden_dims = vec![16];
+    cfg.actor.obs_normalization = true;
+    cfg.critic.obs_normalization = true;
+    cfg.algorithm.num_learning_epochs = 1;
+    cfg.algorithm.num_mini_batches = 1;
+    let mut env = CartPole::new(64, 50);
+    let mut runner = OnPolicyRunner::new(env.spec(), cfg, 4).expect("runner");
+    for it in 0..3 {
+        let m = runner.learn_iteration(&mut env).expect("iteration");
+        // rsl_rl's KL adds 1e-5 inside its log, so an unchanged 1-D policy reads ≈ 1.0e-5.
+        assert!(
+            m.update.kl.abs() < 2e-5,
+            "iteration {it}: KL {} before the first gradient step",
+            m.update.kl
+        );
+    }
+}

@@ -277,6 +277,9 @@ impl OnPolicyRunner {
         let mut episodes_finished = 0u32;
         let mut env_step_secs = 0.0f64;
         self.storage.clear();
+        let normalizing = self.ppo.policy.actor_normalizer.is_some()
+            || self.ppo.policy.critic_normalizer.is_some();
+        let (mut next_actor_obs, mut next_critic_obs) = (Vec::new(), Vec::new());
         for _ in 0..self.config.num_steps_per_env {
             let obs_a = obs(env, &actor_group, n * self.storage.actor_obs_dim)?;
             let obs_c = obs(env, &critic_group, n * self.storage.critic_obs_dim)?;
@@ -361,18 +364,24 @@ impl OnPolicyRunner {
                 mu: &mu,
                 sigma: &sigma_rows,
             })?;
-            // rsl_rl updates the normalisers with the observations that follow each step.
-            if self.ppo.policy.actor_normalizer.is_some()
-                || self.ppo.policy.critic_normalizer.is_some()
-            {
-                let next_a = obs(env, &actor_group, n * self.storage.actor_obs_dim)?;
-                let next_c = obs(env, &critic_group, n * self.storage.critic_obs_dim)?;
-                if let Some(nm) = self.ppo.policy.actor_normalizer.as_mut() {
-                    nm.update(&next_a);
-                }
-                if let Some(nm) = self.ppo.policy.critic_normalizer.as_mut() {
-                    nm.update(&next_c);
-                }
+            // The normalisers learn from the observations that follow each step (rsl_rl's
+            // data), but only after the update: the rollout's actions, means and
+            // log-probabilities were taken with this iteration's statistics, and the update
+            // re-normalises the stored raw observations, so changing the statistics before
+            // it would show PPO a policy change that no gradient step made (KL ≈ 2e-2 on the
+            // first update of a fresh CartPole run, enough for the adaptive schedule to cut
+            // the learning rate; test `first_update_forward_pass_sees_the_collection_policy`).
+            if normalizing {
+                next_actor_obs.extend_from_slice(&obs(
+                    env,
+                    &actor_group,
+                    n * self.storage.actor_obs_dim,
+                )?);
+                next_critic_obs.extend_from_slice(&obs(
+                    env,
+                    &critic_group,
+                    n * self.storage.critic_obs_dim,
+                )?);
             }
         }
         let collection_secs = t0.elapsed().as_secs_f64();
@@ -386,6 +395,12 @@ impl OnPolicyRunner {
             !self.config.algorithm.normalize_advantage_per_mini_batch,
         )?;
         let update = self.ppo.update(&self.storage, &mut self.rng)?;
+        if let Some(nm) = self.ppo.policy.actor_normalizer.as_mut() {
+            nm.update(&next_actor_obs);
+        }
+        if let Some(nm) = self.ppo.policy.critic_normalizer.as_mut() {
+            nm.update(&next_critic_obs);
+        }
         let learn_secs = t1.elapsed().as_secs_f64();
         let steps = (n * self.config.num_steps_per_env) as u64;
         self.total_env_steps += steps;
