@@ -167,6 +167,77 @@ fn train_resume_play_eval_export() {
         .collect();
     assert_eq!(dirs, vec!["0", "90", "180", "270"]);
 
+    // Command sweep: 3 points per axis over the preset's training ranges (v_x −0.5…1,
+    // v_y ±0.75, ω_z ±1), one fixed command per row.
+    let (ok, out, err) = mpcrl(
+        &[
+            "eval",
+            "MPC-Guided-Locomotion-Biped",
+            "--checkpoint",
+            ck_s,
+            "--protocol",
+            "velocity-sweep",
+            "--format",
+            "csv",
+            "--points",
+            "3",
+            "--steps",
+            "10",
+        ],
+        &tmp,
+    );
+    assert!(ok, "{out}\n{err}");
+    let rows: Vec<Vec<String>> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("axis,"))
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let got: Vec<(String, f64)> = rows
+        .iter()
+        .map(|r| (r[0].clone(), r[1].parse().unwrap()))
+        .collect();
+    let want = [
+        ("vx", -0.5),
+        ("vx", 0.25),
+        ("vx", 1.0),
+        ("vy", -0.75),
+        ("vy", 0.0),
+        ("vy", 0.75),
+        ("wz", -1.0),
+        ("wz", 0.0),
+        ("wz", 1.0),
+    ];
+    assert_eq!(got.len(), want.len(), "{out}");
+    for ((axis, c), (wa, wc)) in got.iter().zip(want) {
+        assert_eq!(axis, wa);
+        assert!((c - wc).abs() < 1e-6, "{axis} command {c}, expected {wc}");
+    }
+    for (r, (_, c)) in rows.iter().zip(want) {
+        let axis = ["vx", "vy", "wz"].iter().position(|a| *a == r[0]).unwrap();
+        let mean: f64 = r[2 + axis].parse().unwrap();
+        let rmse: f64 = r[5 + axis].parse().unwrap();
+        // RMSE ≥ |mean error| (Jensen), up to the printed rounding.
+        assert!(rmse + 1e-3 >= (mean - c).abs(), "row {r:?}");
+    }
+    let (ok, _, err) = mpcrl(
+        &[
+            "eval",
+            "MPC-Guided-Locomotion-Biped",
+            "--checkpoint",
+            ck_s,
+            "--protocol",
+            "velocity-sweep",
+            "--points",
+            "1",
+        ],
+        &tmp,
+    );
+    assert!(
+        !ok && err.contains("--points 1") && err.contains("≥ 2"),
+        "{err}"
+    );
+
     let onnx = tmp.join("policy.onnx");
     let (ok, out, err) = mpcrl(
         &[

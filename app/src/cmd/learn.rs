@@ -431,8 +431,9 @@ impl PlayArgs {
 /// Arguments of `mpcrl eval`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Own flags: --checkpoint PATH (required), --protocol velocity-rmse|push-recovery (required), \
---format markdown|csv (default markdown), --steps N (velocity-rmse, default 1000 = 20 s), \
+    after_help = "Own flags: --checkpoint PATH (required), --protocol velocity-rmse|velocity-sweep|push-recovery (required), \
+--format markdown|csv (default markdown), --steps N (velocity-rmse, default 1000 = 20 s; velocity-sweep, default 500 per command), \
+--points N (velocity-sweep: commands per axis over its training range, default 5), \
 --max-force N and --force-step N (push-recovery, default 500 and 25), --push-secs S (default 0.2). \
 Everything else is a dotted override."
 )]
@@ -456,6 +457,7 @@ impl EvalArgs {
                 "max-force",
                 "force-step",
                 "push-secs",
+                "points",
             ],
             &[],
         )?;
@@ -521,8 +523,64 @@ impl EvalArgs {
                     }
                 }
             }
-            Some(p) => bail!("--protocol {p}: expected velocity-rmse or push-recovery"),
-            None => bail!("`--protocol velocity-rmse|push-recovery` is required"),
+            Some("velocity-sweep") => {
+                let points = match flag(&own, "points") {
+                    Some(v) => v
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|p| *p >= 2)
+                        .with_context(|| format!("--points {v}: expected an integer ≥ 2"))?,
+                    None => 5,
+                };
+                let rows = train::eval_velocity_sweep(&cfg, &ck, steps_flag(&own, 500)?, points)?;
+                let axis = ["vx", "vy", "wz"];
+                if csv {
+                    println!(
+                        "axis,command,mean_vx_m_s,mean_vy_m_s,mean_wz_rad_s,rmse_vx_m_s,rmse_vy_m_s,rmse_wz_rad_s,falls,episodes"
+                    );
+                    for r in &rows {
+                        let m = r.mean_response;
+                        println!(
+                            "{},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{}",
+                            axis[r.axis],
+                            r.command[r.axis],
+                            m[0],
+                            m[1],
+                            m[2],
+                            r.rmse[0],
+                            r.rmse[1],
+                            r.rmse[2],
+                            r.falls,
+                            r.episodes
+                        );
+                    }
+                } else {
+                    println!(
+                        "| axis | command | mean vx [m/s] | mean vy [m/s] | mean ωz [rad/s] | RMSE vx | RMSE vy | RMSE ωz | falls | episodes |"
+                    );
+                    println!("|---|---|---|---|---|---|---|---|---|---|");
+                    for r in &rows {
+                        let m = r.mean_response;
+                        println!(
+                            "| {} | {:+.2} | {:+.3} | {:+.3} | {:+.3} | {:.3} | {:.3} | {:.3} | {} | {} |",
+                            axis[r.axis],
+                            r.command[r.axis],
+                            m[0],
+                            m[1],
+                            m[2],
+                            r.rmse[0],
+                            r.rmse[1],
+                            r.rmse[2],
+                            r.falls,
+                            r.episodes
+                        );
+                    }
+                }
+            }
+            Some(p) => {
+                bail!("--protocol {p}: expected velocity-rmse, velocity-sweep or push-recovery")
+            }
+            None => bail!("`--protocol velocity-rmse|velocity-sweep|push-recovery` is required"),
         }
         Ok(ExitCode::SUCCESS)
     }

@@ -914,6 +914,101 @@ pub fn eval_velocity_rmse(
     Ok(rows)
 }
 
+/// One row of the command-response sweep: a fixed command held by every env.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepRow {
+    /// The swept axis: 0 = v_x, 1 = v_y, 2 = ω_z.
+    pub axis: usize,
+    /// The command (v_x [m/s], v_y [m/s], ω_z [rad/s]); the other two axes are 0.
+    pub command: [f32; 3],
+    /// Mean body-frame response (v_x, v_y, ω_z) over all env steps after the first of an
+    /// episode.
+    pub mean_response: [f64; 3],
+    /// RMSE of v_x, v_y, ω_z against the command over the same steps.
+    pub rmse: [f64; 3],
+    /// Episodes that ended in a fall, and all episodes.
+    pub falls: u64,
+    /// Env-episodes evaluated.
+    pub episodes: u64,
+}
+
+/// Command response: for `points` commands per axis, evenly spaced over the training range
+/// of that axis (the other two axes 0), every env holds the command for `steps` policy steps
+/// (no resampling, standing or heading envs, pushes, noise or curricula); reports the mean
+/// body-frame velocity reached and the RMSE per axis. A policy that ignores its command shows
+/// the same mean response in every row.
+pub fn eval_velocity_sweep(
+    cfg: &TaskConfig,
+    checkpoint: &Path,
+    steps: u32,
+    points: usize,
+) -> Result<Vec<SweepRow>, EnvError> {
+    let ranges = cfg.env.commands.twist.ranges.clone();
+    let axes = [
+        ranges.lin_vel_x_m_s,
+        ranges.lin_vel_y_m_s,
+        ranges.ang_vel_z_rad_s,
+    ];
+    let runner = load_policy(checkpoint)?;
+    let c = velocity_eval_config(cfg, ranges);
+    let mut rows = Vec::new();
+    for (axis, range) in axes.iter().enumerate() {
+        if range[0] == range[1] && range[0] == 0.0 {
+            continue;
+        }
+        let k = points.max(2);
+        for p in 0..k {
+            let value = range[0] + (range[1] - range[0]) * p as f32 / (k - 1) as f32;
+            let mut command = [0.0f32; 3];
+            command[axis] = value;
+            let mut env = ManagerEnv::new(&c)?;
+            check_policy_fits(&env, &runner, checkpoint)?;
+            let n = env.spec().num_envs;
+            for e in 0..n {
+                env.commands_mut().set_fixed(e, Some(command));
+            }
+            let (mut sum, mut sq, mut count) = ([0.0f64; 3], [0.0f64; 3], 0u64);
+            let (mut falls, mut ended) = (0u64, 0u64);
+            for _ in 0..steps {
+                let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+                let a = runner.act_inference(&obs, n).map_err(learner)?;
+                let r = env.step(&a);
+                falls += r.terminated.iter().filter(|t| **t).count() as u64;
+                ended += r
+                    .terminated
+                    .iter()
+                    .zip(r.truncated)
+                    .filter(|(a, b)| **a || **b)
+                    .count() as u64;
+                for e in 0..n {
+                    let Some(f) = env.frame(e) else { continue };
+                    if env.episode_step(e) == 0 {
+                        continue;
+                    }
+                    let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
+                    let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
+                    for (i, x) in [v[0], v[1], w[2]].into_iter().enumerate() {
+                        sum[i] += x as f64;
+                        sq[i] += ((x - command[i]) as f64).powi(2);
+                    }
+                    count += 1;
+                }
+            }
+            let still_running = (0..n).filter(|&e| env.episode_step(e) > 0).count() as u64;
+            let cnt = count.max(1) as f64;
+            rows.push(SweepRow {
+                axis,
+                command,
+                mean_response: sum.map(|s| s / cnt),
+                rmse: sq.map(|s| (s / cnt).sqrt()),
+                falls,
+                episodes: ended + still_running,
+            });
+        }
+    }
+    Ok(rows)
+}
+
 /// Largest survived push per direction (spec §7.2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PushRow {
