@@ -323,7 +323,8 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             // 200 Hz is Themis' GPU setting; on this CPU the biped's env step costs 130–144 µs
             // at 100 Hz against 291–332 µs at 200 Hz, it stands as well (sim test
             // `biped_stands_for_5_s_at_100_hz_physics`) and fell as often under random actions
-            // (README "Design decisions"), so an hour of training sees twice the env steps.
+            // (sim README, "100 Hz physics"); the whole training loop runs 1.35× the env steps
+            // per hour (3340 vs 2480 per thread, README "Measured training runs (session 6)").
             cfg.env.scene.physics_dt_secs = 0.01;
             cfg.env.decimation = 2;
             if with_mpc {
