@@ -336,6 +336,12 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             // 2.46M), README "Measured training runs (session 6)". Both biped presets use it,
             // so the pure-RL comparison keeps the same action space.
             cfg.env.actions.joint_pos.gait_feedforward.enabled = true;
+            // Empirical observation normalisation (spec: off). Un-normalised, the three command
+            // inputs sit beside twelve joint velocities of several rad/s with ±1.5 rad/s noise,
+            // and the policy ignored them (a fixed-command sweep reached 0.05–0.07 m/s for any
+            // v_x command); normalised, v_x RMSE 0.419 at 4.9M env steps against 0.468 and the
+            // v_x response 0.13 / 0.17 m/s for commands 0.5 / 1.0 (README, session 6).
+            cfg.agent.policy.empirical_normalization = true;
             // Push curriculum: no pushes for the first 6000 policy steps per env (1.5M env
             // steps, about 13 minutes of the default run on 2 cores), half-size pushes until
             // 12000, then the spec's. With full pushes from the start, 95–100 % of the early
