@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """MuJoCo baseline for `mpcrl bench sim`: steps the same MJCF the same way.
 
-Same model file, dt 0.005 s, 4 physics steps per control step, targets
+Same model file, dt 0.005 s, 4 physics steps per control step (--physics-dt-secs and
+--decimation change both sides, e.g. 0.01 and 2 for the biped tasks' 100 Hz), targets
 q0 + 0.2 sin(2*pi*1.5*t + 0.7*env + joint) set at every control step (position actuators with
 the file's kp/kv/forcerange), 5 warm-up control steps. MuJoCo options per spec 3.3:
 implicitfast, Newton, 10 iterations, 20 line-search iterations.
@@ -30,9 +31,9 @@ def targets(q0, k, dt, env, amp=0.2, freq=1.5):
     return q0 + amp * np.sin(2 * math.pi * freq * t + 0.7 * env + j)
 
 
-def setup(path, threads_hint=1):
+def setup(path, dt=0.005):
     m = mujoco.MjModel.from_xml_path(path)
-    m.opt.timestep = 0.005
+    m.opt.timestep = dt
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     m.opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     m.opt.iterations = 10
@@ -117,12 +118,16 @@ def main():
     ap.add_argument("--env-steps", type=int, default=6400)
     ap.add_argument("--mpcrl", help="path of the mpcrl binary to compare against")
     ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--physics-dt-secs", type=float, default=0.005)
+    ap.add_argument("--decimation", type=int, default=4)
     ap.add_argument("--joints", default="multibody",
                     help="comma-separated mpcrl joint representations (multibody, impulse), each timed per round")
     a = ap.parse_args()
-    m = setup(a.robot)
+    m = setup(a.robot, a.physics_dt_secs)
+    dec = a.decimation
     envs = [int(x) for x in a.envs.split(",")]
-    print(f"mujoco {mujoco.__version__} robot {a.robot} nu {m.nu} nv {m.nv} mass {sum(m.body_mass):.2f} kg")
+    print(f"mujoco {mujoco.__version__} robot {a.robot} nu {m.nu} nv {m.nv} mass {sum(m.body_mass):.2f} kg, "
+          f"dt {m.opt.timestep} s x decimation {dec}")
     joints = [j for j in a.joints.split(",") if j]
     ratios = {(n, j): [] for n in envs for j in joints}
     for rnd in range(a.rounds):
@@ -130,14 +135,16 @@ def main():
         print(f"{'envs':>6} {'python CPU us/step':>20} {'python wall us/step':>20} {'rollout CPU us/step':>20} {'rollout wall us/step':>21} {'joints':>10} {'mpcrl CPU us/step':>18} {'ratio':>7}")
         for n in envs:
             steps = max(20, a.env_steps // n)
-            pc, pw, _ = python_loop(m, n, steps)
-            r = c_rollout(m, n, steps, a.threads)
+            pc, pw, _ = python_loop(m, n, steps, dec)
+            r = c_rollout(m, n, steps, a.threads, dec)
             rc, rw = (f"{r[0]:.1f}", f"{r[1]:.1f}") if r else ("n/a", "n/a")
             for j in joints if a.mpcrl else ["-"]:
                 mc, ratio = "n/a", "n/a"
                 if a.mpcrl:
                     out = subprocess.run([a.mpcrl, "bench", "sim", "--robot", a.robot, "--envs", str(n), "--threads", "1",
-                                          "--env-steps", str(a.env_steps), "--joints", j],
+                                          "--env-steps", str(a.env_steps), "--joints", j,
+                                          "--physics-dt-secs", str(a.physics_dt_secs),
+                                          "--decimation", str(dec)],
                                          capture_output=True, text=True, check=True).stdout
                     row = [ln.split() for ln in out.splitlines() if ln.split() and ln.split()[0] == str(n)]
                     if row:

@@ -33,6 +33,12 @@ pub struct BenchSimArgs {
     /// rapier internal PGS iterations [default: the representation's].
     #[arg(long)]
     pub pgs_iterations: Option<usize>,
+    /// Physics step [s] (default 0.005 = 200 Hz; the biped tasks use 0.01).
+    #[arg(long)]
+    pub physics_dt_secs: Option<f32>,
+    /// Physics steps per control step (default 4; the biped tasks use 2).
+    #[arg(long)]
+    pub decimation: Option<u32>,
 }
 
 fn parse_joints(s: &str) -> Result<JointRepresentation, String> {
@@ -63,6 +69,17 @@ impl BenchSimArgs {
         }
         if let Some(n) = self.pgs_iterations {
             config.internal_pgs_iterations = n;
+        }
+        if let Some(dt) = self.physics_dt_secs {
+            anyhow::ensure!(
+                dt.is_finite() && dt > 0.0 && dt <= 0.05,
+                "--physics-dt-secs {dt}: expected a step in (0, 0.05] s"
+            );
+            config.physics_dt_secs = dt;
+        }
+        if let Some(d) = self.decimation {
+            anyhow::ensure!(d >= 1, "--decimation {d}: expected at least 1");
+            config.decimation = d;
         }
         println!(
             "robot {} ({} joints, {:.2} kg), physics dt {} s x decimation {}, {:?} joints, solver {}:{}{}",
