@@ -538,42 +538,24 @@ impl EvalArgs {
                     println!(
                         "axis,command,mean_vx_m_s,mean_vy_m_s,mean_wz_rad_s,rmse_vx_m_s,rmse_vy_m_s,rmse_wz_rad_s,falls,episodes"
                     );
-                    for r in &rows {
-                        let m = r.mean_response;
-                        println!(
-                            "{},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{}",
-                            axis[r.axis],
-                            r.command[r.axis],
-                            m[0],
-                            m[1],
-                            m[2],
-                            r.rmse[0],
-                            r.rmse[1],
-                            r.rmse[2],
-                            r.falls,
-                            r.episodes
-                        );
-                    }
                 } else {
                     println!(
                         "| axis | command | mean vx [m/s] | mean vy [m/s] | mean ωz [rad/s] | RMSE vx | RMSE vy | RMSE ωz | falls | episodes |"
                     );
                     println!("|---|---|---|---|---|---|---|---|---|---|");
-                    for r in &rows {
-                        let m = r.mean_response;
-                        println!(
-                            "| {} | {:+.2} | {:+.3} | {:+.3} | {:+.3} | {:.3} | {:.3} | {:.3} | {} | {} |",
-                            axis[r.axis],
-                            r.command[r.axis],
-                            m[0],
-                            m[1],
-                            m[2],
-                            r.rmse[0],
-                            r.rmse[1],
-                            r.rmse[2],
-                            r.falls,
-                            r.episodes
-                        );
+                }
+                for r in &rows {
+                    let mut cells = vec![
+                        axis[r.axis].to_string(),
+                        format!("{:+.3}", r.command[r.axis]),
+                    ];
+                    cells.extend(r.mean_response.iter().map(|m| format!("{m:+.4}")));
+                    cells.extend(r.rmse.iter().map(|e| format!("{e:.4}")));
+                    cells.extend([r.falls.to_string(), r.episodes.to_string()]);
+                    if csv {
+                        println!("{}", cells.join(","));
+                    } else {
+                        println!("| {} |", cells.join(" | "));
                     }
                 }
             }

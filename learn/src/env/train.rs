@@ -819,19 +819,42 @@ pub fn play_with_hooks(
     Ok(rep)
 }
 
+/// Body-frame (v_x, v_y, ω_z) of env `e`, or `None` on the first step of an episode (the
+/// state just after a reset says nothing about tracking).
+fn body_twist(env: &ManagerEnv, e: usize) -> Option<[f32; 3]> {
+    let f = env.frame(e)?;
+    if env.episode_step(e) == 0 {
+        return None;
+    }
+    let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
+    let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
+    Some([v[0], v[1], w[2]])
+}
+
+/// One deterministic policy step on `env`; returns (falls, ended episodes) of that step.
+fn policy_step(env: &mut ManagerEnv, runner: &OnPolicyRunner) -> Result<(u64, u64), EnvError> {
+    let n = env.spec().num_envs;
+    let obs = env.observations("actor").unwrap_or(&[]).to_vec();
+    let a = runner.act_inference(&obs, n).map_err(learner)?;
+    let r = env.step(&a);
+    let falls = r.terminated.iter().filter(|t| **t).count() as u64;
+    let ended = r
+        .terminated
+        .iter()
+        .zip(r.truncated)
+        .filter(|(a, b)| **a || **b)
+        .count() as u64;
+    Ok((falls, ended))
+}
+
 fn accumulate_errors(env: &ManagerEnv, sq: &mut [f64; 3], count: &mut u64) {
     for e in 0..env.spec().num_envs {
-        let (Some(f), Some(cmd)) = (env.frame(e), env.commands().get(e)) else {
+        let (Some(t), Some(cmd)) = (body_twist(env, e), env.commands().get(e)) else {
             continue;
         };
-        if env.episode_step(e) == 0 {
-            continue;
+        for i in 0..3 {
+            sq[i] += ((t[i] - cmd[i]) as f64).powi(2);
         }
-        let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
-        let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
-        sq[0] += ((v[0] - cmd[0]) as f64).powi(2);
-        sq[1] += ((v[1] - cmd[1]) as f64).powi(2);
-        sq[2] += ((w[2] - cmd[2]) as f64).powi(2);
         *count += 1;
     }
 }
@@ -890,16 +913,9 @@ pub fn eval_velocity_rmse(
         let mut falls = 0;
         let mut ended = 0;
         for _ in 0..steps {
-            let obs = env.observations("actor").unwrap_or(&[]).to_vec();
-            let a = runner.act_inference(&obs, n).map_err(learner)?;
-            let r = env.step(&a);
-            falls += r.terminated.iter().filter(|t| **t).count() as u64;
-            ended += r
-                .terminated
-                .iter()
-                .zip(r.truncated)
-                .filter(|(a, b)| **a || **b)
-                .count() as u64;
+            let (f, e) = policy_step(&mut env, &runner)?;
+            falls += f;
+            ended += e;
             accumulate_errors(&env, &mut sq, &mut count);
         }
         let still_running = (0..n).filter(|&e| env.episode_step(e) > 0).count() as u64;
@@ -970,24 +986,14 @@ pub fn eval_velocity_sweep(
             let (mut sum, mut sq, mut count) = ([0.0f64; 3], [0.0f64; 3], 0u64);
             let (mut falls, mut ended) = (0u64, 0u64);
             for _ in 0..steps {
-                let obs = env.observations("actor").unwrap_or(&[]).to_vec();
-                let a = runner.act_inference(&obs, n).map_err(learner)?;
-                let r = env.step(&a);
-                falls += r.terminated.iter().filter(|t| **t).count() as u64;
-                ended += r
-                    .terminated
-                    .iter()
-                    .zip(r.truncated)
-                    .filter(|(a, b)| **a || **b)
-                    .count() as u64;
+                let (f, e) = policy_step(&mut env, &runner)?;
+                falls += f;
+                ended += e;
                 for e in 0..n {
-                    let Some(f) = env.frame(e) else { continue };
-                    if env.episode_step(e) == 0 {
+                    let Some(twist) = body_twist(&env, e) else {
                         continue;
-                    }
-                    let v = quat_rotate_inv(f.base_quat_xyzw, f.base_lin_vel_world_m_s);
-                    let w = quat_rotate_inv(f.base_quat_xyzw, f.base_ang_vel_world_rad_s);
-                    for (i, x) in [v[0], v[1], w[2]].into_iter().enumerate() {
+                    };
+                    for (i, x) in twist.into_iter().enumerate() {
                         sum[i] += x as f64;
                         sq[i] += ((x - command[i]) as f64).powi(2);
                     }
