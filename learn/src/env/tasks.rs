@@ -292,7 +292,10 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.env.mpc.params = mpcrl_mpc::CentroidalParams::compact_biped();
             cfg.env.commands.gait.period_secs = cfg.env.mpc.params.gait_period_secs as f32;
             cfg.agent.num_steps_per_env = 32;
-            cfg.agent.max_iterations = 1200;
+            // 2400 iterations (19.7M env steps): with 100 Hz physics a quiet 2-core box runs
+            // 5660 env steps/s (MPC preset) / 6280 (pure RL), so 1200 iterations ended the run
+            // after ≈ 29 minutes; now the wall-clock budget below ends it.
+            cfg.agent.max_iterations = 2400;
             cfg.agent.save_interval = 100;
             cfg.agent.max_wall_secs = 3300.0;
             cfg.agent.policy.actor_hidden_dims = vec![256, 128, 64];
