@@ -335,8 +335,8 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             }
             // Gait feedforward (the phase clock's swing fold added to the joint targets; the
             // policy learns a residual): at equal env steps it tracked better in both measured
-            // pairs, v_x RMSE 0.446 vs 0.475 (200 Hz, 6M steps) and 0.446 vs 0.488 (100 Hz,
-            // 2.46M), README "Measured training runs (session 6)". Both biped presets use it,
+            // pairs, v_x RMSE 0.446 vs 0.475 (200 Hz, 6M steps) and 0.432 vs 0.476 (100 Hz,
+            // 5.7M), README "Measured training runs (session 6)". Both biped presets use it,
             // so the pure-RL comparison keeps the same action space.
             cfg.env.actions.joint_pos.gait_feedforward.enabled = true;
             // Empirical observation normalisation (spec: off). Un-normalised, the three command
