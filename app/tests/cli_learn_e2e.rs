@@ -123,41 +123,27 @@ fn train_resume_play_eval_export() {
         "{out}"
     );
 
-    let (ok, out, err) = mpcrl(
-        &[
-            "eval",
-            "MPC-Guided-Locomotion-Biped",
-            "--checkpoint",
-            ck_s,
-            "--protocol",
-            "velocity-rmse",
-            "--steps",
-            "10",
-        ],
-        &tmp,
-    );
+    let eval = |extra: &[&str]| {
+        let mut a = vec!["eval", "MPC-Guided-Locomotion-Biped", "--checkpoint", ck_s];
+        a.extend_from_slice(extra);
+        mpcrl(&a, &tmp)
+    };
+    let (ok, out, err) = eval(&["--protocol", "velocity-rmse", "--steps", "10"]);
     assert!(ok, "{out}\n{err}");
     assert!(
         out.contains("| in-distribution |") && out.contains("| ood +50 % |"),
         "{out}"
     );
-    let (ok, out, err) = mpcrl(
-        &[
-            "eval",
-            "MPC-Guided-Locomotion-Biped",
-            "--checkpoint",
-            ck_s,
-            "--protocol",
-            "push-recovery",
-            "--format",
-            "csv",
-            "--max-force",
-            "50",
-            "--force-step",
-            "25",
-        ],
-        &tmp,
-    );
+    let (ok, out, err) = eval(&[
+        "--protocol",
+        "push-recovery",
+        "--format",
+        "csv",
+        "--max-force",
+        "50",
+        "--force-step",
+        "25",
+    ]);
     assert!(ok, "{out}\n{err}");
     let rows: Vec<&str> = out.lines().collect();
     assert_eq!(rows[0], "direction_deg,largest_survived_n");
@@ -169,23 +155,16 @@ fn train_resume_play_eval_export() {
 
     // Command sweep: 3 points per axis over the preset's training ranges (v_x −0.5…1,
     // v_y ±0.75, ω_z ±1), one fixed command per row.
-    let (ok, out, err) = mpcrl(
-        &[
-            "eval",
-            "MPC-Guided-Locomotion-Biped",
-            "--checkpoint",
-            ck_s,
-            "--protocol",
-            "velocity-sweep",
-            "--format",
-            "csv",
-            "--points",
-            "3",
-            "--steps",
-            "10",
-        ],
-        &tmp,
-    );
+    let (ok, out, err) = eval(&[
+        "--protocol",
+        "velocity-sweep",
+        "--format",
+        "csv",
+        "--points",
+        "3",
+        "--steps",
+        "10",
+    ]);
     assert!(ok, "{out}\n{err}");
     let rows: Vec<Vec<String>> = out
         .lines()
@@ -220,19 +199,7 @@ fn train_resume_play_eval_export() {
         // RMSE ≥ |mean error| (Jensen), up to the printed rounding.
         assert!(rmse + 1e-3 >= (mean - c).abs(), "row {r:?}");
     }
-    let (ok, _, err) = mpcrl(
-        &[
-            "eval",
-            "MPC-Guided-Locomotion-Biped",
-            "--checkpoint",
-            ck_s,
-            "--protocol",
-            "velocity-sweep",
-            "--points",
-            "1",
-        ],
-        &tmp,
-    );
+    let (ok, _, err) = eval(&["--protocol", "velocity-sweep", "--points", "1"]);
     assert!(
         !ok && err.contains("--points 1") && err.contains("≥ 2"),
         "{err}"
