@@ -154,15 +154,16 @@ fn live_and_rebuild_edits_apply_and_restart_edits_are_refused() {
         ParamClass::Live
     );
     assert_eq!(env.reward_terms().weights[0], 0.5);
-    assert_eq!(
-        env.apply_edit("--env.mpc.landmark-mode", "time_aligned")
-            .unwrap(),
-        ParamClass::Live
-    );
+    // The biped MPC preset is time-aligned; switching to plan mode is a live edit.
     assert_eq!(
         env.config().env.mpc.landmark_mode,
         LandmarkMode::TimeAligned
     );
+    assert_eq!(
+        env.apply_edit("--env.mpc.landmark-mode", "plan").unwrap(),
+        ParamClass::Live
+    );
+    assert_eq!(env.config().env.mpc.landmark_mode, LandmarkMode::Plan);
     assert_eq!(
         env.apply_edit("env.commands.twist.ranges.lin_vel_x_m_s", "[0.0, 0.5]")
             .unwrap(),

@@ -332,6 +332,14 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
             cfg.env.decimation = 2;
             if with_mpc {
                 biped_landmark_widths(&mut cfg.env.rewards);
+                // Time-aligned landmarks (spec §8.1, the paper's wording; the released code and
+                // the Themis presets use plan mode). In plan mode `mpc_com` compares the CoM now
+                // with where the latest plan puts it 0.07–0.70 s later, so with w = 10 it pays
+                // 0.23 per step more for standing than for walking at 0.49 m/s under a 1 m/s
+                // command; time-aligned, it pays 0.59 more for walking (`--example
+                // reward_probe`). Training at equal env steps (seed 42, 1 thread): v_x RMSE
+                // 0.374 vs 0.443 at 4.1M (README "Measured training runs (session 7)").
+                cfg.env.mpc.landmark_mode = LandmarkMode::TimeAligned;
             }
             // Gait feedforward (the phase clock's swing fold added to the joint targets; the
             // policy learns a residual): at equal env steps it tracked better in both measured
