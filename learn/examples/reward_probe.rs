@@ -34,7 +34,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     cfg.env.events.reset_base.yaw_half_range_rad = 0.0;
     let runner = train::load_policy(&checkpoint)?;
     println!("reward command v_x {vx} m/s, {steps} policy steps × 16 envs, pushes and noise off");
-    println!("| policy's v_x command | landmark mode | mean v_x | term | raw mean | weight × raw |");
+    println!(
+        "| policy's v_x command | landmark mode | mean v_x | term | raw mean | weight × raw |"
+    );
     println!("|---|---|---|---|---|---|");
     for (mode, mode_name) in [
         (LandmarkMode::Plan, "plan"),
