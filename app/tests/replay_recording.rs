@@ -243,6 +243,63 @@ fn replayed_solve_step_matches_the_live_frame_and_renders_the_same() {
     assert!(image_difference(&a, &c) > 0.0, "overlays visible");
 }
 
+/// The biped MPC preset rewards in time-aligned mode, whose landmarks read older plans, the
+/// plans solved when the envs were initialised among them: at every recorded step the replay's
+/// rebuilt landmarks equal the live env's.
+#[test]
+fn replayed_landmarks_match_the_live_env_at_every_step() {
+    use mpcrl_learn::env::config::LandmarkMode;
+    let file = recording();
+    let replay = Replay::open(file).expect("replay");
+    let cfg = replay.config().expect("config").clone();
+    assert_eq!(cfg.env.mpc.landmark_mode, LandmarkMode::TimeAligned);
+    let mut env = ManagerEnv::new(&cfg).expect("env");
+    env.reset_all(cfg.agent.seed);
+    let zeros = vec![0.0f32; env.spec().num_envs * env.spec().action_dim];
+    let (visuals, visual_body) = visuals_of(env.model());
+    let visuals = Arc::new(visuals);
+    let mut compared = 0;
+    for step in 1..=STEPS {
+        env.step(&zeros);
+        for selected in 0..ENVS as u32 {
+            let mut live = Frame {
+                env_name: cfg.task.clone(),
+                num_envs: ENVS as u32,
+                selected_env: selected,
+                bodies: visuals.clone(),
+                ..Frame::default()
+            };
+            write_learn_frame(
+                &env,
+                cfg.env.mpc.landmark_mode,
+                &visual_body,
+                selected,
+                &mut live,
+            );
+            let replayed = replay
+                .frame_at(replay.index_of_step(step), selected)
+                .expect("frame");
+            assert_eq!(replayed.step, step);
+            assert!(
+                !live.plan.landmarks.is_empty(),
+                "step {step}: the live env has landmarks"
+            );
+            // Positions, stages and weights; the error and reward need the CoM at this step,
+            // which the recording has only at solves (compared in the test above).
+            let key = |f: &Frame| {
+                f.plan
+                    .landmarks
+                    .iter()
+                    .map(|l| (l.stage, l.position_m, l.weight))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(key(&replayed), key(&live), "step {step}, env {selected}");
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, STEPS as usize * ENVS);
+}
+
 #[test]
 fn render_cli_writes_one_png_per_every_k_steps() {
     let file = recording();

@@ -467,9 +467,36 @@ impl StepHook for McapHook {
             s.error = Some(e);
         }
     }
+
+    /// The plans solved when the envs were initialised (at t = 0): time-aligned landmarks
+    /// read them for the first 0.7 s, so a replay needs them to rebuild the same landmarks.
+    fn post_reset_all(&mut self, view: &StepView<'_>) {
+        let mut s = self
+            .shared
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if s.error.is_some() {
+            return;
+        }
+        if let Err(e) = s.log_initial_plans(view) {
+            s.error = Some(e);
+        }
+    }
 }
 
 impl Shared {
+    fn log_initial_plans(&mut self, view: &StepView<'_>) -> Result<(), RecordingError> {
+        let t = view.global_step.saturating_mul(self.step_dt_ns);
+        let num_envs = self.recorded_envs.min(view.sim.num_envs());
+        let Some(rec) = self.recorder.as_mut() else {
+            return Ok(());
+        };
+        if let (true, Some(histories)) = (view.mpc_solved, view.plans) {
+            log_plans(rec, t, view, histories.get(..num_envs).unwrap_or(histories))?;
+        }
+        Ok(())
+    }
+
     fn log_step(&mut self, view: &StepView<'_>) -> Result<(), RecordingError> {
         // Steps are numbered from 1 after `step`; the state after step s is at time s·dt.
         let t = view.global_step.saturating_mul(self.step_dt_ns);

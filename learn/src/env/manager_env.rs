@@ -64,6 +64,13 @@ pub struct StepView<'a> {
 pub trait StepHook: Send {
     /// Called once per policy step.
     fn post_step(&mut self, view: &StepView<'_>);
+    /// Called after `reset_all` has initialised every env (global step 0, before the first
+    /// `step`): the view holds the initial state and, with the MPC on, the plans solved at
+    /// initialisation, which time-aligned landmarks use for the first 0.7 s. No step happened,
+    /// so `rewards` and the term table hold zeros. Default: nothing.
+    fn post_reset_all(&mut self, view: &StepView<'_>) {
+        let _ = view;
+    }
 }
 
 /// Counters drained into the log.
@@ -520,11 +527,37 @@ impl ManagerEnv {
             self.reset_env_state(env);
         }
         self.global_step = 0;
+        self.reset_ids.clear();
         if let Some(m) = self.mpc.as_mut() {
             let _ = m.drain_stats();
         }
         self.command_and_mpc_update();
         self.compute_observations();
+        self.run_hooks(|h, view| h.post_reset_all(view));
+    }
+
+    /// Runs `f` on every hook with a view of the current state.
+    fn run_hooks(&mut self, f: impl Fn(&mut Box<dyn StepHook>, &StepView<'_>)) {
+        if self.hooks.is_empty() {
+            return;
+        }
+        let mut hooks = std::mem::take(&mut self.hooks);
+        let view = StepView {
+            global_step: self.global_step,
+            step_dt_secs: self.spec.step_dt_secs,
+            sim: &self.sim,
+            terms: self.rewards.table(),
+            rewards: &self.reward_buf,
+            reset_envs: &self.reset_ids,
+            mpc_solved: self.mpc_solved_last,
+            plans: self.mpc.as_ref().map(|m| m.histories()),
+            mpc_plans: self.mpc.as_ref().map(|m| m.last_plans()),
+            commands: self.commands.commands(),
+        };
+        for h in hooks.iter_mut() {
+            f(h, &view);
+        }
+        self.hooks = hooks;
     }
 
     fn mpc_input(&self, env: usize) -> CentroidalInput {
@@ -824,25 +857,7 @@ impl ManagerEnv {
         }
         self.command_and_mpc_update();
         self.compute_observations();
-        if !self.hooks.is_empty() {
-            let mut hooks = std::mem::take(&mut self.hooks);
-            let view = StepView {
-                global_step: self.global_step,
-                step_dt_secs: dt,
-                sim: &self.sim,
-                terms: self.rewards.table(),
-                rewards: &self.reward_buf,
-                reset_envs: &self.reset_ids,
-                mpc_solved: self.mpc_solved_last,
-                plans: self.mpc.as_ref().map(|m| m.histories()),
-                mpc_plans: self.mpc.as_ref().map(|m| m.last_plans()),
-                commands: self.commands.commands(),
-            };
-            for h in hooks.iter_mut() {
-                h.post_step(&view);
-            }
-            self.hooks = hooks;
-        }
+        self.run_hooks(|h, view| h.post_step(view));
     }
 
     /// Replaces the command sampling ranges (Live; next resample).
