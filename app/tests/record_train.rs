@@ -62,11 +62,13 @@ fn training_run_directory_holds_a_readable_recording() {
     assert_eq!(count(&report, "/sim/bodies"), 30);
     assert_eq!(count(&report, "/learn/reward_terms"), 30);
     assert_eq!(count(&report, "/learn/iteration"), 3);
-    // The MPC solves every 5 policy steps: 30 steps → 6 solves.
-    assert_eq!(count(&report, "/mpc/plan"), 6);
+    // The MPC solves every 5 policy steps: 30 steps → 6 solves, plus the plans solved when
+    // the envs were initialised (t = 0; time-aligned landmarks read them).
+    assert_eq!(count(&report, "/mpc/plan"), 7);
 
     let mut checkpoints = Vec::new();
     let mut iterations = Vec::new();
+    let mut plan_times = Vec::new();
     let mut reader = Reader::open(&file).expect("open");
     while let Some(m) = reader.next_message().expect("message") {
         match m.payload(Path::new(&file)).expect("decode") {
@@ -74,6 +76,7 @@ fn training_run_directory_holds_a_readable_recording() {
             Payload::Iteration(it) => iterations.push((it.iteration, it.env_steps, m.log_time_ns)),
             Payload::Bodies(b) => assert_eq!(b.position_m.len(), 4 * b.bodies_per_env as usize * 3),
             Payload::MpcPlans(p) => {
+                plan_times.push(m.log_time_ns);
                 // The planner's own outcome is recorded: it iterated, and the status is set.
                 assert_eq!(p.env_ids, vec![0, 1, 2, 3], "plans of the recorded envs");
                 assert!(p.iterations.iter().all(|i| *i > 0), "{:?}", p.iterations);
@@ -100,5 +103,8 @@ fn training_run_directory_holds_a_readable_recording() {
     // Iteration i ends after i × 10 steps × 6 envs = 60 i env steps, at sim time i × 10 × 20 ms.
     let expected: Vec<(u64, u64, u64)> = (1..=3).map(|i| (i, 60 * i, i * 200_000_000)).collect();
     assert_eq!(iterations, expected);
+    // The initial solve at t = 0, then one after every fifth step (steps 5, 10, …, 30).
+    let expected_plans: Vec<u64> = (0..=6).map(|i| i * 100_000_000).collect();
+    assert_eq!(plan_times, expected_plans);
     let _ = std::fs::remove_dir_all(&runs);
 }
