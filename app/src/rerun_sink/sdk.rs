@@ -180,30 +180,7 @@ impl Inner {
                 }
             }
             if view.mpc_solved {
-                let strip: Vec<[f32; 3]> = std::iter::once(sensors.com_world_m)
-                    .chain(plan.com_m.iter().copied())
-                    .collect();
-                log(
-                    &paths.com_path,
-                    &LineStrips3D::new([strip]).with_colors([Color::from_rgb(40, 200, 220)]),
-                )?;
-                let footholds: Vec<[f32; 3]> =
-                    plan.landing_targets_m.iter().flatten().copied().collect();
-                log(
-                    &paths.footholds,
-                    &Points3D::new(footholds)
-                        .with_radii([0.03f32])
-                        .with_colors([Color::from_rgb(240, 240, 240)]),
-                )?;
-                if let Some(solve) = view.mpc_plans.and_then(|p| p.get(env)) {
-                    log(
-                        &paths.iterations,
-                        &Scalars::single(f64::from(solve.iterations)),
-                    )?;
-                    if solve.residual.is_finite() {
-                        log(&paths.residual, &Scalars::single(f64::from(solve.residual)))?;
-                    }
-                }
+                log_solved_plan(&rec, paths, sensors.com_world_m, plan, view, env)?;
             }
         }
         let resets: Vec<String> = view
@@ -215,6 +192,35 @@ impl Inner {
         if !resets.is_empty() {
             let text = format!("reset env {}", resets.join(", "));
             log(&path(&["events"]), &TextLog::new(text))?;
+        }
+        Ok(())
+    }
+
+    /// The plans solved when the envs were initialised (t = 0), as the MCAP recorder writes
+    /// them: one CoM path, footholds and solver scalars per env.
+    fn log_initial_plans(&mut self, view: &StepView<'_>) -> Result<(), RerunSinkError> {
+        let Some(rec) = self.rec.clone() else {
+            return Ok(());
+        };
+        if !view.mpc_solved {
+            return Ok(());
+        }
+        let num_envs = self.max_envs.min(view.sim.num_envs());
+        if self.envs.is_empty() {
+            self.first_step(&rec, view, num_envs)?;
+        }
+        let step_dt_ns = *self
+            .step_dt_ns
+            .get_or_insert_with(|| step_dt_ns(view.step_dt_secs));
+        Self::set_step_time(&rec, view.global_step, step_dt_ns);
+        for (env, paths) in self.envs.iter().enumerate().take(num_envs) {
+            let (Some(sensors), Some(plan)) = (
+                view.sim.sensors(env),
+                view.plans.and_then(|h| h.get(env)).and_then(|h| h.latest()),
+            ) else {
+                continue;
+            };
+            log_solved_plan(&rec, paths, sensors.com_world_m, plan, view, env)?;
         }
         Ok(())
     }
@@ -568,6 +574,49 @@ fn spawn_viewer(url: &str, port: u16) -> Result<(), RerunSinkError> {
     )))
 }
 
+/// What a solve step logs for env `env`: the CoM path [measured CoM, planned CoM of stages
+/// 1…N], the footholds and the solver's iterations and residual.
+fn log_solved_plan(
+    rec: &RecordingStream,
+    paths: &EnvPaths,
+    com_world_m: [f32; 3],
+    plan: &mpcrl_learn::env::plan::PlanRecord,
+    view: &StepView<'_>,
+    env: usize,
+) -> Result<(), RerunSinkError> {
+    let log = |entity: &EntityPath, a: &dyn re_sdk::AsComponents| {
+        rec.log(entity.clone(), a)
+            .map_err(|source| RerunSinkError::Log {
+                entity: entity.to_string(),
+                source,
+            })
+    };
+    let strip: Vec<[f32; 3]> = std::iter::once(com_world_m)
+        .chain(plan.com_m.iter().copied())
+        .collect();
+    log(
+        &paths.com_path,
+        &LineStrips3D::new([strip]).with_colors([Color::from_rgb(40, 200, 220)]),
+    )?;
+    let footholds: Vec<[f32; 3]> = plan.landing_targets_m.iter().flatten().copied().collect();
+    log(
+        &paths.footholds,
+        &Points3D::new(footholds)
+            .with_radii([0.03f32])
+            .with_colors([Color::from_rgb(240, 240, 240)]),
+    )?;
+    if let Some(solve) = view.mpc_plans.and_then(|p| p.get(env)) {
+        log(
+            &paths.iterations,
+            &Scalars::single(f64::from(solve.iterations)),
+        )?;
+        if solve.residual.is_finite() {
+            log(&paths.residual, &Scalars::single(f64::from(solve.residual)))?;
+        }
+    }
+    Ok(())
+}
+
 /// The [`StepHook`] side of a [`RerunSink`].
 pub struct RerunHook {
     inner: Arc<Mutex<Inner>>,
@@ -580,6 +629,16 @@ impl StepHook for RerunHook {
             return;
         }
         if let Err(e) = s.log_step(view) {
+            s.fail(&e);
+        }
+    }
+
+    fn post_reset_all(&mut self, view: &StepView<'_>) {
+        let mut s = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        if s.rec.is_none() {
+            return;
+        }
+        if let Err(e) = s.log_initial_plans(view) {
             s.fail(&e);
         }
     }
