@@ -316,7 +316,8 @@ pub fn write_curves(run_dir: &Path) -> Result<usize, EnvError> {
             continue;
         }
         let file = name.replace('/', "__");
-        write_chart(&dir.join(format!("{file}.png")), &pts)?;
+        let x_name = cols.first().copied().unwrap_or("iteration");
+        write_chart(&dir.join(format!("{file}.png")), name, x_name, &pts)?;
         written += 1;
     }
     Ok(written)
