@@ -143,6 +143,31 @@ fn image_difference(a: &image::RgbaImage, b: &image::RgbaImage) -> f64 {
     differ as f64 / f64::from(a.width() * a.height())
 }
 
+/// The frame the live session draws for env `selected` of `env` (as `mpcrl gui` does).
+fn live_frame(
+    env: &ManagerEnv,
+    visuals: &Arc<Vec<mpcrl_app::session::BodyVisual>>,
+    visual_body: &[usize],
+    selected: u32,
+) -> Frame {
+    let cfg = env.config();
+    let mut live = Frame {
+        env_name: cfg.task.clone(),
+        num_envs: ENVS as u32,
+        selected_env: selected,
+        bodies: visuals.clone(),
+        ..Frame::default()
+    };
+    write_learn_frame(
+        env,
+        cfg.env.mpc.landmark_mode,
+        visual_body,
+        selected,
+        &mut live,
+    );
+    live
+}
+
 #[test]
 fn replayed_solve_step_matches_the_live_frame_and_renders_the_same() {
     let file = recording();
@@ -163,20 +188,7 @@ fn replayed_solve_step_matches_the_live_frame_and_renders_the_same() {
     }
     let (visuals, visual_body) = visuals_of(env.model());
     let selected = 1;
-    let mut live = Frame {
-        env_name: cfg.task.clone(),
-        num_envs: ENVS as u32,
-        selected_env: selected,
-        bodies: Arc::new(visuals),
-        ..Frame::default()
-    };
-    write_learn_frame(
-        &env,
-        cfg.env.mpc.landmark_mode,
-        &visual_body,
-        selected,
-        &mut live,
-    );
+    let mut live = live_frame(&env, &Arc::new(visuals), &visual_body, selected);
     let index = replay.index_of_step(solve_step);
     let replayed = replay.frame_at(index, selected).expect("frame");
     assert_eq!(replayed.step, solve_step);
@@ -262,20 +274,7 @@ fn replayed_landmarks_match_the_live_env_at_every_step() {
     for step in 1..=STEPS {
         env.step(&zeros);
         for selected in 0..ENVS as u32 {
-            let mut live = Frame {
-                env_name: cfg.task.clone(),
-                num_envs: ENVS as u32,
-                selected_env: selected,
-                bodies: visuals.clone(),
-                ..Frame::default()
-            };
-            write_learn_frame(
-                &env,
-                cfg.env.mpc.landmark_mode,
-                &visual_body,
-                selected,
-                &mut live,
-            );
+            let live = live_frame(&env, &visuals, &visual_body, selected);
             let replayed = replay
                 .frame_at(replay.index_of_step(step), selected)
                 .expect("frame");

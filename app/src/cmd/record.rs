@@ -454,8 +454,9 @@ pub struct McapHook {
     shared: Arc<Mutex<Shared>>,
 }
 
-impl StepHook for McapHook {
-    fn post_step(&mut self, view: &StepView<'_>) {
+impl McapHook {
+    /// Runs `log` on the shared writer unless an earlier write failed; keeps the first error.
+    fn log_with(&self, log: impl FnOnce(&mut Shared) -> Result<(), RecordingError>) {
         let mut s = self
             .shared
             .lock()
@@ -463,24 +464,21 @@ impl StepHook for McapHook {
         if s.error.is_some() {
             return;
         }
-        if let Err(e) = s.log_step(view) {
+        if let Err(e) = log(&mut s) {
             s.error = Some(e);
         }
+    }
+}
+
+impl StepHook for McapHook {
+    fn post_step(&mut self, view: &StepView<'_>) {
+        self.log_with(|s| s.log_step(view));
     }
 
     /// The plans solved when the envs were initialised (at t = 0): time-aligned landmarks
     /// read them for the first 0.7 s, so a replay needs them to rebuild the same landmarks.
     fn post_reset_all(&mut self, view: &StepView<'_>) {
-        let mut s = self
-            .shared
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        if s.error.is_some() {
-            return;
-        }
-        if let Err(e) = s.log_initial_plans(view) {
-            s.error = Some(e);
-        }
+        self.log_with(|s| s.log_initial_plans(view));
     }
 }
 

@@ -107,9 +107,14 @@ impl Inner {
         rec.set_time("sim_time", TimeCell::from_duration_nanos(ns));
     }
 
-    fn log_step(&mut self, view: &StepView<'_>) -> Result<(), RerunSinkError> {
+    /// The stream and the number of logged envs for a log at `view`'s step: logs the static
+    /// data on first use and sets the step's time. `None` once the stream is gone.
+    fn begin(
+        &mut self,
+        view: &StepView<'_>,
+    ) -> Result<Option<(RecordingStream, usize)>, RerunSinkError> {
         let Some(rec) = self.rec.clone() else {
-            return Ok(());
+            return Ok(None);
         };
         let num_envs = self.max_envs.min(view.sim.num_envs());
         if self.envs.is_empty() {
@@ -119,6 +124,13 @@ impl Inner {
             .step_dt_ns
             .get_or_insert_with(|| step_dt_ns(view.step_dt_secs));
         Self::set_step_time(&rec, view.global_step, step_dt_ns);
+        Ok(Some((rec, num_envs)))
+    }
+
+    fn log_step(&mut self, view: &StepView<'_>) -> Result<(), RerunSinkError> {
+        let Some((rec, num_envs)) = self.begin(view)? else {
+            return Ok(());
+        };
         let log = |entity: &EntityPath, a: &dyn re_sdk::AsComponents| {
             rec.log(entity.clone(), a)
                 .map_err(|source| RerunSinkError::Log {
@@ -199,20 +211,12 @@ impl Inner {
     /// The plans solved when the envs were initialised (t = 0), as the MCAP recorder writes
     /// them: one CoM path, footholds and solver scalars per env.
     fn log_initial_plans(&mut self, view: &StepView<'_>) -> Result<(), RerunSinkError> {
-        let Some(rec) = self.rec.clone() else {
-            return Ok(());
-        };
         if !view.mpc_solved {
             return Ok(());
         }
-        let num_envs = self.max_envs.min(view.sim.num_envs());
-        if self.envs.is_empty() {
-            self.first_step(&rec, view, num_envs)?;
-        }
-        let step_dt_ns = *self
-            .step_dt_ns
-            .get_or_insert_with(|| step_dt_ns(view.step_dt_secs));
-        Self::set_step_time(&rec, view.global_step, step_dt_ns);
+        let Some((rec, num_envs)) = self.begin(view)? else {
+            return Ok(());
+        };
         for (env, paths) in self.envs.iter().enumerate().take(num_envs) {
             let (Some(sensors), Some(plan)) = (
                 view.sim.sensors(env),
