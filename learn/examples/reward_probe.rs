@@ -99,17 +99,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let c = count.max(1) as f64;
             let table = env.reward_terms();
             let who = format!("{pvx:+.2}");
-            for t in 0..terms {
-                if !table.kinds[t].starts_with("mpc_") {
+            let rows = table.kinds.iter().zip(&table.names).zip(&table.weights);
+            for (((kind, name), weight), sum) in rows.zip(&sums) {
+                if !kind.starts_with("mpc_") {
                     continue;
                 }
-                let raw = sums[t] / c;
+                let raw = sum / c;
                 println!(
-                    "| {who} | {mode_name} | {:+.3} | {} | {:.4} | {:+.4} |",
+                    "| {who} | {mode_name} | {:+.3} | {name} | {raw:.4} | {:+.4} |",
                     vx_sum / c,
-                    table.names[t],
-                    raw,
-                    raw * table.weights[t] as f64
+                    raw * f64::from(*weight)
                 );
             }
             if falls > 0 {
