@@ -626,25 +626,26 @@ pub struct RerunHook {
     inner: Arc<Mutex<Inner>>,
 }
 
-impl StepHook for RerunHook {
-    fn post_step(&mut self, view: &StepView<'_>) {
+impl RerunHook {
+    /// Runs `log` while the stream is open; a failure is reported once and closes it.
+    fn log_with(&self, log: impl FnOnce(&mut Inner) -> Result<(), RerunSinkError>) {
         let mut s = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
         if s.rec.is_none() {
             return;
         }
-        if let Err(e) = s.log_step(view) {
+        if let Err(e) = log(&mut s) {
             s.fail(&e);
         }
     }
+}
+
+impl StepHook for RerunHook {
+    fn post_step(&mut self, view: &StepView<'_>) {
+        self.log_with(|s| s.log_step(view));
+    }
 
     fn post_reset_all(&mut self, view: &StepView<'_>) {
-        let mut s = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
-        if s.rec.is_none() {
-            return;
-        }
-        if let Err(e) = s.log_initial_plans(view) {
-            s.fail(&e);
-        }
+        self.log_with(|s| s.log_initial_plans(view));
     }
 }
 
