@@ -528,6 +528,7 @@ impl ManagerEnv {
         }
         self.global_step = 0;
         self.reset_ids.clear();
+        self.reward_buf.fill(0.0);
         if let Some(m) = self.mpc.as_mut() {
             let _ = m.drain_stats();
         }

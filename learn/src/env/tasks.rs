@@ -338,7 +338,8 @@ pub fn preset(name: &str) -> Result<TaskConfig, ConfigError> {
                 // 0.23 per step more for standing than for walking at 0.49 m/s under a 1 m/s
                 // command; time-aligned, it pays 0.59 more for walking (`--example
                 // reward_probe`). Training at equal env steps (seed 42, 1 thread): v_x RMSE
-                // 0.374 vs 0.443 at 4.1M (README "Measured training runs (session 7)").
+                // 0.374 vs 0.443 at 4.1M; the default 55-minute run ends at 0.220 with no falls
+                // (README "Measured training runs (session 7)").
                 cfg.env.mpc.landmark_mode = LandmarkMode::TimeAligned;
             }
             // Gait feedforward (the phase clock's swing fold added to the joint targets; the
