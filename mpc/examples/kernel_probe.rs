@@ -1,5 +1,5 @@
 //! CPU time of the batched solve alone (summed per-thread schedstat, ns resolution):
-//! `kernel_probe [envs] [repeats] [iterations]` — cold solves of the bench's centroidal family
+//! `kernel_probe [envs] [repeats] [iterations] [horizon]` — cold solves of the bench's centroidal family
 //! (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per solve and per iteration.
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
@@ -29,7 +29,11 @@ fn main() {
             .unwrap_or(d)
     };
     let (envs, reps, iters) = (arg(1, 1024), arg(2, 7), arg(3, 200) as u32);
-    let params = CentroidalParams::themis();
+    let horizon = arg(4, 10);
+    let params = CentroidalParams {
+        horizon_steps: horizon,
+        ..CentroidalParams::themis()
+    };
     let problems: Vec<MpcProblem> = random_inputs(&params, envs, 0)
         .iter()
         .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
@@ -41,7 +45,7 @@ fn main() {
         max_iter: iters,
         ..PiMpcSettings::default()
     };
-    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, 10) else {
+    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {
         return;
     };
     let _ = solver.solve(&problems, WarmStart::Cold);
@@ -53,12 +57,16 @@ fn main() {
         })
         .collect();
     t.sort_by(f64::total_cmp);
+    let sols = solver.solutions();
+    let mean_iters =
+        sols.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / sols.len().max(1) as f64;
+    println!("mean iterations {mean_iters:.1}");
     let (min, med) = (
         t.first().copied().unwrap_or(f64::NAN),
         t.get(t.len() / 2).copied().unwrap_or(f64::NAN),
     );
     println!(
-        "{envs} x 10 cold {iters} it: CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)",
+        "{envs} x {horizon} cold {iters} it: CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)",
         min * 1e3,
         med * 1e3,
         min * 1e3 / iters as f64
