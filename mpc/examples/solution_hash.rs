@@ -73,12 +73,12 @@ fn main() {
         ..PiMpcSettings::default()
     };
     let cases: Vec<(&str, PiMpcSettings, FrictionConeMode)> = vec![
-        ("default", base.clone(), FrictionConeMode::Box),
+        ("default", base, FrictionConeMode::Box),
         (
             "no-compaction",
             PiMpcSettings {
                 compact: false,
-                ..base.clone()
+                ..base
             },
             FrictionConeMode::Box,
         ),
@@ -86,7 +86,7 @@ fn main() {
             "dense-kernels",
             PiMpcSettings {
                 sparse_kernels: false,
-                ..base.clone()
+                ..base
             },
             FrictionConeMode::Box,
         ),
@@ -94,7 +94,7 @@ fn main() {
             "portable",
             PiMpcSettings {
                 portable_kernels: true,
-                ..base.clone()
+                ..base
             },
             FrictionConeMode::Box,
         ),
@@ -103,7 +103,7 @@ fn main() {
             PiMpcSettings {
                 adaptive_rho: true,
                 rho_adapt_interval: 10,
-                ..base.clone()
+                ..base
             },
             FrictionConeMode::Box,
         ),
@@ -111,18 +111,18 @@ fn main() {
             "relaxation-1.6",
             PiMpcSettings {
                 relaxation: 1.6,
-                ..base.clone()
+                ..base
             },
             FrictionConeMode::Box,
         ),
-        ("pyramid", base.clone(), FrictionConeMode::Pyramid),
-        ("soc", base.clone(), FrictionConeMode::SecondOrderCone),
+        ("pyramid", base, FrictionConeMode::Pyramid),
+        ("soc", base, FrictionConeMode::SecondOrderCone),
         (
             "cold-200-eps0",
             PiMpcSettings {
                 eps: 0.0,
                 max_iter: 200,
-                ..base.clone()
+                ..base
             },
             FrictionConeMode::Box,
         ),
@@ -130,8 +130,8 @@ fn main() {
     let mut total = Fnv(0xcbf2_9ce4_8422_2325);
     for (name, s, cone) in cases {
         for (prec, h) in [
-            ("f32", case::<f32>(s.clone(), cone, 67)),
-            ("f64", case::<f64>(s.clone(), cone, 67)),
+            ("f32", case::<f32>(s, cone, 67)),
+            ("f64", case::<f64>(s, cone, 67)),
         ] {
             println!("{name:>16} {prec}: {h:016x}");
             total.word(h);
