@@ -502,11 +502,12 @@ fn check_cone_layout(problems: &[MpcProblem]) -> Result<(), MpcError> {
 fn iterate_avx2_fma<T: Real, const SPLIT: bool>(
     s: &mut Scratch<T>,
     rho: &Lane<T>,
+    coef: &Lane<T>,
     relax: Option<T>,
     groups: &[usize],
     cone_kind: Option<ConeKind>,
 ) -> Sums<T> {
-    s.iterate_impl::<Fused, SPLIT>(rho, relax, groups, cone_kind)
+    s.iterate_impl::<Fused, SPLIT>(rho, coef, relax, groups, cone_kind)
 }
 
 /// The setup (factors, dense inverses) compiled with AVX2 enabled; it uses no fused
@@ -517,31 +518,32 @@ fn factor_avx2<T: Real>(s: &mut Scratch<T>, rho: &Lane<T>) {
     s.factor_impl(rho);
 }
 
-/// Nesterov extrapolation ĥ = c + coef ∘ (c − p) compiled with AVX2 enabled.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn extrapolate_avx2<T: Real>(
-    hat: &mut [Lane<T>],
+/// The extrapolated iterate ĥ = c + coef ∘ (c − p) (Nesterov, lane-wise, separately rounded)
+/// of one stage: its `SLOTS` slots of `nb` lanes from `cur` and `prev` (slot-major, `slot_len`
+/// lanes per slot) into `ring`.
+#[inline(always)]
+fn fill_hat<T: Real>(
+    ring: &mut [Lane<T>],
     cur: &[Lane<T>],
     prev: &[Lane<T>],
     coef: &Lane<T>,
+    stage: usize,
+    slot_len: usize,
+    nb: usize,
 ) {
-    extrapolate(hat, cur, prev, coef);
-}
-
-/// Nesterov extrapolation ĥ = c + coef ∘ (c − p), lane-wise (separately rounded).
-#[inline(always)]
-fn extrapolate<T: Real>(hat: &mut [Lane<T>], cur: &[Lane<T>], prev: &[Lane<T>], coef: &Lane<T>) {
-    for ((h, c), p) in hat.iter_mut().zip(cur).zip(prev) {
-        let mut o = [T::ZERO; LANES];
-        for l in 0..LANES {
-            o[l] = c[l] + coef[l] * (c[l] - p[l]);
+    for (slot, h) in ring.chunks_exact_mut(nb).enumerate().take(SLOTS) {
+        let src = slot * slot_len + stage * nb;
+        for ((hi, c), p) in h
+            .iter_mut()
+            .zip(&cur[src..src + nb])
+            .zip(&prev[src..src + nb])
+        {
+            let (c, p) = (*c, *p);
+            *hi = lanes(|l| c[l] + coef[l] * (c[l] - p[l]));
         }
-        *h = o;
     }
 }
 
-/// Packed lower-triangle length.
 fn tri(n: usize) -> usize {
     n * (n + 1) / 2
 }
@@ -577,6 +579,7 @@ struct Scratch<T: Real> {
     // iterates
     cur: Vec<Lane<T>>,
     prev: Vec<Lane<T>>,
+    /// The extrapolated iterate of two stages (a ring the sweep of `iterate` fills).
     hat: Vec<Lane<T>>,
     xbar: Vec<Lane<T>>, // n * nb: x̄_{s+1}
     du: Vec<Lane<T>>,   // n * nu
@@ -1096,7 +1099,7 @@ impl<T: Real> Scratch<T> {
             xbar0: v(nb),
             cur: v(SLOTS * n * nb),
             prev: v(SLOTS * n * nb),
-            hat: v(SLOTS * n * nb),
+            hat: v(2 * SLOTS * nb),
             xbar: v(n * nb),
             du: v(n * nu),
             t1: v(nb),
@@ -1296,20 +1299,6 @@ impl<T: Real> Scratch<T> {
 
     /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1), the terminal diagonal
     /// (Q̄_N + ρI)⁻¹, and Cholesky of W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1).
-    /// hat = cur + coef ∘ (cur − prev), with AVX2 where available (same rounding either way).
-    fn extrapolate(&mut self, coef: &Lane<T>) {
-        #[cfg(target_arch = "x86_64")]
-        if self.fma {
-            #[allow(unsafe_code)]
-            // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
-            unsafe {
-                extrapolate_avx2(&mut self.hat, &self.cur, &self.prev, coef)
-            };
-            return;
-        }
-        extrapolate(&mut self.hat, &self.cur, &self.prev, coef);
-    }
-
     /// Per-stage factors (see `factor_impl`), with AVX2 where available.
     fn factor(&mut self, rho: &Lane<T>) {
         #[cfg(target_arch = "x86_64")]
@@ -1440,6 +1429,7 @@ impl<T: Real> Scratch<T> {
     fn iterate(
         &mut self,
         rho: &Lane<T>,
+        coef: &Lane<T>,
         relax: Option<T>,
         split: bool,
         groups: &[usize],
@@ -1451,16 +1441,16 @@ impl<T: Real> Scratch<T> {
             // SAFETY: `self.fma` is true only if AVX2 and FMA were detected at run time.
             return unsafe {
                 if split {
-                    iterate_avx2_fma::<T, true>(self, rho, relax, groups, cone_kind)
+                    iterate_avx2_fma::<T, true>(self, rho, coef, relax, groups, cone_kind)
                 } else {
-                    iterate_avx2_fma::<T, false>(self, rho, relax, groups, cone_kind)
+                    iterate_avx2_fma::<T, false>(self, rho, coef, relax, groups, cone_kind)
                 }
             };
         }
         if split {
-            self.iterate_impl::<Plain, true>(rho, relax, groups, cone_kind)
+            self.iterate_impl::<Plain, true>(rho, coef, relax, groups, cone_kind)
         } else {
-            self.iterate_impl::<Plain, false>(rho, relax, groups, cone_kind)
+            self.iterate_impl::<Plain, false>(rho, coef, relax, groups, cone_kind)
         }
     }
 
@@ -1468,6 +1458,7 @@ impl<T: Real> Scratch<T> {
     fn iterate_impl<M: Madd, const SPLIT: bool>(
         &mut self,
         rho: &Lane<T>,
+        coef: &Lane<T>,
         relax: Option<T>,
         groups: &[usize],
         cone_kind: Option<ConeKind>,
@@ -1478,97 +1469,105 @@ impl<T: Real> Scratch<T> {
         let third = T::ONE / T::from_f64(3.0);
         let half = T::from_f64(0.5);
         let two = T::from_f64(2.0);
-        let sl = |slot: usize, s: usize| (slot * n + s) * nb;
-        let hat = &self.hat;
-        // block 1a: Δu_s = ρ M_s⁻¹ B̄_sᵀ (v̂_s − β̂_s)
-        for s in 0..n {
-            let w = &mut self.t1[..nb];
-            let (v, be) = (
-                &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
-                &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb],
-            );
-            for ((wi, vi), bi) in w.iter_mut().zip(v).zip(be) {
-                let (vi, bi) = (*vi, *bi);
-                *wi = lanes(|l| vi[l] - bi[l]);
-            }
-            let t = &mut self.t2[..nu];
-            t.copy_from_slice(&w[nx..nb]);
-            mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, &w[..nx]);
-            let du = &mut self.du[s * nu..(s + 1) * nu];
-            for d in du.iter_mut() {
-                *d = zero;
-            }
-            mat_acc::<T, M>(du, &self.pminv, &self.minvp, &self.minv, s, t);
-            for d in du.iter_mut() {
-                let di = *d;
-                *d = lanes(|l| di[l] * rho[l]);
-            }
-        }
-        // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
-        for s in 0..n {
-            let k = s + 1;
-            let xb = &mut self.xbar[s * nb..(s + 1) * nb];
-            let (z, th) = (
-                &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
-                &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb],
-            );
-            let q = &self.qlin[s * nb..(s + 1) * nb];
-            for (((xi, qi), zi), ti) in xb.iter_mut().zip(q).zip(z).zip(th) {
-                let (qi, zi, ti) = (*qi, *zi, *ti);
-                *xi = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
-            }
-            if k < n {
-                let y = &mut self.t1[..nb];
-                let (z1, v, la) = (
-                    &hat[sl(SLOT_Z, k)..sl(SLOT_Z, k) + nb],
-                    &hat[sl(SLOT_V, k)..sl(SLOT_V, k) + nb],
-                    &hat[sl(SLOT_LA, k)..sl(SLOT_LA, k) + nb],
-                );
-                let e = &self.e[k * nx..(k + 1) * nx];
-                // two loops (state rows with ē, input rows without) so both vectorise; x − 0 = x
-                // exactly, so the input rows are those of the one-loop form
-                let (yx, yu) = y.split_at_mut(nx);
-                for ((((yi, zi), vi), li), ei) in yx.iter_mut().zip(z1).zip(v).zip(la).zip(e) {
-                    let (zi, vi, li, ei) = (*zi, *vi, *li, *ei);
-                    *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l] - ei[l]));
-                }
-                for (((yi, zi), vi), li) in
-                    yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&la[nx..])
-                {
-                    let (zi, vi, li) = (*zi, *vi, *li);
-                    *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l]));
-                }
-                let (xbx, xbu) = xb.split_at_mut(nx);
-                for (o, yi) in xbu.iter_mut().zip(&y[nx..nb]) {
-                    let (oi, yi) = (*o, *yi);
-                    *o = lanes(|l| oi[l] + yi[l]);
-                }
-                mat_acc::<T, M>(xbx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
-                mat_acc::<T, M>(xbu, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
-                let rhs = &mut self.t2[..nb];
-                rhs.copy_from_slice(xb);
-                for x in xb.iter_mut() {
-                    *x = zero;
-                }
-                mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, rhs);
-            } else {
-                for (o, h) in xb.iter_mut().zip(&self.hn) {
-                    let (oi, hi) = (*o, *h);
-                    *o = lanes(|l| oi[l] * hi[l]);
-                }
-            }
-        }
-        // block 2 (z, v), duals, residual
+        let slot_len = n * nb;
+        let ring_len = SLOTS * nb;
         let mut res = zero;
         let mut prim = zero;
         let mut dual = zero;
         let one_minus = relax.map(|al| (al, T::ONE - al));
-        let slot_len = n * nb;
-        let (oz_all, rest) = self.prev.split_at_mut(slot_len);
-        let (ov_all, rest) = rest.split_at_mut(slot_len);
-        let (oth_all, rest) = rest.split_at_mut(slot_len);
-        let (obe_all, ola_all) = rest.split_at_mut(slot_len);
+        fill_hat(
+            &mut self.hat[..ring_len],
+            &self.cur,
+            &self.prev,
+            coef,
+            0,
+            slot_len,
+            nb,
+        );
+        // One sweep over the stages. Stage s needs the extrapolated iterate of stages s and
+        // s + 1 (a two-stage ring filled just before its first use) and writes its new
+        // iterate into `prev` at stage s, which the ring no longer needs.
         for s in 0..n {
+            let k = s + 1;
+            let (r0, r1) = self.hat.split_at_mut(ring_len);
+            let (h0, h1) = if s % 2 == 0 {
+                (&*r0, &mut r1[..ring_len])
+            } else {
+                (&*r1, &mut r0[..ring_len])
+            };
+            if k < n {
+                fill_hat(h1, &self.cur, &self.prev, coef, k, slot_len, nb);
+            }
+            let h1 = &*h1;
+            let hs = |slot: usize| slot * nb..(slot + 1) * nb;
+            // block 1a: Δu_s = ρ M_s⁻¹ B̄_sᵀ (v̂_s − β̂_s)
+            {
+                let w = &mut self.t1[..nb];
+                let (v, be) = (&h0[hs(SLOT_V)], &h0[hs(SLOT_BE)]);
+                for ((wi, vi), bi) in w.iter_mut().zip(v).zip(be) {
+                    let (vi, bi) = (*vi, *bi);
+                    *wi = lanes(|l| vi[l] - bi[l]);
+                }
+                let t = &mut self.t2[..nu];
+                t.copy_from_slice(&w[nx..nb]);
+                mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, &w[..nx]);
+                let du = &mut self.du[s * nu..(s + 1) * nu];
+                for d in du.iter_mut() {
+                    *d = zero;
+                }
+                mat_acc::<T, M>(du, &self.pminv, &self.minvp, &self.minv, s, t);
+                for d in du.iter_mut() {
+                    let di = *d;
+                    *d = lanes(|l| di[l] * rho[l]);
+                }
+            }
+            // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
+            {
+                let xb = &mut self.xbar[s * nb..(s + 1) * nb];
+                let (z, th) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_TH)]);
+                let q = &self.qlin[s * nb..(s + 1) * nb];
+                for (((xi, qi), zi), ti) in xb.iter_mut().zip(q).zip(z).zip(th) {
+                    let (qi, zi, ti) = (*qi, *zi, *ti);
+                    *xi = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
+                }
+                if k < n {
+                    let y = &mut self.t1[..nb];
+                    let (z1, v, la) = (&h1[hs(SLOT_Z)], &h1[hs(SLOT_V)], &h1[hs(SLOT_LA)]);
+                    let e = &self.e[k * nx..(k + 1) * nx];
+                    // two loops (state rows with ē, input rows without) so both vectorise;
+                    // x − 0 = x exactly, so the input rows are those of the one-loop form
+                    let (yx, yu) = y.split_at_mut(nx);
+                    for ((((yi, zi), vi), li), ei) in yx.iter_mut().zip(z1).zip(v).zip(la).zip(e) {
+                        let (zi, vi, li, ei) = (*zi, *vi, *li, *ei);
+                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l] - ei[l]));
+                    }
+                    for (((yi, zi), vi), li) in
+                        yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&la[nx..])
+                    {
+                        let (zi, vi, li) = (*zi, *vi, *li);
+                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l]));
+                    }
+                    let (xbx, xbu) = xb.split_at_mut(nx);
+                    for (o, yi) in xbu.iter_mut().zip(&y[nx..nb]) {
+                        let (oi, yi) = (*o, *yi);
+                        *o = lanes(|l| oi[l] + yi[l]);
+                    }
+                    mat_acc::<T, M>(xbx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
+                    mat_acc::<T, M>(xbu, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
+                    let rhs = &mut self.t2[..nb];
+                    rhs.copy_from_slice(xb);
+                    for x in xb.iter_mut() {
+                        *x = zero;
+                    }
+                    mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, rhs);
+                } else {
+                    for (o, h) in xb.iter_mut().zip(&self.hn) {
+                        let (oi, hi) = (*o, *h);
+                        *o = lanes(|l| oi[l] * hi[l]);
+                    }
+                }
+            }
+            // block 2 (z, v), duals, residual
             let st = s * nb..(s + 1) * nb;
             // c = Ā_s x̄_s + ē_s − λ̂_s
             let c = &mut self.t1[..nb];
@@ -1578,15 +1577,12 @@ impl<T: Real> Scratch<T> {
                 &self.xbar[(s - 1) * nb..s * nb]
             };
             let e = &self.e[s * nx..(s + 1) * nx];
-            let la = &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb];
+            let la = &h0[hs(SLOT_LA)];
             c[..nx].copy_from_slice(e);
             c[nx..nb].copy_from_slice(&xs[nx..nb]);
             mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
             mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
-            let (hz, hv) = (
-                &hat[sl(SLOT_Z, s)..sl(SLOT_Z, s) + nb],
-                &hat[sl(SLOT_V, s)..sl(SLOT_V, s) + nb],
-            );
+            let (hz, hv) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_V)]);
             if let Some((al, bl)) = one_minus {
                 for ((ci, zi), vi) in c.iter_mut().zip(hz).zip(hv) {
                     let (cv, zi, vi) = (*ci, *zi, *vi);
@@ -1600,7 +1596,7 @@ impl<T: Real> Scratch<T> {
             // b = B̄_s Δu_s + β̂_s
             let bv = &mut self.t2[..nb];
             let du = &self.du[s * nu..(s + 1) * nu];
-            let be = &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb];
+            let be = &h0[hs(SLOT_BE)];
             for b in bv[..nx].iter_mut() {
                 *b = zero;
             }
@@ -1617,7 +1613,7 @@ impl<T: Real> Scratch<T> {
                 *bi = lanes(|l| bw[l] + bei[l]);
             }
             // a = x̄_{s+1} + θ̂_{s+1}; z = Π((2a + b + c)/3)
-            let th = &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb];
+            let th = &h0[hs(SLOT_TH)];
             let xb = &self.xbar[st.clone()];
             let av = &mut self.t3[..nb];
             match one_minus {
@@ -1635,6 +1631,10 @@ impl<T: Real> Scratch<T> {
                 }
             }
             let (lo, hi) = (&self.lo[st.clone()], &self.hi[st.clone()]);
+            let (oz_all, rest) = self.prev.split_at_mut(slot_len);
+            let (ov_all, rest) = rest.split_at_mut(slot_len);
+            let (oth_all, rest) = rest.split_at_mut(slot_len);
+            let (obe_all, ola_all) = rest.split_at_mut(slot_len);
             let oz = &mut oz_all[st.clone()];
             for i in 0..nb {
                 let (a, b, cc, lw, hg) = (av[i], bv[i], c[i], lo[i], hi[i]);
@@ -1666,11 +1666,7 @@ impl<T: Real> Scratch<T> {
                 &mut obe_all[st.clone()],
                 &mut ola_all[st.clone()],
             );
-            let (hth, hbe, hla) = (
-                &hat[sl(SLOT_TH, s)..sl(SLOT_TH, s) + nb],
-                &hat[sl(SLOT_BE, s)..sl(SLOT_BE, s) + nb],
-                &hat[sl(SLOT_LA, s)..sl(SLOT_LA, s) + nb],
-            );
+            let (hth, hbe, hla) = (&h0[hs(SLOT_TH)], &h0[hs(SLOT_BE)], &h0[hs(SLOT_LA)]);
             for i in 0..nb {
                 let (z, a, b, cc) = (oz[i], av[i], bv[i], c[i]);
                 let (hzi, hvi, hthi, hbei, hlai) = (hz[i], hv[i], hth[i], hbe[i], hla[i]);
@@ -1775,6 +1771,7 @@ impl<T: Real> Scratch<T> {
             rho,
             alpha: splat(T::ONE),
             r_prev: splat(T::from_f64(f64::INFINITY)),
+            coef: splat(T::ZERO),
             it: [0; LANES],
             resid: [f64::NAN; LANES],
             done: [true; LANES],
@@ -1831,8 +1828,8 @@ impl<T: Real> Scratch<T> {
                 }
             }
         }
+        // coef = 0 and prev = cur: the first iteration starts from cur itself
         self.prev.copy_from_slice(&self.cur);
-        self.hat.copy_from_slice(&self.cur);
     }
 
     /// Multiplies lane `l`'s scaled duals θ, β, λ in `cur` by `f` (a ρ change ρ → ρ' scales
@@ -1885,9 +1882,10 @@ impl<T: Real> Scratch<T> {
         }
         let new = T::from_f64(cand);
         self.scale_duals(l, ctl.rho[l] / new);
-        for (h, c) in self.hat.iter_mut().zip(&self.cur) {
-            h[l] = c[l];
+        for (p, c) in self.prev.iter_mut().zip(&self.cur) {
+            p[l] = c[l];
         }
+        ctl.coef[l] = T::ZERO;
         ctl.rho[l] = new;
         ctl.alpha[l] = T::ONE;
         ctl.r_prev[l] = T::from_f64(f64::INFINITY);
@@ -1896,26 +1894,27 @@ impl<T: Real> Scratch<T> {
 
     /// Initial iterate and acceleration state from saved lanes of an interrupted block.
     fn init_from_states(&mut self, states: &[LaneState<T>], ctl: &mut Ctl<T>) {
-        for (c, h) in self.cur.iter_mut().zip(self.hat.iter_mut()) {
+        for (c, p) in self.cur.iter_mut().zip(self.prev.iter_mut()) {
             *c = [T::ZERO; LANES];
-            *h = [T::ZERO; LANES];
+            *p = [T::ZERO; LANES];
         }
+        ctl.coef = splat(T::ZERO);
         for (l, st) in states.iter().enumerate().take(LANES) {
-            for ((c, h), (sc, sh)) in self
+            for ((c, p), (sc, sp)) in self
                 .cur
                 .iter_mut()
-                .zip(self.hat.iter_mut())
-                .zip(st.cur.iter().zip(&st.hat))
+                .zip(self.prev.iter_mut())
+                .zip(st.cur.iter().zip(&st.prev))
             {
                 c[l] = *sc;
-                h[l] = *sh;
+                p[l] = *sp;
             }
             ctl.alpha[l] = st.alpha;
             ctl.r_prev[l] = st.r_prev;
+            ctl.coef[l] = st.coef;
             ctl.it[l] = st.it;
             ctl.resid[l] = st.resid;
         }
-        self.prev.copy_from_slice(&self.cur);
     }
 
     /// Saves lane `l` of an interrupted block.
@@ -1923,10 +1922,11 @@ impl<T: Real> Scratch<T> {
         LaneState {
             env,
             cur: self.cur.iter().map(|c| c[l]).collect(),
-            hat: self.hat.iter().map(|h| h[l]).collect(),
+            prev: self.prev.iter().map(|p| p[l]).collect(),
             rho: ctl.rho[l],
             alpha: ctl.alpha[l],
             r_prev: ctl.r_prev[l],
+            coef: ctl.coef[l],
             it: ctl.it[l],
             resid: ctl.resid[l],
         }
@@ -1959,7 +1959,14 @@ impl<T: Real> Scratch<T> {
         }
         let exit_at = exit_at.min(start_active - 1);
         loop {
-            let sums = self.iterate(&ctl.rho, relax, settings.adaptive_rho, groups, cone_kind);
+            let sums = self.iterate(
+                &ctl.rho,
+                &ctl.coef,
+                relax,
+                settings.adaptive_rho,
+                groups,
+                cone_kind,
+            );
             std::mem::swap(&mut self.cur, &mut self.prev); // cur = new, prev = old
             // the stop residual in the settings' ρ units (independent of a lane's adapted ρ)
             let mut r = sums.total;
@@ -1979,7 +1986,8 @@ impl<T: Real> Scratch<T> {
                     ctl.r_prev[l] = ctl.r_prev[l] / eta;
                 }
             }
-            self.extrapolate(&coef);
+            // the next iteration extrapolates with it as it sweeps the stages
+            ctl.coef = coef;
             let mut active = 0;
             let mut refactor = false;
             for l in 0..ctl.used {
@@ -2066,6 +2074,8 @@ struct Ctl<T: Real> {
     rho: Lane<T>,
     alpha: Lane<T>,
     r_prev: Lane<T>,
+    /// Extrapolation coefficient of the next iteration (ĥ = cur + coef ∘ (cur − prev)).
+    coef: Lane<T>,
     it: [u32; LANES],
     resid: [f64; LANES],
     done: [bool; LANES],
@@ -2086,10 +2096,12 @@ struct Finished<T: Real> {
 struct LaneState<T: Real> {
     env: usize,
     cur: Vec<T>,
-    hat: Vec<T>,
+    /// The previous iterate (with `coef`, the extrapolated point of the next iteration).
+    prev: Vec<T>,
     rho: T,
     alpha: T,
     r_prev: T,
+    coef: T,
     it: u32,
     resid: f64,
 }
