@@ -1502,15 +1502,16 @@ impl<T: Real> Scratch<T> {
             let hs = |slot: usize| slot * nb..(slot + 1) * nb;
             // block 1a: Δu_s = ρ M_s⁻¹ B̄_sᵀ (v̂_s − β̂_s)
             {
-                let w = &mut self.t1[..nb];
+                // w = v̂ − β̂: its state rows into t1, its input rows straight into t2 (no
+                // small copies: each is a libc memcpy call)
+                let w = &mut self.t1[..nx];
+                let t = &mut self.t2[..nu];
                 let (v, be) = (&h0[hs(SLOT_V)], &h0[hs(SLOT_BE)]);
-                for ((wi, vi), bi) in w.iter_mut().zip(v).zip(be) {
+                for ((wi, vi), bi) in w.iter_mut().chain(t.iter_mut()).zip(v).zip(be) {
                     let (vi, bi) = (*vi, *bi);
                     *wi = lanes(|l| vi[l] - bi[l]);
                 }
-                let t = &mut self.t2[..nu];
-                t.copy_from_slice(&w[nx..nb]);
-                mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, &w[..nx]);
+                mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, w);
                 let du = &mut self.du[s * nu..(s + 1) * nu];
                 for d in du.iter_mut() {
                     *d = zero;
@@ -1526,11 +1527,14 @@ impl<T: Real> Scratch<T> {
                 let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                 let (z, th) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_TH)]);
                 let q = &self.qlin[s * nb..(s + 1) * nb];
-                for (((xi, qi), zi), ti) in xb.iter_mut().zip(q).zip(z).zip(th) {
+                // the right-hand side is built in t2 (or, at the terminal stage, in x̄ itself)
+                let rhs: &mut [Lane<T>] = if k < n { &mut self.t2[..nb] } else { xb };
+                for (((xi, qi), zi), ti) in rhs.iter_mut().zip(q).zip(z).zip(th) {
                     let (qi, zi, ti) = (*qi, *zi, *ti);
                     *xi = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
                 }
                 if k < n {
+                    let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                     let y = &mut self.t1[..nb];
                     let (z1, v, la) = (&h1[hs(SLOT_Z)], &h1[hs(SLOT_V)], &h1[hs(SLOT_LA)]);
                     let e = &self.e[k * nx..(k + 1) * nx];
@@ -1547,20 +1551,20 @@ impl<T: Real> Scratch<T> {
                         let (zi, vi, li) = (*zi, *vi, *li);
                         *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l]));
                     }
-                    let (xbx, xbu) = xb.split_at_mut(nx);
-                    for (o, yi) in xbu.iter_mut().zip(&y[nx..nb]) {
+                    let rhs = &mut self.t2[..nb];
+                    let (rx, ru) = rhs.split_at_mut(nx);
+                    for (o, yi) in ru.iter_mut().zip(&y[nx..nb]) {
                         let (oi, yi) = (*o, *yi);
                         *o = lanes(|l| oi[l] + yi[l]);
                     }
-                    mat_acc::<T, M>(xbx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
-                    mat_acc::<T, M>(xbu, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
-                    let rhs = &mut self.t2[..nb];
-                    rhs.copy_from_slice(xb);
+                    mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
+                    mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
                     for x in xb.iter_mut() {
                         *x = zero;
                     }
                     mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, rhs);
                 } else {
+                    let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                     for (o, h) in xb.iter_mut().zip(&self.hn) {
                         let (oi, hi) = (*o, *h);
                         *o = lanes(|l| oi[l] * hi[l]);
@@ -1579,19 +1583,34 @@ impl<T: Real> Scratch<T> {
             let e = &self.e[s * nx..(s + 1) * nx];
             let la = &h0[hs(SLOT_LA)];
             c[..nx].copy_from_slice(e);
-            c[nx..nb].copy_from_slice(&xs[nx..nb]);
             mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
             mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
             let (hz, hv) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_V)]);
+            // the input rows of Ā_s x̄_s are x̄_s's own: read from xs (no copy)
+            let (cx, cu) = c.split_at_mut(nx);
+            let xsu = &xs[nx..nb];
             if let Some((al, bl)) = one_minus {
-                for ((ci, zi), vi) in c.iter_mut().zip(hz).zip(hv) {
+                for ((ci, zi), vi) in cx.iter_mut().zip(hz).zip(hv) {
                     let (cv, zi, vi) = (*ci, *zi, *vi);
                     *ci = lanes(|l| al * cv[l] + bl * (zi[l] - vi[l]));
                 }
-            }
-            for (ci, li) in c.iter_mut().zip(la) {
-                let (cv, li) = (*ci, *li);
-                *ci = lanes(|l| cv[l] - li[l]);
+                for (((ci, xi), zi), vi) in cu.iter_mut().zip(xsu).zip(&hz[nx..]).zip(&hv[nx..]) {
+                    let (xi, zi, vi) = (*xi, *zi, *vi);
+                    *ci = lanes(|l| al * xi[l] + bl * (zi[l] - vi[l]));
+                }
+                for (ci, li) in c.iter_mut().zip(la) {
+                    let (cv, li) = (*ci, *li);
+                    *ci = lanes(|l| cv[l] - li[l]);
+                }
+            } else {
+                for (ci, li) in cx.iter_mut().zip(la) {
+                    let (cv, li) = (*ci, *li);
+                    *ci = lanes(|l| cv[l] - li[l]);
+                }
+                for ((ci, xi), li) in cu.iter_mut().zip(xsu).zip(&la[nx..]) {
+                    let (xi, li) = (*xi, *li);
+                    *ci = lanes(|l| xi[l] - li[l]);
+                }
             }
             // b = B̄_s Δu_s + β̂_s
             let bv = &mut self.t2[..nb];
@@ -1600,17 +1619,31 @@ impl<T: Real> Scratch<T> {
             for b in bv[..nx].iter_mut() {
                 *b = zero;
             }
-            bv[nx..nb].copy_from_slice(du);
             mat_acc::<T, M>(&mut bv[..nx], &self.pb, &self.bp, &self.b, s, du);
+            // the input rows of B̄_s Δu_s are Δu_s: read from du (no copy)
+            let (bx, bu) = bv.split_at_mut(nx);
             if let Some((al, bl)) = one_minus {
-                for (bi, vi) in bv.iter_mut().zip(hv) {
+                for (bi, vi) in bx.iter_mut().zip(hv) {
                     let (bw, vi) = (*bi, *vi);
                     *bi = lanes(|l| al * bw[l] + bl * vi[l]);
                 }
-            }
-            for (bi, bei) in bv.iter_mut().zip(be) {
-                let (bw, bei) = (*bi, *bei);
-                *bi = lanes(|l| bw[l] + bei[l]);
+                for ((bi, di), vi) in bu.iter_mut().zip(du).zip(&hv[nx..]) {
+                    let (di, vi) = (*di, *vi);
+                    *bi = lanes(|l| al * di[l] + bl * vi[l]);
+                }
+                for (bi, bei) in bv.iter_mut().zip(be) {
+                    let (bw, bei) = (*bi, *bei);
+                    *bi = lanes(|l| bw[l] + bei[l]);
+                }
+            } else {
+                for (bi, bei) in bx.iter_mut().zip(be) {
+                    let (bw, bei) = (*bi, *bei);
+                    *bi = lanes(|l| bw[l] + bei[l]);
+                }
+                for ((bi, di), bei) in bu.iter_mut().zip(du).zip(&be[nx..]) {
+                    let (di, bei) = (*di, *bei);
+                    *bi = lanes(|l| di[l] + bei[l]);
+                }
             }
             // a = x̄_{s+1} + θ̂_{s+1}; z = Π((2a + b + c)/3)
             let th = &h0[hs(SLOT_TH)];
