@@ -544,6 +544,7 @@ fn fill_hat<T: Real>(
     }
 }
 
+/// Packed lower-triangle length.
 fn tri(n: usize) -> usize {
     n * (n + 1) / 2
 }
@@ -1297,8 +1298,6 @@ impl<T: Real> Scratch<T> {
         ok
     }
 
-    /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1), the terminal diagonal
-    /// (Q̄_N + ρI)⁻¹, and Cholesky of W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1).
     /// Per-stage factors (see `factor_impl`), with AVX2 where available.
     fn factor(&mut self, rho: &Lane<T>) {
         #[cfg(target_arch = "x86_64")]
@@ -1313,6 +1312,8 @@ impl<T: Real> Scratch<T> {
         self.factor_impl(rho);
     }
 
+    /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1), the terminal diagonal
+    /// (Q̄_N + ρI)⁻¹, and Cholesky of W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1).
     #[inline(always)]
     fn factor_impl(&mut self, rho: &Lane<T>) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
@@ -1422,10 +1423,10 @@ impl<T: Real> Scratch<T> {
         }
     }
 
-    /// One ADMM iteration from `hat` into `prev` (which then holds the new iterate) with the
-    /// per-lane penalty `rho` and over-relaxation `relax` (`None` = α = 1); returns the
-    /// per-lane sums of the squared iterate changes (see [`Sums`]; `prim` and `dual` only
-    /// with `split`, which adaptive ρ needs, else zero).
+    /// One ADMM iteration from the extrapolated point cur + coef ∘ (cur − prev) into `prev`
+    /// (which then holds the new iterate) with the per-lane penalty `rho` and over-relaxation
+    /// `relax` (`None` = α = 1); returns the per-lane sums of the squared iterate changes
+    /// (see [`Sums`]; `prim` and `dual` only with `split`, which adaptive ρ needs, else zero).
     fn iterate(
         &mut self,
         rho: &Lane<T>,
@@ -1524,11 +1525,14 @@ impl<T: Real> Scratch<T> {
             }
             // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
             {
-                let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                 let (z, th) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_TH)]);
                 let q = &self.qlin[s * nb..(s + 1) * nb];
                 // the right-hand side is built in t2 (or, at the terminal stage, in x̄ itself)
-                let rhs: &mut [Lane<T>] = if k < n { &mut self.t2[..nb] } else { xb };
+                let rhs: &mut [Lane<T>] = if k < n {
+                    &mut self.t2[..nb]
+                } else {
+                    &mut self.xbar[s * nb..(s + 1) * nb]
+                };
                 for (((xi, qi), zi), ti) in rhs.iter_mut().zip(q).zip(z).zip(th) {
                     let (qi, zi, ti) = (*qi, *zi, *ti);
                     *xi = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
