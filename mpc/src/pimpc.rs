@@ -195,18 +195,19 @@ impl Dims {
     }
 }
 
-/// Iterate slots inside one iterate set: z, v, θ, β, λ, each `n * nb` lanes.
+/// Iterate slots inside one iterate set: z, v, θ, β, each `n * nb` lanes. The third scaled
+/// dual λ (of z_{k+1} − v_k = Ā_k x̄_k + ē_k) is not stored: the v step makes it −β exactly
+/// (its optimality condition v − b = z − v − c), and extrapolation keeps λ̂ = −β̂.
 const SLOT_Z: usize = 0;
 const SLOT_V: usize = 1;
 const SLOT_TH: usize = 2;
 const SLOT_BE: usize = 3;
-const SLOT_LA: usize = 4;
-const SLOTS: usize = 5;
+const SLOTS: usize = 4;
 
 /// Persistent per-block warm start.
 #[derive(Clone, Debug)]
 struct WarmBlock<T: Real> {
-    /// Scaled iterates z, v, θ, β, λ of the last solve.
+    /// Scaled iterates z, v, θ, β of the last solve (λ = −β).
     y: Vec<Lane<T>>,
     /// Lane has a stored solution.
     valid: [bool; LANES],
@@ -1540,20 +1541,21 @@ impl<T: Real> Scratch<T> {
                 if k < n {
                     let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                     let y = &mut self.t1[..nb];
-                    let (z1, v, la) = (&h1[hs(SLOT_Z)], &h1[hs(SLOT_V)], &h1[hs(SLOT_LA)]);
+                    // λ̂ = −β̂ (see the update of block 2)
+                    let (z1, v, be) = (&h1[hs(SLOT_Z)], &h1[hs(SLOT_V)], &h1[hs(SLOT_BE)]);
                     let e = &self.e[k * nx..(k + 1) * nx];
                     // two loops (state rows with ē, input rows without) so both vectorise;
                     // x − 0 = x exactly, so the input rows are those of the one-loop form
                     let (yx, yu) = y.split_at_mut(nx);
-                    for ((((yi, zi), vi), li), ei) in yx.iter_mut().zip(z1).zip(v).zip(la).zip(e) {
-                        let (zi, vi, li, ei) = (*zi, *vi, *li, *ei);
-                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l] - ei[l]));
+                    for ((((yi, zi), vi), bi), ei) in yx.iter_mut().zip(z1).zip(v).zip(be).zip(e) {
+                        let (zi, vi, bi, ei) = (*zi, *vi, *bi, *ei);
+                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] - bi[l] - ei[l]));
                     }
-                    for (((yi, zi), vi), li) in
-                        yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&la[nx..])
+                    for (((yi, zi), vi), bi) in
+                        yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&be[nx..])
                     {
-                        let (zi, vi, li) = (*zi, *vi, *li);
-                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] + li[l]));
+                        let (zi, vi, bi) = (*zi, *vi, *bi);
+                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] - bi[l]));
                     }
                     let rhs = &mut self.t2[..nb];
                     let (rx, ru) = rhs.split_at_mut(nx);
@@ -1585,7 +1587,8 @@ impl<T: Real> Scratch<T> {
                 &self.xbar[(s - 1) * nb..s * nb]
             };
             let e = &self.e[s * nx..(s + 1) * nx];
-            let la = &h0[hs(SLOT_LA)];
+            // −λ̂_s = β̂_s
+            let nla = &h0[hs(SLOT_BE)];
             c[..nx].copy_from_slice(e);
             mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
             mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
@@ -1602,18 +1605,18 @@ impl<T: Real> Scratch<T> {
                     let (xi, zi, vi) = (*xi, *zi, *vi);
                     *ci = lanes(|l| al * xi[l] + bl * (zi[l] - vi[l]));
                 }
-                for (ci, li) in c.iter_mut().zip(la) {
-                    let (cv, li) = (*ci, *li);
-                    *ci = lanes(|l| cv[l] - li[l]);
+                for (ci, ni) in c.iter_mut().zip(nla) {
+                    let (cv, ni) = (*ci, *ni);
+                    *ci = lanes(|l| cv[l] + ni[l]);
                 }
             } else {
-                for (ci, li) in cx.iter_mut().zip(la) {
-                    let (cv, li) = (*ci, *li);
-                    *ci = lanes(|l| cv[l] - li[l]);
+                for (ci, ni) in cx.iter_mut().zip(nla) {
+                    let (cv, ni) = (*ci, *ni);
+                    *ci = lanes(|l| cv[l] + ni[l]);
                 }
-                for ((ci, xi), li) in cu.iter_mut().zip(xsu).zip(&la[nx..]) {
-                    let (xi, li) = (*xi, *li);
-                    *ci = lanes(|l| xi[l] - li[l]);
+                for ((ci, xi), ni) in cu.iter_mut().zip(xsu).zip(&nla[nx..]) {
+                    let (xi, ni) = (*xi, *ni);
+                    *ci = lanes(|l| xi[l] + ni[l]);
                 }
             }
             // b = B̄_s Δu_s + β̂_s
@@ -1671,7 +1674,7 @@ impl<T: Real> Scratch<T> {
             let (oz_all, rest) = self.prev.split_at_mut(slot_len);
             let (ov_all, rest) = rest.split_at_mut(slot_len);
             let (oth_all, rest) = rest.split_at_mut(slot_len);
-            let (obe_all, ola_all) = rest.split_at_mut(slot_len);
+            let obe_all = rest;
             let oz = &mut oz_all[st.clone()];
             for i in 0..nb {
                 let (a, b, cc, lw, hg) = (av[i], bv[i], c[i], lo[i], hi[i]);
@@ -1697,29 +1700,29 @@ impl<T: Real> Scratch<T> {
                     }
                 }
             }
-            let (ov, oth, obe, ola) = (
+            let (ov, oth, obe) = (
                 &mut ov_all[st.clone()],
                 &mut oth_all[st.clone()],
                 &mut obe_all[st.clone()],
-                &mut ola_all[st.clone()],
             );
-            let (hth, hbe, hla) = (&h0[hs(SLOT_TH)], &h0[hs(SLOT_BE)], &h0[hs(SLOT_LA)]);
+            let (hth, hbe) = (&h0[hs(SLOT_TH)], &h0[hs(SLOT_BE)]);
             for i in 0..nb {
                 let (z, a, b, cc) = (oz[i], av[i], bv[i], c[i]);
-                let (hzi, hvi, hthi, hbei, hlai) = (hz[i], hv[i], hth[i], hbe[i], hla[i]);
-                let (mut v, mut th_new, mut be_new, mut la_new) = (zero, zero, zero, zero);
+                let (hzi, hvi, hthi, hbei) = (hz[i], hv[i], hth[i], hbe[i]);
+                let (mut v, mut th_new, mut be_new) = (zero, zero, zero);
                 for l in 0..LANES {
+                    // v minimises the unconstrained part of the (z, v) step, so its
+                    // optimality condition v − b = z − v − c makes the third dual
+                    // λ = z − v − c equal to −β: λ is never stored (Δλ = −Δβ)
                     v[l] = (z[l] + b[l] - cc[l]) * half;
                     th_new[l] = a[l] - z[l];
                     be_new[l] = b[l] - v[l];
-                    la_new[l] = z[l] - v[l] - cc[l];
                     let dz = z[l] - hzi[l];
                     let dv = v[l] - hvi[l];
                     let dth = th_new[l] - hthi[l];
                     let dbe = be_new[l] - hbei[l];
-                    let dla = la_new[l] - hlai[l];
                     let dzv = dz - dv;
-                    let p = dth * dth + dbe * dbe + dla * dla;
+                    let p = dth * dth + dbe * dbe + dbe * dbe;
                     res[l] += p + dz * dz + dv * dv + dzv * dzv;
                     if SPLIT {
                         prim[l] += p;
@@ -1729,7 +1732,6 @@ impl<T: Real> Scratch<T> {
                 ov[i] = v;
                 oth[i] = th_new;
                 obe[i] = be_new;
-                ola[i] = la_new;
             }
         }
         Sums {
@@ -1869,7 +1871,7 @@ impl<T: Real> Scratch<T> {
         self.prev.copy_from_slice(&self.cur);
     }
 
-    /// Multiplies lane `l`'s scaled duals θ, β, λ in `cur` by `f` (a ρ change ρ → ρ' scales
+    /// Multiplies lane `l`'s scaled duals θ, β (and so λ = −β) in `cur` by `f` (a ρ change ρ → ρ' scales
     /// them by ρ/ρ').
     fn scale_duals(&mut self, l: usize, f: T) {
         let slot_len = self.d.n * self.d.nb();
@@ -1907,7 +1909,12 @@ impl<T: Real> Scratch<T> {
             })
         };
         let norm_primal = sq(0..SLOT_TH * slot_len).max(1e-12);
-        let norm_dual = (rho * sq(SLOT_TH * slot_len..SLOTS * slot_len)).max(1e-12);
+        // ‖(θ, β, λ)‖ with λ = −β
+        let (nth, nbe) = (
+            sq(SLOT_TH * slot_len..SLOT_BE * slot_len),
+            sq(SLOT_BE * slot_len..SLOTS * slot_len),
+        );
+        let norm_dual = (rho * (nth * nth + 2.0 * nbe * nbe).sqrt()).max(1e-12);
         let r_prim = sums.prim[l].to_f64().sqrt() / norm_primal;
         let r_dual = rho * sums.dual[l].to_f64().sqrt() / norm_dual;
         if !(r_prim.is_finite() && r_dual.is_finite() && r_prim > 0.0 && r_dual > 0.0) {
@@ -2091,7 +2098,8 @@ impl<T: Real> Scratch<T> {
 }
 
 /// Per-lane sums of squared iterate changes of one iteration (scaled units, against the
-/// extrapolated point): `total` = Σ(‖Δθ‖² + ‖Δβ‖² + ‖Δλ‖² + ‖Δz‖² + ‖Δv‖² + ‖Δz − Δv‖²) (the
+/// extrapolated point): `total` = Σ(‖Δθ‖² + ‖Δβ‖² + ‖Δλ‖² + ‖Δz‖² + ‖Δv‖² + ‖Δz − Δv‖²),
+/// ‖Δλ‖ = ‖Δβ‖ (the
 /// stop residual is settings ρ × total), `prim` = the dual-change part (= the primal
 /// residuals x̄ − z, B̄Δu − v, z − v − Āx̄ − ē), `dual` = the copy-change part.
 struct Sums<T: Real> {
