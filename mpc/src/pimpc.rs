@@ -545,6 +545,92 @@ fn fill_hat<T: Real>(
     }
 }
 
+/// Output rows of one stage's new iterate (z, v, θ, β).
+struct Rows<'a, T: Real> {
+    z: &'a mut [Lane<T>],
+    v: &'a mut [Lane<T>],
+    th: &'a mut [Lane<T>],
+    be: &'a mut [Lane<T>],
+}
+
+/// One stage's extrapolated iterate (ẑ, v̂, θ̂, β̂).
+struct HatRows<'a, T: Real> {
+    z: &'a [Lane<T>],
+    v: &'a [Lane<T>],
+    th: &'a [Lane<T>],
+    be: &'a [Lane<T>],
+}
+
+/// Row `i` of the (z, v) step's inputs a = x̄_{s+1} + θ̂, b = B̄_sΔu_s + β̂ and
+/// c = Ā_s x̄_s + ē_s − λ̂ (λ̂ = −β̂) from the row's x̄_{s+1} entry `x`, the matrix parts `cm`
+/// (of Ā_s x̄_s + ē_s) and `bm` (of B̄_sΔu_s), relaxed with (α, 1 − α) if given.
+#[inline(always)]
+fn abc<T: Real>(
+    x: Lane<T>,
+    cm: Lane<T>,
+    bm: Lane<T>,
+    hat: &HatRows<'_, T>,
+    i: usize,
+    one_minus: Option<(T, T)>,
+) -> (Lane<T>, Lane<T>, Lane<T>) {
+    let (hz, hv, hth, hbe) = (hat.z[i], hat.v[i], hat.th[i], hat.be[i]);
+    match one_minus {
+        None => (
+            lanes(|l| x[l] + hth[l]),
+            lanes(|l| bm[l] + hbe[l]),
+            lanes(|l| cm[l] + hbe[l]),
+        ),
+        Some((al, bl)) => (
+            lanes(|l| (al * x[l] + bl * hz[l]) + hth[l]),
+            lanes(|l| (al * bm[l] + bl * hv[l]) + hbe[l]),
+            lanes(|l| (al * cm[l] + bl * (hz[l] - hv[l])) + hbe[l]),
+        ),
+    }
+}
+
+/// Finishes row `i` of a stage once its copy z is projected: v = (z + b − c)/2 (the v step's
+/// optimality condition v − b = z − v − c makes the third dual λ = z − v − c equal to −β, so
+/// λ is never stored and Δλ = −Δβ), θ = a − z, β = b − v, and the row's squared changes
+/// against the extrapolated point into `sums`.
+#[inline(always)]
+fn finish_row<T: Real, const SPLIT: bool>(
+    i: usize,
+    z: Lane<T>,
+    (a, b, c): (Lane<T>, Lane<T>, Lane<T>),
+    hat: &HatRows<'_, T>,
+    (oz, ov, oth, obe): (
+        &mut [Lane<T>],
+        &mut [Lane<T>],
+        &mut [Lane<T>],
+        &mut [Lane<T>],
+    ),
+    sums: &mut Sums<T>,
+    half: T,
+) {
+    let (hzi, hvi, hthi, hbei) = (hat.z[i], hat.v[i], hat.th[i], hat.be[i]);
+    let (mut v, mut th, mut be) = ([T::ZERO; LANES], [T::ZERO; LANES], [T::ZERO; LANES]);
+    for l in 0..LANES {
+        v[l] = (z[l] + b[l] - c[l]) * half;
+        th[l] = a[l] - z[l];
+        be[l] = b[l] - v[l];
+        let dz = z[l] - hzi[l];
+        let dv = v[l] - hvi[l];
+        let dth = th[l] - hthi[l];
+        let dbe = be[l] - hbei[l];
+        let dzv = dz - dv;
+        let p = dth * dth + dbe * dbe + dbe * dbe;
+        sums.total[l] += p + dz * dz + dv * dv + dzv * dzv;
+        if SPLIT {
+            sums.prim[l] += p;
+            sums.dual[l] += dz * dz + dv * dv + dzv * dzv;
+        }
+    }
+    oz[i] = z;
+    ov[i] = v;
+    oth[i] = th;
+    obe[i] = be;
+}
+
 /// Packed lower-triangle length.
 fn tri(n: usize) -> usize {
     n * (n + 1) / 2
@@ -568,7 +654,7 @@ struct Scratch<T: Real> {
     at: Vec<Lane<T>>,    // n * nx * nx, A_kᵀ (row-major)
     bt: Vec<Lane<T>>,    // n * nu * nx, B_kᵀ (row-major)
     hinv: Vec<Lane<T>>,  // (n-1) * nb * nb, dense H_k
-    minv: Vec<Lane<T>>,  // n * nu * nu, dense (W_Δu + ρB̄ᵀB̄)⁻¹
+    minv: Vec<Lane<T>>,  // n * nu * nu, dense ρ(W_Δu + ρB̄ᵀB̄)⁻¹
     lh: Vec<Lane<T>>,    // (n-1) * tri(nb)
     dh: Vec<Lane<T>>,    // (n-1) * nb (inverse diagonal of the factor)
     hn: Vec<Lane<T>>,    // nb, inverse of the terminal diagonal
@@ -588,6 +674,8 @@ struct Scratch<T: Real> {
     t1: Vec<Lane<T>>,   // nb
     t2: Vec<Lane<T>>,   // nb
     t3: Vec<Lane<T>>,   // nb
+    /// Rows of x̄ that belong to a cone group (set at the start of each iteration).
+    cone_row: Vec<bool>, // nb
     mat: Vec<Lane<T>>,  // nb * nb (setup)
     // nonzero patterns of the block (union over lanes and stages) and the packed nonzeros
     pa: Pattern,
@@ -1107,6 +1195,7 @@ impl<T: Real> Scratch<T> {
             t1: v(nb),
             t2: v(nb),
             t3: v(nb),
+            cone_row: vec![false; nb],
             mat: v(nb * nb),
             pa: Pattern::default(),
             pat: Pattern::default(),
@@ -1405,6 +1494,11 @@ impl<T: Real> Scratch<T> {
                 &mut self.minv[k * nu * nu..(k + 1) * nu * nu],
                 &mut self.t1[..nu],
             );
+            // the Δu step multiplies by ρM⁻¹: store it so
+            for m in self.minv[k * nu * nu..(k + 1) * nu * nu].iter_mut() {
+                let mi = *m;
+                *m = lanes(|l| rho[l] * mi[l]);
+            }
             for i in 0..nx {
                 for c in 0..nx {
                     self.at[(k * nx + c) * nx + i] = self.a[(k * nx + i) * nx + c];
@@ -1477,6 +1571,20 @@ impl<T: Real> Scratch<T> {
         let mut prim = zero;
         let mut dual = zero;
         let one_minus = relax.map(|al| (al, T::ONE - al));
+        for f in self.cone_row.iter_mut() {
+            *f = false;
+        }
+        if cone_kind.is_some() {
+            for (gi, &g) in groups.iter().enumerate() {
+                if self.mu.get(gi).is_some() {
+                    for r in nx + g..nx + g + 3 {
+                        if let Some(f) = self.cone_row.get_mut(r) {
+                            *f = true;
+                        }
+                    }
+                }
+            }
+        }
         fill_hat(
             &mut self.hat[..ring_len],
             &self.cur,
@@ -1502,7 +1610,7 @@ impl<T: Real> Scratch<T> {
             }
             let h1 = &*h1;
             let hs = |slot: usize| slot * nb..(slot + 1) * nb;
-            // block 1a: Δu_s = ρ M_s⁻¹ B̄_sᵀ (v̂_s − β̂_s)
+            // block 1a: Δu_s = (ρM_s⁻¹) B̄_sᵀ (v̂_s − β̂_s) (ρ folded into the stored inverse)
             {
                 // w = v̂ − β̂: its state rows into t1, its input rows straight into t2 (no
                 // small copies: each is a libc memcpy call)
@@ -1519,220 +1627,180 @@ impl<T: Real> Scratch<T> {
                     *d = zero;
                 }
                 mat_acc::<T, M>(du, &self.pminv, &self.minvp, &self.minv, s, t);
-                for d in du.iter_mut() {
-                    let di = *d;
-                    *d = lanes(|l| di[l] * rho[l]);
-                }
             }
             // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
             {
                 let (z, th) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_TH)]);
                 let q = &self.qlin[s * nb..(s + 1) * nb];
-                // the right-hand side is built in t2 (or, at the terminal stage, in x̄ itself)
-                let rhs: &mut [Lane<T>] = if k < n {
-                    &mut self.t2[..nb]
-                } else {
-                    &mut self.xbar[s * nb..(s + 1) * nb]
-                };
-                for (((xi, qi), zi), ti) in rhs.iter_mut().zip(q).zip(z).zip(th) {
-                    let (qi, zi, ti) = (*qi, *zi, *ti);
-                    *xi = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
-                }
                 if k < n {
-                    let xb = &mut self.xbar[s * nb..(s + 1) * nb];
-                    let y = &mut self.t1[..nb];
-                    // λ̂ = −β̂ (see the update of block 2)
+                    // λ̂ = −β̂ (see the update of block 2); y = ρ(ẑ_{k+1} − v̂_k − β̂_k − ē_k):
+                    // its state rows go through Āᵀ (into t1), its input rows (Āᵀ's identity
+                    // block) are added to the right-hand side where it is built (in t2)
                     let (z1, v, be) = (&h1[hs(SLOT_Z)], &h1[hs(SLOT_V)], &h1[hs(SLOT_BE)]);
                     let e = &self.e[k * nx..(k + 1) * nx];
-                    // two loops (state rows with ē, input rows without) so both vectorise;
-                    // x − 0 = x exactly, so the input rows are those of the one-loop form
-                    let (yx, yu) = y.split_at_mut(nx);
+                    let yx = &mut self.t1[..nx];
                     for ((((yi, zi), vi), bi), ei) in yx.iter_mut().zip(z1).zip(v).zip(be).zip(e) {
                         let (zi, vi, bi, ei) = (*zi, *vi, *bi, *ei);
                         *yi = lanes(|l| rho[l] * (zi[l] - vi[l] - bi[l] - ei[l]));
                     }
-                    for (((yi, zi), vi), bi) in
-                        yu.iter_mut().zip(&z1[nx..]).zip(&v[nx..]).zip(&be[nx..])
-                    {
-                        let (zi, vi, bi) = (*zi, *vi, *bi);
-                        *yi = lanes(|l| rho[l] * (zi[l] - vi[l] - bi[l]));
-                    }
                     let rhs = &mut self.t2[..nb];
                     let (rx, ru) = rhs.split_at_mut(nx);
-                    for (o, yi) in ru.iter_mut().zip(&y[nx..nb]) {
-                        let (oi, yi) = (*o, *yi);
-                        *o = lanes(|l| oi[l] + yi[l]);
+                    for (((o, qi), zi), ti) in rx.iter_mut().zip(q).zip(z).zip(th) {
+                        let (qi, zi, ti) = (*qi, *zi, *ti);
+                        *o = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
                     }
-                    mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, &y[..nx]);
-                    mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, &y[..nx]);
+                    for (((((o, qi), zi), ti), z1i), (vi, bi)) in ru
+                        .iter_mut()
+                        .zip(&q[nx..])
+                        .zip(&z[nx..])
+                        .zip(&th[nx..])
+                        .zip(&z1[nx..])
+                        .zip(v[nx..].iter().zip(&be[nx..]))
+                    {
+                        let (qi, zi, ti, z1i, vi, bi) = (*qi, *zi, *ti, *z1i, *vi, *bi);
+                        *o = lanes(|l| {
+                            (qi[l] + rho[l] * (zi[l] - ti[l])) + rho[l] * (z1i[l] - vi[l] - bi[l])
+                        });
+                    }
+                    let yx = &self.t1[..nx];
+                    mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, yx);
+                    mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, yx);
+                    let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                     for x in xb.iter_mut() {
                         *x = zero;
                     }
-                    mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, rhs);
+                    mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, &self.t2[..nb]);
                 } else {
+                    // terminal stage: H_N is diagonal; the right-hand side is built in x̄
                     let xb = &mut self.xbar[s * nb..(s + 1) * nb];
-                    for (o, h) in xb.iter_mut().zip(&self.hn) {
-                        let (oi, hi) = (*o, *h);
-                        *o = lanes(|l| oi[l] * hi[l]);
+                    for ((((o, qi), zi), ti), h) in
+                        xb.iter_mut().zip(q).zip(z).zip(th).zip(&self.hn)
+                    {
+                        let (qi, zi, ti, hi) = (*qi, *zi, *ti, *h);
+                        *o = lanes(|l| (qi[l] + rho[l] * (zi[l] - ti[l])) * hi[l]);
                     }
                 }
             }
-            // block 2 (z, v), duals, residual
+            // block 2 (z, v), duals, residual, one pass over the rows. The matrix parts of
+            // c = Ā_s x̄_s + ē_s − λ̂_s (λ̂ = −β̂) and b = B̄_s Δu_s + β̂_s: state rows into
+            // t1 and t2; their input rows are x̄_s's and Δu_s's own, read where they are.
             let st = s * nb..(s + 1) * nb;
-            // c = Ā_s x̄_s + ē_s − λ̂_s
-            let c = &mut self.t1[..nb];
             let xs: &[Lane<T>] = if s == 0 {
                 &self.xbar0
             } else {
                 &self.xbar[(s - 1) * nb..s * nb]
             };
-            let e = &self.e[s * nx..(s + 1) * nx];
-            // −λ̂_s = β̂_s
-            let nla = &h0[hs(SLOT_BE)];
-            c[..nx].copy_from_slice(e);
-            mat_acc::<T, M>(&mut c[..nx], &self.pa, &self.ap, &self.a, s, &xs[..nx]);
-            mat_acc::<T, M>(&mut c[..nx], &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
-            let (hz, hv) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_V)]);
-            // the input rows of Ā_s x̄_s are x̄_s's own: read from xs (no copy)
-            let (cx, cu) = c.split_at_mut(nx);
-            let xsu = &xs[nx..nb];
-            if let Some((al, bl)) = one_minus {
-                for ((ci, zi), vi) in cx.iter_mut().zip(hz).zip(hv) {
-                    let (cv, zi, vi) = (*ci, *zi, *vi);
-                    *ci = lanes(|l| al * cv[l] + bl * (zi[l] - vi[l]));
-                }
-                for (((ci, xi), zi), vi) in cu.iter_mut().zip(xsu).zip(&hz[nx..]).zip(&hv[nx..]) {
-                    let (xi, zi, vi) = (*xi, *zi, *vi);
-                    *ci = lanes(|l| al * xi[l] + bl * (zi[l] - vi[l]));
-                }
-                for (ci, ni) in c.iter_mut().zip(nla) {
-                    let (cv, ni) = (*ci, *ni);
-                    *ci = lanes(|l| cv[l] + ni[l]);
-                }
-            } else {
-                for (ci, ni) in cx.iter_mut().zip(nla) {
-                    let (cv, ni) = (*ci, *ni);
-                    *ci = lanes(|l| cv[l] + ni[l]);
-                }
-                for ((ci, xi), ni) in cu.iter_mut().zip(xsu).zip(&nla[nx..]) {
-                    let (xi, ni) = (*xi, *ni);
-                    *ci = lanes(|l| xi[l] + ni[l]);
-                }
-            }
-            // b = B̄_s Δu_s + β̂_s
-            let bv = &mut self.t2[..nb];
+            let cm = &mut self.t1[..nx];
+            cm.copy_from_slice(&self.e[s * nx..(s + 1) * nx]);
+            mat_acc::<T, M>(cm, &self.pa, &self.ap, &self.a, s, &xs[..nx]);
+            mat_acc::<T, M>(cm, &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
             let du = &self.du[s * nu..(s + 1) * nu];
-            let be = &h0[hs(SLOT_BE)];
-            for b in bv[..nx].iter_mut() {
+            let bm = &mut self.t2[..nx];
+            for b in bm.iter_mut() {
                 *b = zero;
             }
-            mat_acc::<T, M>(&mut bv[..nx], &self.pb, &self.bp, &self.b, s, du);
-            // the input rows of B̄_s Δu_s are Δu_s: read from du (no copy)
-            let (bx, bu) = bv.split_at_mut(nx);
-            if let Some((al, bl)) = one_minus {
-                for (bi, vi) in bx.iter_mut().zip(hv) {
-                    let (bw, vi) = (*bi, *vi);
-                    *bi = lanes(|l| al * bw[l] + bl * vi[l]);
-                }
-                for ((bi, di), vi) in bu.iter_mut().zip(du).zip(&hv[nx..]) {
-                    let (di, vi) = (*di, *vi);
-                    *bi = lanes(|l| al * di[l] + bl * vi[l]);
-                }
-                for (bi, bei) in bv.iter_mut().zip(be) {
-                    let (bw, bei) = (*bi, *bei);
-                    *bi = lanes(|l| bw[l] + bei[l]);
-                }
-            } else {
-                for (bi, bei) in bx.iter_mut().zip(be) {
-                    let (bw, bei) = (*bi, *bei);
-                    *bi = lanes(|l| bw[l] + bei[l]);
-                }
-                for ((bi, di), bei) in bu.iter_mut().zip(du).zip(&be[nx..]) {
-                    let (di, bei) = (*di, *bei);
-                    *bi = lanes(|l| di[l] + bei[l]);
-                }
-            }
-            // a = x̄_{s+1} + θ̂_{s+1}; z = Π((2a + b + c)/3)
-            let th = &h0[hs(SLOT_TH)];
+            mat_acc::<T, M>(bm, &self.pb, &self.bp, &self.b, s, du);
+            let (hz, hv, hth, hbe) = (
+                &h0[hs(SLOT_Z)],
+                &h0[hs(SLOT_V)],
+                &h0[hs(SLOT_TH)],
+                &h0[hs(SLOT_BE)],
+            );
             let xb = &self.xbar[st.clone()];
-            let av = &mut self.t3[..nb];
-            match one_minus {
-                None => {
-                    for ((a, x), t) in av.iter_mut().zip(xb).zip(th) {
-                        let (x, t) = (*x, *t);
-                        *a = lanes(|l| x[l] + t[l]);
-                    }
-                }
-                Some((al, bl)) => {
-                    for (((a, x), t), zi) in av.iter_mut().zip(xb).zip(th).zip(hz) {
-                        let (x, t, zi) = (*x, *t, *zi);
-                        *a = lanes(|l| (al * x[l] + bl * zi[l]) + t[l]);
-                    }
-                }
-            }
             let (lo, hi) = (&self.lo[st.clone()], &self.hi[st.clone()]);
             let (oz_all, rest) = self.prev.split_at_mut(slot_len);
             let (ov_all, rest) = rest.split_at_mut(slot_len);
-            let (oth_all, rest) = rest.split_at_mut(slot_len);
-            let obe_all = rest;
-            let oz = &mut oz_all[st.clone()];
+            let (oth_all, obe_all) = rest.split_at_mut(slot_len);
+            let out = Rows {
+                z: &mut oz_all[st.clone()],
+                v: &mut ov_all[st.clone()],
+                th: &mut oth_all[st.clone()],
+                be: &mut obe_all[st.clone()],
+            };
+            let mut sums = Sums {
+                total: res,
+                prim,
+                dual,
+            };
+            let hat = HatRows {
+                z: hz,
+                v: hv,
+                th: hth,
+                be: hbe,
+            };
+            // cone rows are finished after their group is projected: their a, b, c wait in
+            // the input rows of t1, t2, t3 (state rows of t1, t2 hold cm, bm; cones are on
+            // inputs, so the two never overlap)
+            let cone_row = &self.cone_row[..nb];
+            let (t1, rest) = (&mut self.t1[..nb], &mut self.t2[..nb]);
+            let (cm, stash_c) = t1.split_at_mut(nx);
+            let (bm, stash_b) = rest.split_at_mut(nx);
+            let stash_a = &mut self.t3[..nb];
+            let (out_z, out_v, out_th, out_be) = (out.z, out.v, out.th, out.be);
             for i in 0..nb {
-                let (a, b, cc, lw, hg) = (av[i], bv[i], c[i], lo[i], hi[i]);
-                let mut z = zero;
-                for l in 0..LANES {
-                    let p = (two * a[l] + b[l] + cc[l]) * third;
-                    z[l] = p.max(lw[l]).min(hg[l]);
+                let (cmi, bmi) = if i < nx {
+                    (cm[i], bm[i])
+                } else {
+                    (xs[i], du[i - nx])
+                };
+                let (a, b, c) = abc(xb[i], cmi, bmi, &hat, i, one_minus);
+                if cone_row[i] {
+                    stash_a[i] = a;
+                    stash_b[i - nx] = b;
+                    stash_c[i - nx] = c;
+                    continue;
                 }
-                oz[i] = z;
+                let (lw, hg) = (lo[i], hi[i]);
+                let z = lanes(|l| {
+                    let p = (two * a[l] + b[l] + c[l]) * third;
+                    p.max(lw[l]).min(hg[l])
+                });
+                finish_row::<T, SPLIT>(
+                    i,
+                    z,
+                    (a, b, c),
+                    &hat,
+                    (&mut *out_z, &mut *out_v, &mut *out_th, &mut *out_be),
+                    &mut sums,
+                    half,
+                );
             }
             if let Some(kind) = cone_kind {
                 for (gi, &g) in groups.iter().enumerate() {
-                    let (ix, iy, iz) = (nx + g, nx + g + 1, nx + g + 2);
+                    let rows = [nx + g, nx + g + 1, nx + g + 2];
                     let Some(mu) = self.mu.get(gi) else { continue };
+                    let get = |i: usize| (stash_a[i], stash_b[i - nx], stash_c[i - nx]);
+                    let abc3 = rows.map(get);
+                    let p = |r: usize, l: usize| {
+                        let (a, b, c) = abc3[r];
+                        (two * a[l] + b[l] + c[l]) * third
+                    };
+                    let mut z3 = [zero; 3];
+                    let iz = rows[2];
                     for l in 0..LANES {
-                        let p = |i: usize| (two * av[i][l] + bv[i][l] + c[i][l]) * third;
                         let tlo = lo[iz][l].max(T::ZERO);
                         let (fx, fy, fz) =
-                            project_cone(kind, p(ix), p(iy), p(iz), mu[l], tlo, hi[iz][l]);
-                        oz[ix][l] = fx;
-                        oz[iy][l] = fy;
-                        oz[iz][l] = fz;
+                            project_cone(kind, p(0, l), p(1, l), p(2, l), mu[l], tlo, hi[iz][l]);
+                        z3[0][l] = fx;
+                        z3[1][l] = fy;
+                        z3[2][l] = fz;
+                    }
+                    for r in 0..3 {
+                        finish_row::<T, SPLIT>(
+                            rows[r],
+                            z3[r],
+                            abc3[r],
+                            &hat,
+                            (&mut *out_z, &mut *out_v, &mut *out_th, &mut *out_be),
+                            &mut sums,
+                            half,
+                        );
                     }
                 }
             }
-            let (ov, oth, obe) = (
-                &mut ov_all[st.clone()],
-                &mut oth_all[st.clone()],
-                &mut obe_all[st.clone()],
-            );
-            let (hth, hbe) = (&h0[hs(SLOT_TH)], &h0[hs(SLOT_BE)]);
-            for i in 0..nb {
-                let (z, a, b, cc) = (oz[i], av[i], bv[i], c[i]);
-                let (hzi, hvi, hthi, hbei) = (hz[i], hv[i], hth[i], hbe[i]);
-                let (mut v, mut th_new, mut be_new) = (zero, zero, zero);
-                for l in 0..LANES {
-                    // v minimises the unconstrained part of the (z, v) step, so its
-                    // optimality condition v − b = z − v − c makes the third dual
-                    // λ = z − v − c equal to −β: λ is never stored (Δλ = −Δβ)
-                    v[l] = (z[l] + b[l] - cc[l]) * half;
-                    th_new[l] = a[l] - z[l];
-                    be_new[l] = b[l] - v[l];
-                    let dz = z[l] - hzi[l];
-                    let dv = v[l] - hvi[l];
-                    let dth = th_new[l] - hthi[l];
-                    let dbe = be_new[l] - hbei[l];
-                    let dzv = dz - dv;
-                    let p = dth * dth + dbe * dbe + dbe * dbe;
-                    res[l] += p + dz * dz + dv * dv + dzv * dzv;
-                    if SPLIT {
-                        prim[l] += p;
-                        dual[l] += dz * dz + dv * dv + dzv * dzv;
-                    }
-                }
-                ov[i] = v;
-                oth[i] = th_new;
-                obe[i] = be_new;
-            }
+            res = sums.total;
+            prim = sums.prim;
+            dual = sums.dual;
         }
         Sums {
             total: res,
