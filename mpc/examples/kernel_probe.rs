@@ -1,5 +1,5 @@
 //! CPU time of the batched solve alone (summed per-thread schedstat, ns resolution):
-//! `kernel_probe [envs] [repeats] [iterations] [horizon]` — cold solves of the bench's centroidal family
+//! `kernel_probe [envs] [repeats] [iterations] [horizon] [dense]` — cold solves of the bench's centroidal family
 //! (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per solve and per iteration.
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
@@ -43,6 +43,7 @@ fn main() {
         input_scale: 0.05,
         eps: 0.0,
         max_iter: iters,
+        sparse_kernels: std::env::args().nth(5).as_deref() != Some("dense"),
         ..PiMpcSettings::default()
     };
     let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {

@@ -1,0 +1,98 @@
+//! Where the bench's warm closed-loop solve spends its time: `warm_probe [envs] [repeats]
+//! [compact_below | off] [horizon]` — the bench's centroidal family (ρ = 3, input scale 0.05),
+//! a converged cold solve (eps 3e-2), one MPC step along the plans, then the shifted warm solve
+//! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
+//! the iterations summed over envs (the work an ideal packing would do).
+use mpcrl_mpc::bench::{next_problems, random_inputs};
+use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
+use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
+use std::time::Instant;
+
+/// CPU seconds of all threads of this process (sum of /proc/self/task/*/schedstat).
+fn cpu_secs() -> f64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    dir.filter_map(Result::ok)
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .sum::<f64>()
+        / 1e9
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |i: usize, d: usize| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let (envs, reps) = (arg(1, 4096), arg(2, 5));
+    let compact = args.get(3).map(String::as_str) != Some("off");
+    let compact_below = arg(3, 4);
+    let horizon = arg(4, 10);
+    let params = CentroidalParams {
+        horizon_steps: horizon,
+        ..CentroidalParams::themis()
+    };
+    let mut inputs = random_inputs(&params, envs, 0);
+    let problems: Vec<MpcProblem> = inputs
+        .iter()
+        .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
+    let s = PiMpcSettings {
+        rho: 3.0,
+        input_scale: 0.05,
+        eps: 3e-2,
+        max_iter: 200,
+        compact,
+        compact_below,
+        ..PiMpcSettings::default()
+    };
+    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {
+        return;
+    };
+    let Ok(first) = solver.solve(&problems, WarmStart::Cold).map(<[_]>::to_vec) else {
+        return;
+    };
+    let next = next_problems(&params, &mut inputs, &first);
+    let mut cpu = Vec::new();
+    let mut wall = Vec::new();
+    let mut iters: Vec<u32> = Vec::new();
+    for _ in 0..reps {
+        let _ = solver.solve(&problems, WarmStart::Cold);
+        let (c, t) = (cpu_secs(), Instant::now());
+        let Ok(sols) = solver.solve(&next, WarmStart::Shifted) else {
+            return;
+        };
+        wall.push(t.elapsed().as_secs_f64());
+        cpu.push(cpu_secs() - c);
+        iters = sols.iter().map(|s| s.iterations).collect();
+    }
+    cpu.sort_by(f64::total_cmp);
+    wall.sort_by(f64::total_cmp);
+    iters.sort_unstable();
+    let q = |p: f64| {
+        iters
+            .get(((iters.len() as f64 - 1.0) * p) as usize)
+            .copied()
+            .unwrap_or(0)
+    };
+    let sum: u64 = iters.iter().map(|&i| u64::from(i)).sum();
+    let at_cap = iters.iter().filter(|&&i| i >= 200).count();
+    println!(
+        "{envs} x {horizon} warm, compaction {}: CPU min {:.1} ms, wall min {:.1} ms; iterations median {} p90 {} max {}, {at_cap} at the cap, mean {:.1} ({} env-iterations)",
+        if compact {
+            format!("below {compact_below}")
+        } else {
+            "off".to_string()
+        },
+        cpu.first().copied().unwrap_or(f64::NAN) * 1e3,
+        wall.first().copied().unwrap_or(f64::NAN) * 1e3,
+        q(0.5),
+        q(0.9),
+        q(1.0),
+        sum as f64 / iters.len().max(1) as f64,
+        sum
+    );
+}
