@@ -815,9 +815,12 @@ fn dense_inverse<T: Real>(
             tmp[i] = xv;
             let row = &lp[tri(i)..tri(i) + i];
             for (lik, xk) in row[j..i].iter().zip(&mut tmp[j..i]) {
+                // through a local lane vector, so the lane loop is one vector operation
+                let mut x = *xk;
                 for l in 0..LANES {
-                    xk[l] -= lik[l] * xv[l];
+                    x[l] -= lik[l] * xv[l];
                 }
+                *xk = x;
             }
         }
         for i in j..n {
@@ -1408,16 +1411,20 @@ impl<T: Real> Scratch<T> {
     fn factor_impl(&mut self, rho: &Lane<T>) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let zero = [T::ZERO; LANES];
+        // the Gram matrices below read the columns of A_k, B_k as the rows of Aᵀ_k, Bᵀ_k
+        self.transpose_ab();
         // input factors
         for k in 0..n {
-            let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
+            let btk = &self.bt[k * nu * nx..(k + 1) * nu * nx];
             let m = &mut self.mat[..nu * nu];
             // symmetric: the lower triangle, mirrored (x·y = y·x exactly, same summation order)
             for i in 0..nu {
                 for j in 0..=i {
                     let mut s = zero;
-                    for r in 0..nx {
-                        let (x, y) = (bk[r * nu + i], bk[r * nu + j]);
+                    for (x, y) in btk[i * nx..(i + 1) * nx]
+                        .iter()
+                        .zip(&btk[j * nx..(j + 1) * nx])
+                    {
                         for l in 0..LANES {
                             s[l] += x[l] * y[l];
                         }
@@ -1442,22 +1449,22 @@ impl<T: Real> Scratch<T> {
         // state factors, stage k = s + 1 uses Ā_k (data index k) and the cost of x̄_k (index s)
         for s in 0..n.saturating_sub(1) {
             let k = s + 1;
-            let ak = &self.a[k * nx * nx..(k + 1) * nx * nx];
-            let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
-            // column c of Ā: c < nx → [A[:,c]; 0], else [B[:,c-nx]; e_{c-nx}]
-            let col = |c: usize, r: usize| -> Lane<T> {
+            let atk = &self.at[k * nx * nx..(k + 1) * nx * nx];
+            let btk = &self.bt[k * nu * nx..(k + 1) * nu * nx];
+            // column c of Ā: c < nx → [A[:,c]; 0], else [B[:,c-nx]; e_{c-nx}] (its first nx
+            // rows: row c of Aᵀ or row c − nx of Bᵀ)
+            let col = |c: usize| -> &[Lane<T>] {
                 if c < nx {
-                    ak[r * nx + c]
+                    &atk[c * nx..(c + 1) * nx]
                 } else {
-                    bk[r * nu + (c - nx)]
+                    &btk[(c - nx) * nx..(c - nx + 1) * nx]
                 }
             };
             let m = &mut self.mat[..nb * nb];
             for i in 0..nb {
                 for j in 0..=i {
                     let mut acc = zero;
-                    for r in 0..nx {
-                        let (x, y) = (col(i, r), col(j, r));
+                    for (x, y) in col(i).iter().zip(col(j)) {
                         for l in 0..LANES {
                             acc[l] += x[l] * y[l];
                         }
@@ -1485,8 +1492,7 @@ impl<T: Real> Scratch<T> {
                 self.hn[i][l] = T::ONE / (self.qdiag[(n - 1) * nb + i][l] + rho[l]);
             }
         }
-        // dense inverses from the factors (one solve per unit vector; symmetric) and the
-        // transposes of A_k, B_k, so every product in the iteration is a row-major dot product
+        // dense inverses from the factors (one solve per unit vector; symmetric)
         for k in 0..n {
             dense_inverse(
                 &self.lm[k * tri(nu)..(k + 1) * tri(nu)],
@@ -1499,14 +1505,6 @@ impl<T: Real> Scratch<T> {
                 let mi = *m;
                 *m = lanes(|l| rho[l] * mi[l]);
             }
-            for i in 0..nx {
-                for c in 0..nx {
-                    self.at[(k * nx + c) * nx + i] = self.a[(k * nx + i) * nx + c];
-                }
-                for j in 0..nu {
-                    self.bt[(k * nu + j) * nx + i] = self.b[(k * nx + i) * nu + j];
-                }
-            }
         }
         for s in 0..n.saturating_sub(1) {
             dense_inverse(
@@ -1515,6 +1513,23 @@ impl<T: Real> Scratch<T> {
                 &mut self.hinv[s * nb * nb..(s + 1) * nb * nb],
                 &mut self.t1[..nb],
             );
+        }
+    }
+
+    /// Aᵀ_k and Bᵀ_k from A_k, B_k (row-major), so the factor's Gram matrices and every
+    /// product in the iteration read contiguous rows.
+    #[inline(always)]
+    fn transpose_ab(&mut self) {
+        let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
+        for k in 0..n {
+            for i in 0..nx {
+                for c in 0..nx {
+                    self.at[(k * nx + c) * nx + i] = self.a[(k * nx + i) * nx + c];
+                }
+                for j in 0..nu {
+                    self.bt[(k * nu + j) * nx + i] = self.b[(k * nx + i) * nu + j];
+                }
+            }
         }
     }
 
