@@ -832,44 +832,45 @@ fn dense_inverse<T: Real>(
 
 #[inline(always)]
 fn chol_factor<T: Real>(m: &[Lane<T>], n: usize, lp: &mut [Lane<T>], dinv: &mut [Lane<T>]) {
-    let mut off_i = 0;
-    for i in 0..n {
-        let mut off_j = 0;
+    let zero = [T::ZERO; LANES];
+    for i in 0..n.min(dinv.len()) {
+        let off_i = tri(i);
+        if lp.len() < off_i + i + 1 {
+            return;
+        }
+        // rows j < i lie before row i in the packed triangle
+        let (done, rest) = lp.split_at_mut(off_i);
+        let row_i = &mut rest[..=i];
         for j in 0..=i {
-            let mut s = m.get(i * n + j).copied().unwrap_or([T::ZERO; LANES]);
-            for k in 0..j {
-                let (Some(a), Some(b)) = (lp.get(off_i + k), lp.get(off_j + k)) else {
-                    continue;
-                };
+            let mut s = m.get(i * n + j).copied().unwrap_or(zero);
+            let row_j = if j < i {
+                &done[tri(j)..tri(j) + j]
+            } else {
+                &row_i[..i]
+            };
+            for (a, b) in row_i[..j].iter().zip(row_j) {
                 for l in 0..LANES {
                     s[l] -= a[l] * b[l];
                 }
             }
             if j == i {
-                let mut d = [T::ZERO; LANES];
-                let mut di = [T::ZERO; LANES];
+                let mut d = zero;
+                let mut di = zero;
                 for l in 0..LANES {
                     // a non-positive pivot gives NaN: a numerical-error status for that lane
                     d[l] = s[l].sqrt();
                     di[l] = T::ONE / d[l];
                 }
-                if let Some(slot) = lp.get_mut(off_i + i) {
-                    *slot = d;
-                }
-                if let Some(slot) = dinv.get_mut(i) {
-                    *slot = di;
-                }
+                row_i[i] = d;
+                dinv[i] = di;
             } else {
-                let dj = dinv.get(j).copied().unwrap_or([T::ZERO; LANES]);
-                if let Some(slot) = lp.get_mut(off_i + j) {
-                    for l in 0..LANES {
-                        slot[l] = s[l] * dj[l];
-                    }
+                let dj = dinv[j];
+                for l in 0..LANES {
+                    s[l] *= dj[l];
                 }
+                row_i[j] = s;
             }
-            off_j += j + 1;
         }
-        off_i += i + 1;
     }
 }
 
