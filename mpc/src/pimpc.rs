@@ -61,7 +61,7 @@ pub struct PiMpcSettings {
     /// Results do not change (each env's arithmetic is independent of its block).
     pub compact: bool,
     /// With `compact`, a block hands on its running envs once at most this many of its
-    /// [`LANES`] envs still run (default 4; 1…7).
+    /// [`LANES`] envs still run (default 2; 1…7).
     pub compact_below: usize,
     /// Skip the entries of A, B, their transposes and the per-stage inverses that are zero in
     /// every env of a block and every stage (default true; the centroidal B_k is 72 % zeros,
@@ -97,7 +97,7 @@ impl Default for PiMpcSettings {
             input_scale: 1.0,
             rollout_states: true,
             compact: true,
-            compact_below: LANES / 2,
+            compact_below: LANES / 4,
             sparse_kernels: true,
             adaptive_rho: false,
             rho_adapt_interval: 25,
