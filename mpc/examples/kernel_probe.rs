@@ -1,25 +1,9 @@
 //! CPU time of the batched solve alone (summed per-thread schedstat, ns resolution):
 //! `kernel_probe [envs] [repeats] [iterations] [horizon] [dense]` — cold solves of the bench's centroidal family
 //! (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per solve and per iteration.
-use mpcrl_mpc::bench::random_inputs;
+use mpcrl_mpc::bench::{process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
-
-/// CPU seconds of all threads of this process (sum of /proc/self/task/*/schedstat).
-fn cpu_secs() -> f64 {
-    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
-        return f64::NAN;
-    };
-    dir.filter_map(Result::ok)
-        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
-        .filter_map(|s| {
-            s.split_whitespace()
-                .next()
-                .and_then(|v| v.parse::<f64>().ok())
-        })
-        .sum::<f64>()
-        / 1e9
-}
 
 fn main() {
     let arg = |i: usize, d: usize| {
@@ -52,9 +36,9 @@ fn main() {
     let _ = solver.solve(&problems, WarmStart::Cold);
     let mut t: Vec<f64> = (0..reps)
         .map(|_| {
-            let c = cpu_secs();
+            let c = process_cpu_secs();
             let _ = solver.solve(&problems, WarmStart::Cold);
-            cpu_secs() - c
+            process_cpu_secs() - c
         })
         .collect();
     t.sort_by(f64::total_cmp);

@@ -1,26 +1,10 @@
 //! Planner (compact biped, 256 envs, warm, its tolerance) in a closed loop with model mismatch:
 //! CPU ms per solve and iterations, and the accuracy of the last re-plan of 128 envs against
 //! Clarabel (median relative u₀ error, median of each env's max CoM error).
-use mpcrl_mpc::bench::{advance_along_plans, random_inputs};
+use mpcrl_mpc::bench::{advance_along_plans, process_cpu_secs, random_inputs};
 use mpcrl_mpc::{
     CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, solve_clarabel,
 };
-
-fn cpu_secs() -> f64 {
-    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    let Some(rest) = st.rsplit(')').next() else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let t = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (t(11) + t(12)) / 100.0
-}
 
 /// `planner_probe [eps] [max_iter] [variant]` (defaults 1e-2, the planner's cap, its settings). The
 /// RL training setting is `planner_probe 3e-2 100` (biped preset: eps 3e-2, cap 100).
@@ -61,12 +45,12 @@ fn main() {
     let (mut secs, mut wall, mut its, mut n, mut capped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut all_its = Vec::new();
     for k in 0..solves {
-        let (t, w) = (cpu_secs(), std::time::Instant::now());
+        let (t, w) = (process_cpu_secs(), std::time::Instant::now());
         let Ok(plans) = planner.plan(&inputs) else {
             break;
         };
         if k >= 5 {
-            secs += cpu_secs() - t;
+            secs += process_cpu_secs() - t;
             wall += w.elapsed().as_secs_f64();
             for pl in plans {
                 its += pl.iterations as f64;

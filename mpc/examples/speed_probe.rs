@@ -7,29 +7,14 @@
 //! 3. the RL env's planner (compact biped, 256 envs, warm, its tolerance) over a closed loop
 //!    with model mismatch, old settings (dense, no compaction) vs the current defaults.
 
-use mpcrl_mpc::bench::{advance_along_plans, errors_against, next_problems, random_inputs};
+use mpcrl_mpc::bench::{
+    advance_along_plans, errors_against, next_problems, process_cpu_secs, random_inputs,
+};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalInput, CentroidalParams, CentroidalPlanner, ClarabelSettings, MpcProblem,
     PiMpcSettings, PiMpcSolver, WarmStart, solve_clarabel_batch,
 };
-
-/// CPU seconds of this process so far (user + system, from /proc/self/stat; NaN elsewhere).
-fn cpu_secs() -> f64 {
-    let Ok(st) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    let Some(rest) = st.rsplit(')').next() else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let t = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (t(11) + t(12)) / 100.0
-}
 
 fn best<F: FnMut() -> f64>(r: usize, mut f: F) -> f64 {
     (0..r).map(|_| f()).fold(f64::INFINITY, f64::min)
@@ -66,9 +51,9 @@ fn main() {
             return;
         };
         let t = best(reps, || {
-            let t = cpu_secs();
+            let t = process_cpu_secs();
             let _ = solver.solve(&problems, WarmStart::Cold);
-            cpu_secs() - t
+            process_cpu_secs() - t
         });
         let rel = accuracy(&problems[..32.min(envs)], solver.solutions());
         println!(
@@ -97,11 +82,11 @@ fn main() {
         let mut its = Vec::new();
         let t = best(reps, || {
             let _ = solver.solve(&problems, WarmStart::Cold);
-            let t = cpu_secs();
+            let t = process_cpu_secs();
             let r = solver
                 .solve(&next, WarmStart::Shifted)
                 .map(|s| s.iter().map(|x| x.iterations).collect::<Vec<_>>());
-            let el = cpu_secs() - t;
+            let el = process_cpu_secs() - t;
             its = r.unwrap_or_default();
             el
         });
@@ -192,11 +177,11 @@ fn planner_loop(p: &CentroidalParams, envs: usize, solves: usize) -> (f64, f64, 
     };
     let (mut secs, mut its, mut capped, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for k in 0..solves {
-        let t = cpu_secs();
+        let t = process_cpu_secs();
         let Ok(plans) = planner.plan(&inputs) else {
             break;
         };
-        let el = cpu_secs() - t;
+        let el = process_cpu_secs() - t;
         if k >= 5 {
             secs += el;
             for pl in plans {

@@ -3,26 +3,10 @@
 //! a converged cold solve (eps 3e-2), one MPC step along the plans, then the shifted warm solve
 //! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
 //! the iterations summed over envs (the work an ideal packing would do).
-use mpcrl_mpc::bench::{next_problems, random_inputs};
+use mpcrl_mpc::bench::{next_problems, process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
 use std::time::Instant;
-
-/// CPU seconds of all threads of this process (sum of /proc/self/task/*/schedstat).
-fn cpu_secs() -> f64 {
-    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
-        return f64::NAN;
-    };
-    dir.filter_map(Result::ok)
-        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
-        .filter_map(|s| {
-            s.split_whitespace()
-                .next()
-                .and_then(|v| v.parse::<f64>().ok())
-        })
-        .sum::<f64>()
-        / 1e9
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -61,12 +45,12 @@ fn main() {
     let mut iters: Vec<u32> = Vec::new();
     for _ in 0..reps {
         let _ = solver.solve(&problems, WarmStart::Cold);
-        let (c, t) = (cpu_secs(), Instant::now());
+        let (c, t) = (process_cpu_secs(), Instant::now());
         let Ok(sols) = solver.solve(&next, WarmStart::Shifted) else {
             return;
         };
         wall.push(t.elapsed().as_secs_f64());
-        cpu.push(cpu_secs() - c);
+        cpu.push(process_cpu_secs() - c);
         iters = sols.iter().map(|s| s.iterations).collect();
     }
     cpu.sort_by(f64::total_cmp);

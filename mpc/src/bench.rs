@@ -418,6 +418,24 @@ pub fn run_bench(
     Ok(rows)
 }
 
+/// CPU seconds used so far by all threads of this process (the sum of
+/// `/proc/self/task/*/schedstat`, nanosecond resolution; NaN where that is not readable). The
+/// probes and benches time with it because on a shared host CPU time is steadier than wall time.
+pub fn process_cpu_secs() -> f64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    dir.filter_map(Result::ok)
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .sum::<f64>()
+        / 1e9
+}
+
 /// Number of rayon worker threads the solver uses.
 pub fn threads() -> usize {
     rayon::current_num_threads()

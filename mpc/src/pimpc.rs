@@ -588,6 +588,14 @@ fn abc<T: Real>(
     }
 }
 
+/// One stage's rows of the new iterate's slots z, v, θ, β.
+type SlotRowsMut<'a, T> = (
+    &'a mut [Lane<T>],
+    &'a mut [Lane<T>],
+    &'a mut [Lane<T>],
+    &'a mut [Lane<T>],
+);
+
 /// Finishes row `i` of a stage once its copy z is projected: v = (z + b − c)/2 (the v step's
 /// optimality condition v − b = z − v − c makes the third dual λ = z − v − c equal to −β, so
 /// λ is never stored and Δλ = −Δβ), θ = a − z, β = b − v, and the row's squared changes
@@ -598,12 +606,7 @@ fn finish_row<T: Real, const SPLIT: bool>(
     z: Lane<T>,
     (a, b, c): (Lane<T>, Lane<T>, Lane<T>),
     hat: &HatRows<'_, T>,
-    (oz, ov, oth, obe): (
-        &mut [Lane<T>],
-        &mut [Lane<T>],
-        &mut [Lane<T>],
-        &mut [Lane<T>],
-    ),
+    (oz, ov, oth, obe): SlotRowsMut<'_, T>,
     sums: &mut Sums<T>,
     half: T,
 ) {
