@@ -7,6 +7,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 fail=0
 say() { printf 'check-deps: %s\n' "$*" >&2; }
+# `cargo tree --offline` below needs the locked packages' index entries and sources on this
+# machine: fetch them first (a no-op where they are; on a fresh machine the offline tree
+# failed without it).
+cargo fetch --locked --quiet || say "cargo fetch failed; trying the offline tree anyway"
 
 direct() { # direct normal dependencies of a package, one name per line
   cargo tree -p "$1" -e normal --depth 1 --prefix none --offline 2>/dev/null \
