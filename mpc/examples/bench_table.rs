@@ -1,5 +1,5 @@
 //! The `mpcrl bench mpc` table without the app: `cargo run --release -p mpcrl-mpc --example
-//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale]`.
+//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale] [warm_eps]`.
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 
 fn list(arg: Option<String>, default: &[usize]) -> Vec<usize> {
@@ -13,12 +13,18 @@ fn main() {
     let horizons = list(args.next(), &[10, 30, 50]);
     let rho = args.next().and_then(|s| s.parse().ok()).unwrap_or(3.0);
     let input_scale = args.next().and_then(|s| s.parse().ok()).unwrap_or(0.05);
+    let defaults = BenchConfig::default();
+    let warm_eps = args
+        .next()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(defaults.warm_eps);
     let cfg = BenchConfig {
         envs,
         horizons,
         rho,
         input_scale,
-        ..BenchConfig::default()
+        warm_eps,
+        ..defaults
     };
     println!("{} rayon threads", mpcrl_mpc::bench::threads());
     println!("{}", table_header());

@@ -7,7 +7,7 @@ use mpcrl_mpc::{
 };
 
 /// `planner_probe [eps] [max_iter] [variant]` (defaults 1e-2, the planner's cap, its settings). The
-/// RL training setting is `planner_probe 3e-2 100` (biped preset: eps 3e-2, cap 100).
+/// RL training setting is `planner_probe 2.5e-2 100` (biped preset: eps 2.5e-2, cap 100).
 fn main() {
     let arg = |i: usize| std::env::args().nth(i).and_then(|s| s.parse::<f64>().ok());
     let eps: f64 = arg(1).unwrap_or(1e-2);
@@ -44,6 +44,7 @@ fn main() {
     };
     let (mut secs, mut wall, mut its, mut n, mut capped) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut all_its = Vec::new();
+    let (mut rel, mut com) = (Vec::new(), Vec::new());
     for k in 0..solves {
         let (t, w) = (process_cpu_secs(), std::time::Instant::now());
         let Ok(plans) = planner.plan(&inputs) else {
@@ -61,16 +62,48 @@ fn main() {
                 }
             }
         }
+        if k >= 15 && k % 5 == 4 {
+            accuracy(&planner, &mut rel, &mut com);
+        }
+        let plans = planner.plans();
         advance_along_plans(&p, &mut inputs, plans, 0.1, 0.05, &mut uni);
     }
     let m = (solves - 5) as f64;
-    // accuracy of the last re-plan against the exact solution
-    let (mut rel, mut com) = (Vec::new(), Vec::new());
+    rel.sort_by(f64::total_cmp);
+    com.sort_by(f64::total_cmp);
+    let med = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
+    println!(
+        "re-plans 20, 25, …, 40 vs Clarabel (64 envs each): median rel u0 error {:.2e}, median CoM error {:.2} mm",
+        med(&rel),
+        med(&com) * 1e3
+    );
+    all_its.sort_unstable();
+    let q = |f: f64| {
+        all_its
+            .get(((all_its.len().max(1) - 1) as f64 * f) as usize)
+            .copied()
+            .unwrap_or(0)
+    };
+    println!(
+        "planner 256 envs eps {eps} cap {}: {:.2} ms CPU, {:.2} ms wall per solve, {:.1} mean iterations (median {}, p90 {}, {:.1} % at the cap)",
+        p.solver.max_iter,
+        secs / m * 1e3,
+        wall / m * 1e3,
+        its / n,
+        q(0.5),
+        q(0.9),
+        100.0 * capped / n.max(1.0)
+    );
+}
+
+/// Accuracy of the planner's last re-plan against the exact solution (64 envs): the relative
+/// first-input error and each env's max CoM error, appended to `rel` and `com`.
+fn accuracy(planner: &CentroidalPlanner, rel: &mut Vec<f64>, com: &mut Vec<f64>) {
     for (i, (prob, plan)) in planner
         .last_problems()
         .iter()
         .zip(planner.plans())
-        .take(128)
+        .take(64)
         .enumerate()
     {
         let Ok(r) = solve_clarabel(prob, i, &ClarabelSettings::default()) else {
@@ -95,29 +128,4 @@ fn main() {
             .fold(0.0, f64::max);
         com.push(e);
     }
-    rel.sort_by(f64::total_cmp);
-    com.sort_by(f64::total_cmp);
-    let med = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
-    println!(
-        "last re-plan vs Clarabel (128 envs): median rel u0 error {:.2e}, median CoM error {:.2} mm",
-        med(&rel),
-        med(&com) * 1e3
-    );
-    all_its.sort_unstable();
-    let q = |f: f64| {
-        all_its
-            .get(((all_its.len().max(1) - 1) as f64 * f) as usize)
-            .copied()
-            .unwrap_or(0)
-    };
-    println!(
-        "planner 256 envs eps {eps} cap {}: {:.2} ms CPU, {:.2} ms wall per solve, {:.1} mean iterations (median {}, p90 {}, {:.1} % at the cap)",
-        p.solver.max_iter,
-        secs / m * 1e3,
-        wall / m * 1e3,
-        its / n,
-        q(0.5),
-        q(0.9),
-        100.0 * capped / n.max(1.0)
-    );
 }

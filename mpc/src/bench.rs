@@ -21,7 +21,7 @@ pub struct BenchConfig {
     pub horizons: Vec<usize>,
     /// Fixed iteration count of the cold solve (default 200, the MPC-RL setting).
     pub cold_iters: u32,
-    /// Residual tolerance of the warm-started closed-loop solve (default 3e-2, the planner default).
+    /// Residual tolerance of the warm-started closed-loop solve (default 2.5e-2, the planner default).
     pub warm_eps: f64,
     /// Iteration cap of the warm-started solve (default 200).
     pub warm_max_iter: u32,
@@ -46,7 +46,7 @@ impl Default for BenchConfig {
             envs: vec![1, 64, 512, 4096],
             horizons: vec![10, 30, 50],
             cold_iters: 200,
-            warm_eps: 3e-2,
+            warm_eps: 2.5e-2,
             warm_max_iter: 200,
             rho: 3.0,
             input_scale: 0.05,

@@ -118,7 +118,7 @@ pub struct CentroidalParams {
     pub friction_cone: FrictionConeMode,
     /// Cost weights.
     pub weights: CentroidalWeights,
-    /// π^n MPC settings (default: 200 iterations, eps 3e-2, ρ = 3, input_scale = 0.05 — the
+    /// π^n MPC settings (default: 200 iterations, eps 2.5e-2, ρ = 3, input_scale = 0.05 — the
     /// measured best at 200 iterations on centroidal QPs; the reference uses ρ = 1, scale 1).
     pub solver: PiMpcSettings,
     /// Warm start each solve from the env's previous solution shifted by one stage (default true).
@@ -168,7 +168,7 @@ impl CentroidalParams {
             solver: PiMpcSettings {
                 rho: 3.0,
                 input_scale: 0.05,
-                eps: 3e-2,
+                eps: 2.5e-2,
                 ..PiMpcSettings::default()
             },
             warm_start: true,

@@ -174,8 +174,9 @@ impl PiMpcSettings {
 pub enum WarmStart {
     /// All iterates start at zero.
     Cold,
-    /// Previous solution of the env shifted by one stage (last stage repeated); envs without a
-    /// previous solution start cold.
+    /// Previous solution of the env shifted by one stage; the new last stage holds the input of
+    /// the stage before and carries the state along the new problem's last-stage dynamics (the
+    /// duals are repeated). Envs without a previous solution start cold.
     Shifted,
     /// Previous solution of the env, not shifted (re-solving the same problem).
     Unshifted,
@@ -1945,6 +1946,13 @@ impl<T: Real> Scratch<T> {
                 }
             }
         }
+        if mode == WarmStart::Shifted {
+            for l in 0..LANES {
+                if warm.valid[l] && ctl.ok[l] {
+                    self.extend_last_stage(l);
+                }
+            }
+        }
         // stored duals are scaled by the lane's ρ at the end of its last solve
         if mode != WarmStart::Cold {
             for l in 0..LANES {
@@ -1956,6 +1964,50 @@ impl<T: Real> Scratch<T> {
         }
         // coef = 0 and prev = cur: the first iteration starts from cur itself
         self.prev.copy_from_slice(&self.cur);
+    }
+
+    /// The shifted warm start's new last stage for lane `l`: the input of the stage before held
+    /// (clipped to the last stage's box), the state propagated through the new problem's last
+    /// stage, x_N = A x_{N−1} + B_{N−1} u + e (clipped), and v = B̄Δu consistent with it; the
+    /// duals stay repeated. Repeating the old last stage instead puts x_N one stage behind.
+    fn extend_last_stage(&mut self, l: usize) {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        if n < 2 {
+            return;
+        }
+        let slot_len = n * nb;
+        let (s, p) = (n - 1, n - 2);
+        let zp = SLOT_Z * slot_len + p * nb;
+        let zs = SLOT_Z * slot_len + s * nb;
+        let vs = SLOT_V * slot_len + s * nb;
+        let clip = |v: T, i: usize, lo: &[Lane<T>], hi: &[Lane<T>]| {
+            v.max(lo[s * nb + i][l]).min(hi[s * nb + i][l])
+        };
+        let mut u = vec![T::ZERO; nu];
+        let mut du = vec![T::ZERO; nu];
+        for j in 0..nu {
+            let prev = self.cur[zp + nx + j][l];
+            u[j] = clip(prev, nx + j, &self.lo, &self.hi);
+            du[j] = u[j] - prev;
+        }
+        for i in 0..nx {
+            let mut acc = self.e[s * nx + i][l];
+            let mut bdu = T::ZERO;
+            for c in 0..nx {
+                acc += self.a[(s * nx + i) * nx + c][l] * self.cur[zp + c][l];
+            }
+            for j in 0..nu {
+                let bij = self.b[(s * nx + i) * nu + j][l];
+                acc += bij * u[j];
+                bdu += bij * du[j];
+            }
+            self.cur[zs + i][l] = clip(acc, i, &self.lo, &self.hi);
+            self.cur[vs + i][l] = bdu;
+        }
+        for j in 0..nu {
+            self.cur[zs + nx + j][l] = u[j];
+            self.cur[vs + nx + j][l] = du[j];
+        }
     }
 
     /// Multiplies lane `l`'s scaled duals θ, β (and so λ = −β) in `cur` by `f` (a ρ change ρ → ρ' scales

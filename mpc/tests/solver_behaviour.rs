@@ -80,6 +80,86 @@ fn warm_start_cuts_iterations() {
     assert!(wsum < csum, "closed loop warm {wsum} vs cold {csum}");
 }
 
+/// A double integrator (position, velocity; acceleration input, dt 0.1 s) on a position ramp
+/// at 0.5 m/s, starting on it: the optimum is known by hand (x_k on the ramp, u = 0, zero
+/// cost). One step later the problem is the same ramp advanced by a stage, so the previous
+/// solution shifted by a stage, with its last stage carried along the dynamics (the input
+/// held, x_N = A x_{N−1} + B u), is exactly the new optimum: the warm solve stops at once.
+/// Repeating the old last stage would leave x_N one stage (5 cm) behind the ramp.
+fn ramp_problem(start_stage: usize, n: usize) -> MpcProblem {
+    let (dt, v) = (0.1, 0.5);
+    let pos = |k: usize| (start_stage + k) as f64 * dt * v;
+    MpcProblem {
+        nx: 2,
+        nu: 1,
+        horizon_steps: n,
+        a: vec![vec![1.0, dt, 0.0, 1.0]],
+        b: vec![vec![dt * dt / 2.0, dt]; n],
+        e: vec![vec![0.0, 0.0]],
+        x0: vec![pos(0), v],
+        u_prev: vec![0.0],
+        x_ref: (1..=n).map(|k| vec![pos(k), v]).collect(),
+        u_ref: vec![vec![0.0]; n],
+        weights: Weights {
+            q_diag: vec![1.0, 1.0],
+            qf_diag: vec![10.0, 10.0],
+            r_diag: vec![1.0],
+            r_rate_diag: vec![1.0],
+        },
+        x_min: vec![],
+        x_max: vec![],
+        u_min: vec![vec![-10.0]; n],
+        u_max: vec![vec![10.0]; n],
+        cones: None,
+    }
+}
+
+fn check_ramp<T: Real>(tol: f64, eps: f64) {
+    let n = 8;
+    let settings = PiMpcSettings {
+        eps: eps / 100.0,
+        max_iter: 20_000,
+        ..Default::default()
+    };
+    // the first solve converges 100× tighter than the warm solve's stop
+    let mut s = PiMpcSolver::<T>::new(settings, 1, 2, 1, n).unwrap();
+    let first = s
+        .solve(&[ramp_problem(0, n)], WarmStart::Cold)
+        .unwrap()
+        .to_vec();
+    assert_eq!(first[0].status, SolveStatus::Solved);
+    s.set_settings(PiMpcSettings { eps, ..settings }).unwrap();
+    let next = ramp_problem(1, n);
+    let warm = s
+        .solve(&[next.clone()], WarmStart::Shifted)
+        .unwrap()
+        .to_vec();
+    assert_eq!(warm[0].status, SolveStatus::Solved);
+    assert!(
+        warm[0].iterations <= 2,
+        "{}: shifted warm start took {} iterations (cold {}), residual {:e}",
+        std::any::type_name::<T>(),
+        warm[0].iterations,
+        first[0].iterations,
+        warm[0].residual
+    );
+    for (k, (x, r)) in warm[0].x.iter().zip(&next.x_ref).enumerate() {
+        assert!(
+            max_abs_diff(&[x.clone()], &[r.clone()]) < tol,
+            "stage {k}: {x:?} vs {r:?}"
+        );
+    }
+    for u in &warm[0].u {
+        assert!(u[0].abs() < tol, "{u:?}");
+    }
+}
+
+#[test]
+fn shifted_warm_start_carries_the_last_stage_along_the_dynamics() {
+    check_ramp::<f64>(1e-6, 1e-8);
+    check_ramp::<f32>(1e-4, 1e-4);
+}
+
 #[test]
 fn nan_input_fails_only_that_env() {
     let mut probs = centroidal_batch(3, 12);

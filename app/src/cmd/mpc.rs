@@ -146,7 +146,7 @@ pub struct BenchMpcArgs {
     #[arg(long, default_value_t = 200)]
     cold_iters: u32,
     /// Residual tolerance of the warm closed-loop solve.
-    #[arg(long, default_value_t = 3e-2)]
+    #[arg(long, default_value_t = 2.5e-2)]
     warm_eps: f64,
     /// Iteration cap of the warm solve.
     #[arg(long, default_value_t = 200)]
