@@ -1,6 +1,6 @@
 //! Where the bench's warm closed-loop solve spends its time: `warm_probe [envs] [repeats]
 //! [compact_below | off] [horizon] [eps]` — the bench's centroidal family (ρ = 3, input scale 0.05),
-//! a converged cold solve (eps, default 3e-2), one MPC step along the plans, then the shifted warm solve
+//! a converged cold solve (eps, default the bench's warm tolerance), one MPC step along the plans, then the shifted warm solve
 //! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
 //! the iterations summed over envs (the work an ideal packing would do).
 use mpcrl_mpc::bench::{next_problems, process_cpu_secs, random_inputs};
@@ -15,7 +15,10 @@ fn main() {
     let compact = args.get(3).map(String::as_str) != Some("off");
     let compact_below = arg(3, 4);
     let horizon = arg(4, 10);
-    let eps: f64 = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(3e-2);
+    let eps: f64 = args
+        .get(5)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(mpcrl_mpc::bench::BenchConfig::default().warm_eps);
     let params = CentroidalParams {
         horizon_steps: horizon,
         ..CentroidalParams::themis()
