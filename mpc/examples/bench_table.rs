@@ -1,5 +1,6 @@
 //! The `mpcrl bench mpc` table without the app: `cargo run --release -p mpcrl-mpc --example
-//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale] [warm_eps]`.
+//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale] [warm_eps] [dense|low_rank]`.
+use mpcrl_mpc::StateStep;
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 
 fn list(arg: Option<String>, default: &[usize]) -> Vec<usize> {
@@ -18,7 +19,12 @@ fn main() {
         .next()
         .and_then(|s| s.parse().ok())
         .unwrap_or(defaults.warm_eps);
+    let state_step = match args.next().as_deref() {
+        Some("dense") => StateStep::Dense,
+        _ => defaults.state_step,
+    };
     let cfg = BenchConfig {
+        state_step,
         envs,
         horizons,
         rho,

@@ -1,9 +1,12 @@
 //! CPU time of the batched solve alone (summed per-thread schedstat, ns resolution):
-//! `kernel_probe [envs] [repeats] [iterations] [horizon] [dense]` — cold solves of the bench's centroidal family
-//! (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per solve and per iteration.
+//! `kernel_probe [envs] [repeats] [iterations] [horizon] [variant,...]` — cold solves of the
+//! bench's centroidal family (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per
+//! solve and per iteration. Variants (default `base`): `base` (the defaults), `dense` (sparse
+//! kernels off), `dense_x` (the dense x̄ step); several variants are solved in turn, one solve
+//! of each per repeat, so host noise hits them alike.
 use mpcrl_mpc::bench::{process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
-use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
+use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
 
 fn main() {
     let arg = |i: usize, d: usize| {
@@ -22,38 +25,55 @@ fn main() {
         .iter()
         .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
         .collect();
-    let s = PiMpcSettings {
-        rho: 3.0,
-        input_scale: 0.05,
-        eps: 0.0,
-        max_iter: iters,
-        sparse_kernels: std::env::args().nth(5).as_deref() != Some("dense"),
-        ..PiMpcSettings::default()
-    };
-    let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {
-        return;
-    };
-    let _ = solver.solve(&problems, WarmStart::Cold);
-    let mut t: Vec<f64> = (0..reps)
-        .map(|_| {
+    let variants: Vec<String> = std::env::args()
+        .nth(5)
+        .unwrap_or_else(|| "base".into())
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let mut solvers = Vec::new();
+    for v in &variants {
+        let s = PiMpcSettings {
+            rho: 3.0,
+            input_scale: 0.05,
+            eps: 0.0,
+            max_iter: iters,
+            sparse_kernels: v != "dense",
+            state_step: if v == "dense_x" {
+                StateStep::Dense
+            } else {
+                StateStep::LowRank
+            },
+            ..PiMpcSettings::default()
+        };
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {
+            return;
+        };
+        let _ = solver.solve(&problems, WarmStart::Cold);
+        solvers.push(solver);
+    }
+    let mut times = vec![Vec::new(); solvers.len()];
+    for _ in 0..reps {
+        for (solver, t) in solvers.iter_mut().zip(&mut times) {
             let c = process_cpu_secs();
             let _ = solver.solve(&problems, WarmStart::Cold);
-            process_cpu_secs() - c
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    let sols = solver.solutions();
-    let mean_iters =
-        sols.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / sols.len().max(1) as f64;
-    println!("mean iterations {mean_iters:.1}");
-    let (min, med) = (
-        t.first().copied().unwrap_or(f64::NAN),
-        t.get(t.len() / 2).copied().unwrap_or(f64::NAN),
-    );
-    println!(
-        "{envs} x {horizon} cold {iters} it: CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)",
-        min * 1e3,
-        med * 1e3,
-        min * 1e3 / iters as f64
-    );
+            t.push(process_cpu_secs() - c);
+        }
+    }
+    for ((v, solver), mut t) in variants.iter().zip(&solvers).zip(times) {
+        t.sort_by(f64::total_cmp);
+        let sols = solver.solutions();
+        let mean_iters =
+            sols.iter().map(|s| f64::from(s.iterations)).sum::<f64>() / sols.len().max(1) as f64;
+        let (min, med) = (
+            t.first().copied().unwrap_or(f64::NAN),
+            t.get(t.len() / 2).copied().unwrap_or(f64::NAN),
+        );
+        println!(
+            "{v}: {envs} x {horizon} cold {iters} it (mean {mean_iters:.1}): CPU min {:.1} ms, median {:.1} ms per solve ({:.3} ms per iteration)",
+            min * 1e3,
+            med * 1e3,
+            min * 1e3 / iters as f64
+        );
+    }
 }

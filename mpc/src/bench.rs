@@ -7,7 +7,7 @@ use crate::MpcError;
 use crate::centroidal::{
     CentroidalInput, CentroidalParams, CentroidalPlan, NX, build_centroidal_problem,
 };
-use crate::pimpc::{PiMpcSettings, PiMpcSolver, WarmStart};
+use crate::pimpc::{PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
 use crate::problem::MpcProblem;
 use crate::reference::{ClarabelSettings, solve_clarabel};
 use crate::solution::EnvSolution;
@@ -33,6 +33,9 @@ pub struct BenchConfig {
     pub relaxation: f64,
     /// Residual-balancing ρ in both solves (default false; `PiMpcSettings::adaptive_rho`).
     pub adaptive_rho: bool,
+    /// How the x̄ step applies H_k in both solves (default low-rank;
+    /// `PiMpcSettings::state_step`).
+    pub state_step: StateStep,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
     pub clarabel_sample: usize,
@@ -52,6 +55,7 @@ impl Default for BenchConfig {
             input_scale: 0.05,
             relaxation: 1.0,
             adaptive_rho: false,
+            state_step: StateStep::LowRank,
             clarabel_sample: 64,
             seed: 0,
         }
@@ -89,12 +93,20 @@ pub struct BenchRow {
     pub gflops: f64,
 }
 
-/// Floating-point operations of one ADMM iteration of one (env, stage) in this implementation:
-/// Āx̄ and Āᵀy through A and B (2·(2nx² + 2nx·nu)), B̄Δu and B̄ᵀw (2·2nx·nu), the two Cholesky
-/// solves (2nu² + 2n̄²), and ≈ 30 n̄ elementwise operations.
-pub fn flops_per_stage_iteration(nx: usize, nu: usize) -> f64 {
+/// Floating-point operations of one ADMM iteration of one (env, stage) in this implementation,
+/// counting A_k and B_k as dense: Āx̄ and Āᵀy through A and B (2·(2nx² + 2nx·nu)), B̄Δu and
+/// B̄ᵀw (2·2nx·nu), the dense M⁻¹ (2nu²), the x̄ step and ≈ 30 n̄ elementwise operations. The
+/// dense x̄ step is the dense H_k (2n̄²); the low-rank one replaces it and the Āᵀy product by
+/// G_k D⁻¹r₀ and G_kᵀs (2·2nx·n̄), the dense S_k⁻¹ (2nx²) and two diagonal scalings (2n̄).
+pub fn flops_per_stage_iteration(nx: usize, nu: usize, state_step: StateStep) -> f64 {
     let nb = nx + nu;
-    (4 * nx * nx + 8 * nx * nu + 2 * nu * nu + 2 * nb * nb + 30 * nb) as f64
+    let common = 4 * nx * nx + 8 * nx * nu + 2 * nu * nu + 30 * nb;
+    let x_step = match state_step {
+        StateStep::Dense => 2 * nb * nb,
+        // 2·2nx·n̄ + 2nx² + 2n̄ minus the Āᵀy product (2nx² + 2nx·nu) counted in `common`
+        StateStep::LowRank => 4 * nx * nx + 2 * nx * nu + 2 * nb,
+    };
+    (common + x_step) as f64
 }
 
 /// SplitMix64 for reproducible benchmark inputs.
@@ -331,7 +343,7 @@ pub fn run_bench(
                 cfg.clarabel_sample.min(envs)
             };
             let repeats = if envs * n <= 5120 { 5 } else { 1 };
-            let flops = flops_per_stage_iteration(NX, nu) * (n * envs) as f64;
+            let flops = flops_per_stage_iteration(NX, nu, cfg.state_step) * (n * envs) as f64;
 
             // cold, fixed iterations
             let cold = PiMpcSettings {
@@ -341,6 +353,7 @@ pub fn run_bench(
                 max_iter: cfg.cold_iters,
                 relaxation: cfg.relaxation,
                 adaptive_rho: cfg.adaptive_rho,
+                state_step: cfg.state_step,
                 ..PiMpcSettings::default()
             };
             let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
@@ -379,6 +392,7 @@ pub fn run_bench(
                 max_iter: cfg.warm_max_iter,
                 relaxation: cfg.relaxation,
                 adaptive_rho: cfg.adaptive_rho,
+                state_step: cfg.state_step,
                 ..PiMpcSettings::default()
             };
             solver.set_settings(warm)?;

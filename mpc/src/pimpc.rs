@@ -82,6 +82,25 @@ pub struct PiMpcSettings {
     /// Over-relaxation α of the copy and dynamics constraints (default 1.0 = none; 0 < α < 2):
     /// the z, v step and the duals use α·(x̄, B̄Δu, Āx̄ + ē) + (1 − α)·(ẑ, v̂, ẑ − v̂).
     pub relaxation: f64,
+    /// How the x̄ step applies H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹ (default `low_rank`).
+    pub state_step: StateStep,
+}
+
+/// How the x̄ step of an iteration applies H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹.
+///
+/// With Ā_k = [[A_k, B_k], [0, I]], Ā_kᵀĀ_k = G_kᵀG_k + diag(0, I) for G_k = [A_k B_k]
+/// (nx × nb), so H_k⁻¹ = D_k + ρG_kᵀG_k with D_k = Q̄_k + ρI + ρ·diag(0, I) diagonal: a rank-nx
+/// update of a diagonal. The two variants solve the same iteration and differ in rounding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StateStep {
+    /// Multiply by the dense nb × nb inverse H_k (nb² multiply-adds per stage).
+    Dense,
+    /// Woodbury: H_k = D⁻¹ − D⁻¹G_kᵀ S_k⁻¹ G_k D⁻¹ with the nx × nx S_k = ρ⁻¹I + G_k D⁻¹G_kᵀ,
+    /// applied through the (sparse) A_k, B_k and a dense S_k⁻¹: nx² + 2·nnz(G_k) + 2·nb
+    /// operations per stage, and an nx × nx factor per stage instead of an nb × nb one
+    /// (centroidal model: 81 + 84 + 42 against 441; see `mpc/README.md`, design decision 15).
+    LowRank,
 }
 
 impl Default for PiMpcSettings {
@@ -103,6 +122,7 @@ impl Default for PiMpcSettings {
             rho_adapt_interval: 25,
             rho_adapt_tolerance: 5.0,
             relaxation: 1.0,
+            state_step: StateStep::LowRank,
         }
     }
 }
@@ -645,6 +665,8 @@ struct Scratch<T: Real> {
     d: Dims,
     /// AVX2 + FMA available (run-time detection).
     fma: bool,
+    /// The x̄ step through the low-rank (Woodbury) form of H_k ([`StateStep::LowRank`]).
+    low_rank: bool,
     ngroups: usize,
     // scaling
     sx: Vec<Lane<T>>, // nb: x̄ = s ∘ x̃
@@ -662,6 +684,10 @@ struct Scratch<T: Real> {
     lh: Vec<Lane<T>>,    // (n-1) * tri(nb)
     dh: Vec<Lane<T>>,    // (n-1) * nb (inverse diagonal of the factor)
     hn: Vec<Lane<T>>,    // nb, inverse of the terminal diagonal
+    wd: Vec<Lane<T>>,    // (n-1) * nb, D_k⁻¹ of the low-rank x̄ step
+    sinv: Vec<Lane<T>>,  // (n-1) * nx * nx, dense −S_k⁻¹ of the low-rank x̄ step
+    ls: Vec<Lane<T>>,    // (n-1) * tri(nx)
+    ds: Vec<Lane<T>>,    // (n-1) * nx
     lm: Vec<Lane<T>>,    // n * tri(nu)
     dm: Vec<Lane<T>>,    // n * nu
     lo: Vec<Lane<T>>,    // n * nb
@@ -688,12 +714,14 @@ struct Scratch<T: Real> {
     pbt: Pattern,
     pminv: Pattern,
     phinv: Pattern,
+    psinv: Pattern,
     ap: Vec<Lane<T>>,
     atp: Vec<Lane<T>>,
     bp: Vec<Lane<T>>,
     btp: Vec<Lane<T>>,
     minvp: Vec<Lane<T>>,
     hinvp: Vec<Lane<T>>,
+    sinvp: Vec<Lane<T>>,
     /// Lanes stopped in the current `run`.
     fin: Vec<Option<Finished<T>>>,
 }
@@ -1127,35 +1155,37 @@ fn mat_acc<T: Real, M: Madd>(
 impl<T: Real> Scratch<T> {
     /// Detects the block's nonzero patterns and packs A, Aᵀ, B, Bᵀ, M⁻¹, H⁻¹.
     fn pack(&mut self, sparse: bool) {
-        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
         self.pa = Pattern::detect(&self.a, n, nx, nx, sparse, &mut self.ap);
         self.pat = Pattern::detect(&self.at, n, nx, nx, sparse, &mut self.atp);
         self.pb = Pattern::detect(&self.b, n, nx, nu, sparse, &mut self.bp);
         self.pbt = Pattern::detect(&self.bt, n, nu, nx, sparse, &mut self.btp);
         self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
-        self.phinv = Pattern::detect(
-            &self.hinv,
-            n.saturating_sub(1),
-            nb,
-            nb,
-            sparse,
-            &mut self.hinvp,
-        );
+        self.pack_state_inverse(sparse);
+    }
+
+    /// Packs the x̄ step's per-stage inverse: H_k (dense step) or −S_k⁻¹ (low-rank step); the
+    /// other is left empty.
+    fn pack_state_inverse(&mut self, sparse: bool) {
+        let (nx, n, nb) = (self.d.nx, self.d.n, self.d.nb());
+        let stages = n.saturating_sub(1);
+        if self.low_rank {
+            self.psinv = Pattern::detect(&self.sinv, stages, nx, nx, sparse, &mut self.sinvp);
+            self.phinv = Pattern::default();
+            self.hinvp.clear();
+        } else {
+            self.phinv = Pattern::detect(&self.hinv, stages, nb, nb, sparse, &mut self.hinvp);
+            self.psinv = Pattern::default();
+            self.sinvp.clear();
+        }
     }
 
     /// Re-packs the per-stage inverses after a refactorisation (A, B and their patterns do
     /// not depend on ρ).
     fn pack_inverses(&mut self, sparse: bool) {
-        let (nu, n, nb) = (self.d.nu, self.d.n, self.d.nb());
+        let (nu, n) = (self.d.nu, self.d.n);
         self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
-        self.phinv = Pattern::detect(
-            &self.hinv,
-            n.saturating_sub(1),
-            nb,
-            nb,
-            sparse,
-            &mut self.hinvp,
-        );
+        self.pack_state_inverse(sparse);
     }
 
     fn new(d: Dims, ngroups: usize, portable: bool) -> Self {
@@ -1174,6 +1204,7 @@ impl<T: Real> Scratch<T> {
         Self {
             d,
             fma,
+            low_rank: true,
             ngroups,
             sx: v(nb),
             a: v(n * nx * nx),
@@ -1189,6 +1220,10 @@ impl<T: Real> Scratch<T> {
             lh: v(n.saturating_sub(1) * tri(nb)),
             dh: v(n.saturating_sub(1) * nb),
             hn: v(nb),
+            wd: v(n.saturating_sub(1) * nb),
+            sinv: v(n.saturating_sub(1) * nx * nx),
+            ls: v(n.saturating_sub(1) * tri(nx)),
+            ds: v(n.saturating_sub(1) * nx),
             lm: v(n * tri(nu)),
             dm: v(n * nu),
             lo: v(n * nb),
@@ -1211,12 +1246,14 @@ impl<T: Real> Scratch<T> {
             pbt: Pattern::default(),
             pminv: Pattern::default(),
             phinv: Pattern::default(),
+            psinv: Pattern::default(),
             ap: Vec::new(),
             atp: Vec::new(),
             bp: Vec::new(),
             btp: Vec::new(),
             minvp: Vec::new(),
             hinvp: Vec::new(),
+            sinvp: Vec::new(),
             fin: (0..LANES).map(|_| None).collect(),
         }
     }
@@ -1451,8 +1488,15 @@ impl<T: Real> Scratch<T> {
                 &mut self.dm[k * nu..(k + 1) * nu],
             );
         }
+        if self.low_rank {
+            self.factor_low_rank(rho);
+        }
         // state factors, stage k = s + 1 uses Ā_k (data index k) and the cost of x̄_k (index s)
-        for s in 0..n.saturating_sub(1) {
+        for s in 0..if self.low_rank {
+            0
+        } else {
+            n.saturating_sub(1)
+        } {
             let k = s + 1;
             let atk = &self.at[k * nx * nx..(k + 1) * nx * nx];
             let btk = &self.bt[k * nu * nx..(k + 1) * nu * nx];
@@ -1511,13 +1555,83 @@ impl<T: Real> Scratch<T> {
                 *m = lanes(|l| rho[l] * mi[l]);
             }
         }
-        for s in 0..n.saturating_sub(1) {
+        for s in 0..if self.low_rank {
+            0
+        } else {
+            n.saturating_sub(1)
+        } {
             dense_inverse(
                 &self.lh[s * tri(nb)..(s + 1) * tri(nb)],
                 &self.dh[s * nb..(s + 1) * nb],
                 &mut self.hinv[s * nb * nb..(s + 1) * nb * nb],
                 &mut self.t1[..nb],
             );
+        }
+    }
+
+    /// The low-rank x̄ step's factors (k = s + 1 = 1…N−1): D_k⁻¹ with
+    /// D_k = Q̄_k + ρI + ρ·diag(0, I), and the dense −S_k⁻¹ of S_k = ρ⁻¹I + G_k D_k⁻¹ G_kᵀ,
+    /// G_k = [A_k B_k] (Cholesky, then one solve per unit vector).
+    #[inline(always)]
+    fn factor_low_rank(&mut self, rho: &Lane<T>) {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        let zero = [T::ZERO; LANES];
+        for s in 0..n.saturating_sub(1) {
+            let k = s + 1;
+            let wd = &mut self.wd[s * nb..(s + 1) * nb];
+            for (i, w) in wd.iter_mut().enumerate() {
+                let q = self.qdiag[s * nb + i];
+                *w = lanes(|l| {
+                    let extra = if i >= nx { rho[l] } else { T::ZERO };
+                    T::ONE / (q[l] + rho[l] + extra)
+                });
+            }
+            let ak = &self.a[k * nx * nx..(k + 1) * nx * nx];
+            let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
+            let (wx, wu) = wd.split_at(nx);
+            let m = &mut self.mat[..nx * nx];
+            // symmetric: the lower triangle, mirrored
+            for i in 0..nx {
+                for j in 0..=i {
+                    let mut acc = zero;
+                    let (ai, aj) = (&ak[i * nx..(i + 1) * nx], &ak[j * nx..(j + 1) * nx]);
+                    for ((x, y), w) in ai.iter().zip(aj).zip(wx) {
+                        for l in 0..LANES {
+                            acc[l] += x[l] * y[l] * w[l];
+                        }
+                    }
+                    let (bi, bj) = (&bk[i * nu..(i + 1) * nu], &bk[j * nu..(j + 1) * nu]);
+                    for ((x, y), w) in bi.iter().zip(bj).zip(wu) {
+                        for l in 0..LANES {
+                            acc[l] += x[l] * y[l] * w[l];
+                        }
+                    }
+                    if i == j {
+                        for l in 0..LANES {
+                            acc[l] += T::ONE / rho[l];
+                        }
+                    }
+                    m[i * nx + j] = acc;
+                    m[j * nx + i] = acc;
+                }
+            }
+            chol_factor(
+                &self.mat[..nx * nx],
+                nx,
+                &mut self.ls[s * tri(nx)..(s + 1) * tri(nx)],
+                &mut self.ds[s * nx..(s + 1) * nx],
+            );
+            let out = &mut self.sinv[s * nx * nx..(s + 1) * nx * nx];
+            dense_inverse(
+                &self.ls[s * tri(nx)..(s + 1) * tri(nx)],
+                &self.ds[s * nx..(s + 1) * nx],
+                out,
+                &mut self.t1[..nx],
+            );
+            for m in out.iter_mut() {
+                let mi = *m;
+                *m = lanes(|l| -mi[l]);
+            }
         }
     }
 
@@ -1652,7 +1766,61 @@ impl<T: Real> Scratch<T> {
             {
                 let (z, th) = (&h0[hs(SLOT_Z)], &h0[hs(SLOT_TH)]);
                 let q = &self.qlin[s * nb..(s + 1) * nb];
-                if k < n {
+                if k < n && self.low_rank {
+                    // x̄ = H r with r = r₀ + ρG_kᵀw, w = (ẑ_{k+1} − v̂_k + λ̂_k − ē_k)'s state
+                    // rows (λ̂ = −β̂) and r₀ the rest of the right-hand side (the input rows of
+                    // Ā_kᵀ's identity block included). Woodbury with G D⁻¹Gᵀ = S − ρ⁻¹I folds
+                    // the Gᵀw term: x̄ = D⁻¹(r₀ − G_kᵀ S⁻¹(G_k D⁻¹r₀ − w)).
+                    let (z1, v, be) = (&h1[hs(SLOT_Z)], &h1[hs(SLOT_V)], &h1[hs(SLOT_BE)]);
+                    let e = &self.e[k * nx..(k + 1) * nx];
+                    let mw = &mut self.t1[..nx];
+                    for ((((o, zi), vi), bi), ei) in mw.iter_mut().zip(z1).zip(v).zip(be).zip(e) {
+                        let (zi, vi, bi, ei) = (*zi, *vi, *bi, *ei);
+                        *o = lanes(|l| vi[l] + bi[l] + ei[l] - zi[l]);
+                    }
+                    let rhs = &mut self.t2[..nb];
+                    let (rx, ru) = rhs.split_at_mut(nx);
+                    for (((o, qi), zi), ti) in rx.iter_mut().zip(q).zip(z).zip(th) {
+                        let (qi, zi, ti) = (*qi, *zi, *ti);
+                        *o = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
+                    }
+                    for (((((o, qi), zi), ti), z1i), (vi, bi)) in ru
+                        .iter_mut()
+                        .zip(&q[nx..])
+                        .zip(&z[nx..])
+                        .zip(&th[nx..])
+                        .zip(&z1[nx..])
+                        .zip(v[nx..].iter().zip(&be[nx..]))
+                    {
+                        let (qi, zi, ti, z1i, vi, bi) = (*qi, *zi, *ti, *z1i, *vi, *bi);
+                        *o = lanes(|l| {
+                            (qi[l] + rho[l] * (zi[l] - ti[l])) + rho[l] * (z1i[l] - vi[l] - bi[l])
+                        });
+                    }
+                    let wd = &self.wd[s * nb..(s + 1) * nb];
+                    let xb = &mut self.xbar[s * nb..(s + 1) * nb];
+                    for ((x, r), w) in xb.iter_mut().zip(&self.t2[..nb]).zip(wd) {
+                        let (r, w) = (*r, *w);
+                        *x = lanes(|l| r[l] * w[l]);
+                    }
+                    // t1 = G_k D⁻¹r₀ − w, then t3 = −S⁻¹ t1, then t2 = r₀ + G_kᵀ t3
+                    let mw = &mut self.t1[..nx];
+                    mat_acc::<T, M>(mw, &self.pa, &self.ap, &self.a, k, &xb[..nx]);
+                    mat_acc::<T, M>(mw, &self.pb, &self.bp, &self.b, k, &xb[nx..nb]);
+                    let sv = &mut self.t3[..nx];
+                    for x in sv.iter_mut() {
+                        *x = zero;
+                    }
+                    mat_acc::<T, M>(sv, &self.psinv, &self.sinvp, &self.sinv, s, &self.t1[..nx]);
+                    let (rx, ru) = self.t2[..nb].split_at_mut(nx);
+                    let sv = &self.t3[..nx];
+                    mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, sv);
+                    mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, sv);
+                    for ((x, r), w) in xb.iter_mut().zip(&self.t2[..nb]).zip(wd) {
+                        let (r, w) = (*r, *w);
+                        *x = lanes(|l| r[l] * w[l]);
+                    }
+                } else if k < n {
                     // λ̂ = −β̂ (see the update of block 2); y = ρ(ẑ_{k+1} − v̂_k − β̂_k − ē_k):
                     // its state rows go through Āᵀ (into t1), its input rows (Āᵀ's identity
                     // block) are added to the right-hand side where it is built (in t2)
@@ -1886,6 +2054,7 @@ impl<T: Real> Scratch<T> {
     ) -> Ctl<T> {
         debug_assert_eq!(groups.len(), self.ngroups);
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
+        self.low_rank = settings.state_step == StateStep::LowRank;
         let ok = self.load(settings, groups, probs);
         self.factor(&rho);
         self.pack(settings.sparse_kernels);

@@ -4,6 +4,7 @@ use common::*;
 use mpcrl_mpc::centroidal::build_centroidal_problem;
 use mpcrl_mpc::*;
 
+#[allow(clippy::too_many_arguments)]
 fn tight<T: Real>(
     n_env: usize,
     nx: usize,
@@ -12,12 +13,14 @@ fn tight<T: Real>(
     rho: f64,
     eps: f64,
     iters: u32,
+    state_step: StateStep,
 ) -> PiMpcSolver<T> {
     PiMpcSolver::<T>::new(
         PiMpcSettings {
             rho,
             eps,
             max_iter: iters,
+            state_step,
             ..Default::default()
         },
         n_env,
@@ -60,26 +63,26 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
         .filter(|u| (u.abs() - 0.5).abs() < 1e-6)
         .count();
     assert!(active > 10, "only {active} active bounds");
-    let mut s64 = tight::<f64>(envs, nx, nu, n, 1.0, 1e-10, 20_000);
-    let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
-    for (a, r) in sols.iter().zip(&refs) {
-        assert_eq!(a.status, SolveStatus::Solved);
-        assert!(
-            max_abs_diff(&a.u, &r.u) < 1e-5,
-            "u diff {}",
-            max_abs_diff(&a.u, &r.u)
-        );
-        assert!(
-            max_abs_diff(&a.x, &r.x) < 1e-5,
-            "x diff {}",
-            max_abs_diff(&a.x, &r.x)
-        );
+    for state_step in [StateStep::LowRank, StateStep::Dense] {
+        let mut s64 = tight::<f64>(envs, nx, nu, n, 1.0, 1e-10, 20_000, state_step);
+        let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
+        for (a, r) in sols.iter().zip(&refs) {
+            assert_eq!(a.status, SolveStatus::Solved, "{state_step:?}");
+            let (du, dx) = (max_abs_diff(&a.u, &r.u), max_abs_diff(&a.x, &r.x));
+            assert!(du < 1e-5, "{state_step:?}: u diff {du}");
+            assert!(dx < 1e-5, "{state_step:?}: x diff {dx}");
+        }
     }
-    for portable_kernels in [false, true] {
+    for (portable_kernels, state_step) in [
+        (false, StateStep::LowRank),
+        (true, StateStep::LowRank),
+        (false, StateStep::Dense),
+    ] {
         let settings = PiMpcSettings {
             eps: 1e-5,
             max_iter: 20_000,
             portable_kernels,
+            state_step,
             ..Default::default()
         };
         let mut s32 = PiMpcSolver::<f32>::new(settings, envs, nx, nu, n).unwrap();
@@ -87,12 +90,12 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
         for (a, r) in sols.iter().zip(&refs) {
             assert!(
                 max_abs_diff(&a.u, &r.u) < 2e-3,
-                "f32 u diff {}",
+                "{state_step:?} f32 u diff {}",
                 max_abs_diff(&a.u, &r.u)
             );
             assert!(
                 max_abs_diff(&a.x, &r.x) < 2e-3,
-                "f32 x diff {}",
+                "{state_step:?} f32 x diff {}",
                 max_abs_diff(&a.x, &r.x)
             );
         }
@@ -116,26 +119,77 @@ fn centroidal_matches_clarabel_f64_and_f32() {
         .collect();
     let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
     assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
-    // f64 at residual 1e-7: first input within 1e-4 (relative), CoM trajectory within 0.1 mm
-    let mut s64 = tight::<f64>(envs, 9, 12, 10, 30.0, 1e-7, 30_000);
-    let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
-    for (a, r) in sols.iter().zip(&refs) {
-        assert_eq!(a.status, SolveStatus::Solved, "residual {}", a.residual);
-        assert!(rel_u0(a, r) < 1e-4, "rel u0 {}", rel_u0(a, r));
-        assert!(com_err(a, r) < 1e-4, "com {}", com_err(a, r));
+    for state_step in [StateStep::LowRank, StateStep::Dense] {
+        // f64 at residual 1e-7: first input within 1e-4 (relative), CoM trajectory within 0.1 mm
+        let mut s64 = tight::<f64>(envs, 9, 12, 10, 30.0, 1e-7, 30_000, state_step);
+        let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
+        for (a, r) in sols.iter().zip(&refs) {
+            assert_eq!(
+                a.status,
+                SolveStatus::Solved,
+                "{state_step:?}: residual {}",
+                a.residual
+            );
+            assert!(
+                rel_u0(a, r) < 1e-4,
+                "{state_step:?}: rel u0 {}",
+                rel_u0(a, r)
+            );
+            assert!(
+                com_err(a, r) < 1e-4,
+                "{state_step:?}: com {}",
+                com_err(a, r)
+            );
+        }
+        // f32 at residual 1e-5: first input within 5e-3 (relative), CoM within 1 mm
+        let mut s32 = tight::<f32>(envs, 9, 12, 10, 30.0, 1e-5, 30_000, state_step);
+        let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
+        for (a, r) in sols.iter().zip(&refs) {
+            assert!(
+                rel_u0(a, r) < 5e-3,
+                "{state_step:?}: f32 rel u0 {} (status {:?}, residual {})",
+                rel_u0(a, r),
+                a.status,
+                a.residual
+            );
+            assert!(
+                com_err(a, r) < 1e-3,
+                "{state_step:?}: f32 com {}",
+                com_err(a, r)
+            );
+        }
     }
-    // f32 at residual 1e-5: first input within 5e-3 (relative), CoM within 1 mm
-    let mut s32 = tight::<f32>(envs, 9, 12, 10, 30.0, 1e-5, 30_000);
-    let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
-    for (a, r) in sols.iter().zip(&refs) {
-        assert!(
-            rel_u0(a, r) < 5e-3,
-            "f32 rel u0 {} (status {:?}, residual {})",
-            rel_u0(a, r),
-            a.status,
-            a.residual
-        );
-        assert!(com_err(a, r) < 1e-3, "f32 com {}", com_err(a, r));
+}
+
+/// The low-rank (Woodbury) and the dense x̄ step are the same iteration in exact arithmetic:
+/// after a fixed number of f64 iterations from zero, on problems with dense A_k, B_k (random
+/// LTV) and with sparse ones (centroidal), their iterates differ only by rounding.
+#[test]
+fn low_rank_and_dense_state_steps_take_the_same_iterates() {
+    let mut rng = Rng(23);
+    let ltv: Vec<MpcProblem> = (0..9).map(|_| random_ltv(&mut rng, 4, 2, 6)).collect();
+    let cen = centroidal_batch(3, 9);
+    for (probs, nx, nu, n, rho) in [(&ltv, 4, 2, 6, 1.0), (&cen, 9, 12, 10, 3.0)] {
+        let solve = |state_step| {
+            let mut s = tight::<f64>(probs.len(), nx, nu, n, rho, 0.0, 60, state_step);
+            s.solve(probs, WarmStart::Cold).unwrap().to_vec()
+        };
+        let (lr, de) = (solve(StateStep::LowRank), solve(StateStep::Dense));
+        let scale = de
+            .iter()
+            .flat_map(|s| s.u.iter().chain(&s.x).flatten())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in lr.iter().zip(&de) {
+            assert_eq!(a.iterations, 60);
+            let (du, dx) = (max_abs_diff(&a.u, &b.u), max_abs_diff(&a.x, &b.x));
+            assert!(
+                du <= 1e-9 * scale && dx <= 1e-9 * scale,
+                "nx {nx}: u {du}, x {dx}, scale {scale}"
+            );
+        }
+        // and the iterates are not trivially equal: the test would notice a step that is
+        // ignored (both zero) — 60 iterations move far from the zero start
+        assert!(scale > 1e-2, "scale {scale}");
     }
 }
 
@@ -179,7 +233,7 @@ fn scalar_problem_has_the_hand_computed_solution() {
             "clarabel {} vs {expect_u}",
             c.u[0][0]
         );
-        let mut s = tight::<f64>(1, 1, 1, 1, 1.0, 1e-12, 10_000);
+        let mut s = tight::<f64>(1, 1, 1, 1, 1.0, 1e-12, 10_000, StateStep::LowRank);
         let sol = &s.solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0];
         assert!(
             (sol.u[0][0] - expect_u).abs() < 1e-8,
@@ -254,12 +308,12 @@ fn friction_cones_are_satisfied_and_match_clarabel() {
         assert_eq!(c.status, SolveStatus::Solved);
         for precision in ["f64", "f32"] {
             let sol = if precision == "f64" {
-                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000)
+                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000, StateStep::LowRank)
                     .solve(std::slice::from_ref(&p), WarmStart::Cold)
                     .unwrap()[0]
                     .clone()
             } else {
-                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000)
+                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000, StateStep::LowRank)
                     .solve(std::slice::from_ref(&p), WarmStart::Cold)
                     .unwrap()[0]
                     .clone()

@@ -3,9 +3,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand, ValueEnum};
-use mpcrl_mpc::PiMpcSettings;
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 use mpcrl_mpc::io::{Backend, check_against_reference, read_batch, solve_batch, write_solutions};
+use mpcrl_mpc::{PiMpcSettings, StateStep};
 
 #[derive(Debug, Subcommand)]
 pub enum MpcCommand {
@@ -20,6 +20,24 @@ pub enum SolverArg {
     Pimpc,
     /// Clarabel interior point, one env after the other.
     Clarabel,
+}
+
+/// How the pi^n MPC x-bar step applies H_k (mpc/README.md, design decision 15).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum StateStepArg {
+    /// Woodbury form through A_k, B_k and an nx x nx inverse (default).
+    LowRank,
+    /// Dense nb x nb inverse.
+    Dense,
+}
+
+impl From<StateStepArg> for StateStep {
+    fn from(a: StateStepArg) -> Self {
+        match a {
+            StateStepArg::LowRank => StateStep::LowRank,
+            StateStepArg::Dense => StateStep::Dense,
+        }
+    }
 }
 
 /// Precision of the pi^n MPC solver.
@@ -61,6 +79,9 @@ pub struct SolveArgs {
     /// Residual-balancing rho per env.
     #[arg(long)]
     adaptive_rho: bool,
+    /// How the x-bar step applies H_k.
+    #[arg(long, value_enum, default_value = "low-rank")]
+    state_step: StateStepArg,
     /// Also solve with Clarabel and print the per-env differences.
     #[arg(long)]
     check: bool,
@@ -89,6 +110,7 @@ impl SolveArgs {
             input_scale: self.input_scale,
             relaxation: self.relaxation,
             adaptive_rho: self.adaptive_rho,
+            state_step: self.state_step.into(),
             ..PiMpcSettings::default()
         };
         let t = std::time::Instant::now();
@@ -163,6 +185,9 @@ pub struct BenchMpcArgs {
     /// Residual-balancing rho per env in both solves.
     #[arg(long)]
     adaptive_rho: bool,
+    /// How the x-bar step applies H_k in both solves.
+    #[arg(long, value_enum, default_value = "low-rank")]
+    state_step: StateStepArg,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.
     #[arg(long, default_value_t = 64)]
     clarabel_sample: usize,
@@ -185,6 +210,7 @@ impl BenchMpcArgs {
             input_scale: self.input_scale,
             relaxation: self.relaxation,
             adaptive_rho: self.adaptive_rho,
+            state_step: self.state_step.into(),
             clarabel_sample: self.clarabel_sample,
             seed: self.seed,
         };
