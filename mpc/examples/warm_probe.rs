@@ -1,11 +1,11 @@
 //! Where the bench's warm closed-loop solve spends its time: `warm_probe [envs] [repeats]
-//! [compact_below | off] [horizon] [eps]` — the bench's centroidal family (ρ = 3, input scale 0.05),
+//! [compact_below | off] [horizon] [eps] [low_rank | dense]` (the x̄ step) — the bench's centroidal family (ρ = 3, input scale 0.05),
 //! a converged cold solve (eps, default the bench's warm tolerance), one MPC step along the plans, then the shifted warm solve
 //! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
 //! the iterations summed over envs (the work an ideal packing would do).
 use mpcrl_mpc::bench::{next_problems, process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
-use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, WarmStart};
+use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
 use std::time::Instant;
 
 fn main() {
@@ -35,6 +35,11 @@ fn main() {
         max_iter: 200,
         compact,
         compact_below,
+        state_step: if args.get(6).map(String::as_str) == Some("dense") {
+            StateStep::Dense
+        } else {
+            StateStep::LowRank
+        },
         ..PiMpcSettings::default()
     };
     let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {

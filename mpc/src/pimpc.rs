@@ -7,9 +7,12 @@
 //! independent, and every env's arithmetic depends only on its own data, so results are
 //! bit-identical for any thread count and any batch composition.
 //!
-//! Per (env, stage) the solver keeps Ā_k = [[A_k, B_k], [0, I]] implicitly as A_k and B_k, the
-//! packed Cholesky factor of H_k⁻¹ = Q̄ + ρI + ρĀ_kᵀĀ_k and of (W_Δu + ρB̄_kᵀB̄_k), never the
-//! dense inverses; every product with Ā_k, Ā_kᵀ, B̄_k, B̄_kᵀ is done through A_k and B_k.
+//! Per (env, stage) the solver keeps Ā_k = [[A_k, B_k], [0, I]] implicitly as A_k and B_k (and
+//! their transposes, packed to their nonzeros); every product with Ā_k, Ā_kᵀ, B̄_k, B̄_kᵀ is done
+//! through them. The Δu step multiplies by the dense ρ(W_Δu + ρB̄_kᵀB̄_k)⁻¹; the x̄ step applies
+//! H_k = (Q̄ + ρI + ρĀ_kᵀĀ_k)⁻¹ in low-rank form, through A_k, B_k, a diagonal and the dense
+//! nx × nx inverse of S_k = ρ⁻¹I + G_kD_k⁻¹G_kᵀ ([`StateStep::LowRank`]), or as the dense
+//! inverse ([`StateStep::Dense`]).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
