@@ -1,13 +1,14 @@
 //! A hash of every bit the batched solver returns, over a fixed set of cases (f32 and f64;
 //! cold, shifted warm and unshifted warm; boxes, pyramid and second-order cones; compaction on
-//! and off; adaptive ρ; over-relaxation; sparse and dense kernels; the portable kernels), one
+//! and off; adaptive ρ; over-relaxation; sparse and dense kernels; the portable kernels; the
+//! low-rank and the dense x̄ step), one
 //! line per case and a total. Two builds that print the same lines compute bit-identical
 //! solutions: `cargo run --release -p mpcrl-mpc --example solution_hash`.
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalParams, EnvSolution, FrictionConeMode, MpcProblem, PiMpcSettings, PiMpcSolver, Real,
-    WarmStart,
+    StateStep, WarmStart,
 };
 
 /// FNV-1a over 64-bit words.
@@ -93,6 +94,23 @@ fn main() {
         (
             "portable",
             PiMpcSettings {
+                portable_kernels: true,
+                ..base
+            },
+            FrictionConeMode::Box,
+        ),
+        (
+            "dense-x-step",
+            PiMpcSettings {
+                state_step: StateStep::Dense,
+                ..base
+            },
+            FrictionConeMode::Box,
+        ),
+        (
+            "dense-x-portable",
+            PiMpcSettings {
+                state_step: StateStep::Dense,
                 portable_kernels: true,
                 ..base
             },
