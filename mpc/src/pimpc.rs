@@ -771,6 +771,36 @@ fn splat<T: Real>(v: T) -> Lane<T> {
     [v; LANES]
 }
 
+/// The x̄ step's right-hand side except the ρĀᵀ(…) term's state rows (the caller adds those
+/// through Aᵀ, Bᵀ or folds them into the low-rank step): state rows q̄ + ρ(ẑ_k − θ̂_k), input
+/// rows the same plus ρ(ẑ_{k+1} − v̂_k − β̂_k) (Āᵀ's identity block).
+#[inline(always)]
+fn state_rhs<T: Real>(
+    rhs: &mut [Lane<T>],
+    nx: usize,
+    q: &[Lane<T>],
+    (z, th): (&[Lane<T>], &[Lane<T>]),
+    (z1, v, be): (&[Lane<T>], &[Lane<T>], &[Lane<T>]),
+    rho: &Lane<T>,
+) {
+    let (rx, ru) = rhs.split_at_mut(nx);
+    for (((o, qi), zi), ti) in rx.iter_mut().zip(q).zip(z).zip(th) {
+        let (qi, zi, ti) = (*qi, *zi, *ti);
+        *o = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
+    }
+    for (((((o, qi), zi), ti), z1i), (vi, bi)) in ru
+        .iter_mut()
+        .zip(&q[nx..])
+        .zip(&z[nx..])
+        .zip(&th[nx..])
+        .zip(&z1[nx..])
+        .zip(v[nx..].iter().zip(&be[nx..]))
+    {
+        let (qi, zi, ti, z1i, vi, bi) = (*qi, *zi, *ti, *z1i, *vi, *bi);
+        *o = lanes(|l| (qi[l] + rho[l] * (zi[l] - ti[l])) + rho[l] * (z1i[l] - vi[l] - bi[l]));
+    }
+}
+
 /// y[i] += Σ_j m[i*cols + j] · x[j]. Rows are processed four at a time so four independent
 /// FMA chains are in flight (each x[j] load is shared by the four rows).
 #[inline(always)]
@@ -1781,25 +1811,7 @@ impl<T: Real> Scratch<T> {
                         let (zi, vi, bi, ei) = (*zi, *vi, *bi, *ei);
                         *o = lanes(|l| vi[l] + bi[l] + ei[l] - zi[l]);
                     }
-                    let rhs = &mut self.t2[..nb];
-                    let (rx, ru) = rhs.split_at_mut(nx);
-                    for (((o, qi), zi), ti) in rx.iter_mut().zip(q).zip(z).zip(th) {
-                        let (qi, zi, ti) = (*qi, *zi, *ti);
-                        *o = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
-                    }
-                    for (((((o, qi), zi), ti), z1i), (vi, bi)) in ru
-                        .iter_mut()
-                        .zip(&q[nx..])
-                        .zip(&z[nx..])
-                        .zip(&th[nx..])
-                        .zip(&z1[nx..])
-                        .zip(v[nx..].iter().zip(&be[nx..]))
-                    {
-                        let (qi, zi, ti, z1i, vi, bi) = (*qi, *zi, *ti, *z1i, *vi, *bi);
-                        *o = lanes(|l| {
-                            (qi[l] + rho[l] * (zi[l] - ti[l])) + rho[l] * (z1i[l] - vi[l] - bi[l])
-                        });
-                    }
+                    state_rhs(&mut self.t2[..nb], nx, q, (z, th), (z1, v, be), &rho);
                     let wd = &self.wd[s * nb..(s + 1) * nb];
                     let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                     for ((x, r), w) in xb.iter_mut().zip(&self.t2[..nb]).zip(wd) {
@@ -1834,25 +1846,8 @@ impl<T: Real> Scratch<T> {
                         let (zi, vi, bi, ei) = (*zi, *vi, *bi, *ei);
                         *yi = lanes(|l| rho[l] * (zi[l] - vi[l] - bi[l] - ei[l]));
                     }
-                    let rhs = &mut self.t2[..nb];
-                    let (rx, ru) = rhs.split_at_mut(nx);
-                    for (((o, qi), zi), ti) in rx.iter_mut().zip(q).zip(z).zip(th) {
-                        let (qi, zi, ti) = (*qi, *zi, *ti);
-                        *o = lanes(|l| qi[l] + rho[l] * (zi[l] - ti[l]));
-                    }
-                    for (((((o, qi), zi), ti), z1i), (vi, bi)) in ru
-                        .iter_mut()
-                        .zip(&q[nx..])
-                        .zip(&z[nx..])
-                        .zip(&th[nx..])
-                        .zip(&z1[nx..])
-                        .zip(v[nx..].iter().zip(&be[nx..]))
-                    {
-                        let (qi, zi, ti, z1i, vi, bi) = (*qi, *zi, *ti, *z1i, *vi, *bi);
-                        *o = lanes(|l| {
-                            (qi[l] + rho[l] * (zi[l] - ti[l])) + rho[l] * (z1i[l] - vi[l] - bi[l])
-                        });
-                    }
+                    state_rhs(&mut self.t2[..nb], nx, q, (z, th), (z1, v, be), &rho);
+                    let (rx, ru) = self.t2[..nb].split_at_mut(nx);
                     let yx = &self.t1[..nx];
                     mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, yx);
                     mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, yx);
