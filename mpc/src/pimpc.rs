@@ -771,6 +771,9 @@ fn splat<T: Real>(v: T) -> Lane<T> {
     [v; LANES]
 }
 
+/// The next stage's extrapolated ẑ_{k+1}, v̂_k, β̂_k rows that [`state_rhs`] reads.
+type NextRows<'a, T> = (&'a [Lane<T>], &'a [Lane<T>], &'a [Lane<T>]);
+
 /// The x̄ step's right-hand side except the ρĀᵀ(…) term's state rows (the caller adds those
 /// through Aᵀ, Bᵀ or folds them into the low-rank step): state rows q̄ + ρ(ẑ_k − θ̂_k), input
 /// rows the same plus ρ(ẑ_{k+1} − v̂_k − β̂_k) (Āᵀ's identity block).
@@ -780,7 +783,7 @@ fn state_rhs<T: Real>(
     nx: usize,
     q: &[Lane<T>],
     (z, th): (&[Lane<T>], &[Lane<T>]),
-    (z1, v, be): (&[Lane<T>], &[Lane<T>], &[Lane<T>]),
+    (z1, v, be): NextRows<'_, T>,
     rho: &Lane<T>,
 ) {
     let (rx, ru) = rhs.split_at_mut(nx);
