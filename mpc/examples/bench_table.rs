@@ -1,6 +1,7 @@
 //! The `mpcrl bench mpc` table without the app: `cargo run --release -p mpcrl-mpc --example
-//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale] [warm_eps] [dense|low_rank]`.
-use mpcrl_mpc::StateStep;
+//! bench_table -- <envs,...> <horizons,...> [rho] [input_scale] [warm_eps] [dense|low_rank] [dense|low_rank]`
+//! (the x̄ step, then the Δu step).
+use mpcrl_mpc::StepForm;
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 
 fn list(arg: Option<String>, default: &[usize]) -> Vec<usize> {
@@ -19,12 +20,16 @@ fn main() {
         .next()
         .and_then(|s| s.parse().ok())
         .unwrap_or(defaults.warm_eps);
-    let state_step = match args.next().as_deref() {
-        Some("dense") => StateStep::Dense,
-        _ => defaults.state_step,
+    let mut step = |default| match args.next().as_deref() {
+        Some("dense") => StepForm::Dense,
+        Some("low_rank") => StepForm::LowRank,
+        _ => default,
     };
+    let state_step = step(defaults.state_step);
+    let input_step = step(defaults.input_step);
     let cfg = BenchConfig {
         state_step,
+        input_step,
         envs,
         horizons,
         rho,

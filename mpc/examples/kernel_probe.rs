@@ -1,12 +1,14 @@
 //! CPU time of the batched solve alone (summed per-thread schedstat, ns resolution):
-//! `kernel_probe [envs] [repeats] [iterations] [horizon] [variant,...]` — cold solves of the
-//! bench's centroidal family (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per
+//! `kernel_probe [envs] [repeats] [iterations] [horizon] [variant,...] [hands]` — cold solves
+//! of the bench's centroidal family (with `hands`: the 18-input model, both hands in contact
+//! 0.4 m in front of the CoM) (ρ = 3, input scale 0.05, eps 0), minimum and median CPU ms per
 //! solve and per iteration. Variants (default `base`): `base` (the defaults), `dense` (sparse
-//! kernels off), `dense_x` (the dense x̄ step); several variants are solved in turn, one solve
+//! kernels off), `dense_x` (the dense x̄ step), `low_u` (the low-rank Δu
+//! step); several variants are solved in turn, one solve
 //! of each per repeat, so host noise hits them alike.
 use mpcrl_mpc::bench::{process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
-use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
+use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StepForm, WarmStart};
 
 fn main() {
     let arg = |i: usize, d: usize| {
@@ -19,11 +21,26 @@ fn main() {
     let horizon = arg(4, 10);
     let params = CentroidalParams {
         horizon_steps: horizon,
+        with_hands: std::env::args().nth(6).as_deref() == Some("hands"),
         ..CentroidalParams::themis()
     };
-    let problems: Vec<MpcProblem> = random_inputs(&params, envs, 0)
+    let nu = params.nu();
+    let mut inputs = random_inputs(&params, envs, 0);
+    for inp in &mut inputs {
+        let (s, c) = inp.base_yaw_rad.sin_cos();
+        for (hand, side) in inp.hands.iter_mut().zip([1.0f32, -1.0]) {
+            let com = inp.com_world_m;
+            hand.pos_world_m = [
+                com[0] + 0.4 * c - 0.2 * side * s,
+                com[1] + 0.4 * s + 0.2 * side * c,
+                com[2],
+            ];
+            hand.in_contact = true;
+        }
+    }
+    let problems: Vec<MpcProblem> = inputs
         .iter()
-        .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .map(|i| build_centroidal_problem(&params, i, &vec![0.0; nu]).0)
         .collect();
     let variants: Vec<String> = std::env::args()
         .nth(5)
@@ -40,13 +57,18 @@ fn main() {
             max_iter: iters,
             sparse_kernels: v != "dense",
             state_step: if v == "dense_x" {
-                StateStep::Dense
+                StepForm::Dense
             } else {
-                StateStep::LowRank
+                StepForm::LowRank
+            },
+            input_step: if v == "low_u" {
+                StepForm::LowRank
+            } else {
+                StepForm::Dense
             },
             ..PiMpcSettings::default()
         };
-        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {
+        let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, nu, horizon) else {
             return;
         };
         let _ = solver.solve(&problems, WarmStart::Cold);

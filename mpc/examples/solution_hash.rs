@@ -1,14 +1,14 @@
 //! A hash of every bit the batched solver returns, over a fixed set of cases (f32 and f64;
 //! cold, shifted warm and unshifted warm; boxes, pyramid and second-order cones; compaction on
 //! and off; adaptive ρ; over-relaxation; sparse and dense kernels; the portable kernels; the
-//! low-rank and the dense x̄ step), one
-//! line per case and a total. Two builds that print the same lines compute bit-identical
-//! solutions: `cargo run --release -p mpcrl-mpc --example solution_hash`.
+//! low-rank and the dense x̄ and Δu steps), one line per case and a total. Two builds that
+//! print the same lines compute bit-identical solutions:
+//! `cargo run --release -p mpcrl-mpc --example solution_hash`.
 use mpcrl_mpc::bench::random_inputs;
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
     CentroidalParams, EnvSolution, FrictionConeMode, MpcProblem, PiMpcSettings, PiMpcSolver, Real,
-    StateStep, WarmStart,
+    StepForm, WarmStart,
 };
 
 /// FNV-1a over 64-bit words.
@@ -102,7 +102,7 @@ fn main() {
         (
             "dense-x-step",
             PiMpcSettings {
-                state_step: StateStep::Dense,
+                state_step: StepForm::Dense,
                 ..base
             },
             FrictionConeMode::Box,
@@ -110,7 +110,7 @@ fn main() {
         (
             "dense-x-portable",
             PiMpcSettings {
-                state_step: StateStep::Dense,
+                state_step: StepForm::Dense,
                 portable_kernels: true,
                 ..base
             },
@@ -140,6 +140,23 @@ fn main() {
             PiMpcSettings {
                 eps: 0.0,
                 max_iter: 200,
+                ..base
+            },
+            FrictionConeMode::Box,
+        ),
+        (
+            "low-rank-u-step",
+            PiMpcSettings {
+                input_step: StepForm::LowRank,
+                ..base
+            },
+            FrictionConeMode::Box,
+        ),
+        (
+            "low-rank-u-port",
+            PiMpcSettings {
+                input_step: StepForm::LowRank,
+                portable_kernels: true,
                 ..base
             },
             FrictionConeMode::Box,

@@ -1,11 +1,11 @@
 //! Where the bench's warm closed-loop solve spends its time: `warm_probe [envs] [repeats]
-//! [compact_below | off] [horizon] [eps] [low_rank | dense]` (the x̄ step) — the bench's centroidal family (ρ = 3, input scale 0.05),
+//! [compact_below | off] [horizon] [eps] [low_rank | dense] [low_rank | dense]` (the x̄ step, then the Δu step) — the bench's centroidal family (ρ = 3, input scale 0.05),
 //! a converged cold solve (eps, default the bench's warm tolerance), one MPC step along the plans, then the shifted warm solve
 //! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
 //! the iterations summed over envs (the work an ideal packing would do).
 use mpcrl_mpc::bench::{next_problems, process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
-use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
+use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StepForm, WarmStart};
 use std::time::Instant;
 
 fn main() {
@@ -28,6 +28,12 @@ fn main() {
         .iter()
         .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
         .collect();
+    let defaults = PiMpcSettings::default();
+    let step = |i: usize, default| match args.get(i).map(String::as_str) {
+        Some("dense") => StepForm::Dense,
+        Some("low_rank") => StepForm::LowRank,
+        _ => default,
+    };
     let s = PiMpcSettings {
         rho: 3.0,
         input_scale: 0.05,
@@ -35,11 +41,8 @@ fn main() {
         max_iter: 200,
         compact,
         compact_below,
-        state_step: if args.get(6).map(String::as_str) == Some("dense") {
-            StateStep::Dense
-        } else {
-            StateStep::LowRank
-        },
+        state_step: step(6, defaults.state_step),
+        input_step: step(7, defaults.input_step),
         ..PiMpcSettings::default()
     };
     let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {

@@ -7,7 +7,7 @@ use crate::MpcError;
 use crate::centroidal::{
     CentroidalInput, CentroidalParams, CentroidalPlan, NX, build_centroidal_problem,
 };
-use crate::pimpc::{PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
+use crate::pimpc::{PiMpcSettings, PiMpcSolver, StepForm, WarmStart};
 use crate::problem::MpcProblem;
 use crate::reference::{ClarabelSettings, solve_clarabel};
 use crate::solution::EnvSolution;
@@ -35,7 +35,10 @@ pub struct BenchConfig {
     pub adaptive_rho: bool,
     /// How the x̄ step applies H_k in both solves (default low-rank;
     /// `PiMpcSettings::state_step`).
-    pub state_step: StateStep,
+    pub state_step: StepForm,
+    /// How the Δu step applies M_k⁻¹ in both solves (default dense;
+    /// `PiMpcSettings::input_step`).
+    pub input_step: StepForm,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
     pub clarabel_sample: usize,
@@ -55,7 +58,8 @@ impl Default for BenchConfig {
             input_scale: 0.05,
             relaxation: 1.0,
             adaptive_rho: false,
-            state_step: StateStep::LowRank,
+            state_step: StepForm::LowRank,
+            input_step: StepForm::Dense,
             clarabel_sample: 64,
             seed: 0,
         }
@@ -95,18 +99,29 @@ pub struct BenchRow {
 
 /// Floating-point operations of one ADMM iteration of one (env, stage) in this implementation,
 /// counting A_k and B_k as dense: Āx̄ and Āᵀy through A and B (2·(2nx² + 2nx·nu)), B̄Δu and
-/// B̄ᵀw (2·2nx·nu), the dense M⁻¹ (2nu²), the x̄ step and ≈ 30 n̄ elementwise operations. The
-/// dense x̄ step is the dense H_k (2n̄²); the low-rank one replaces it and the Āᵀy product by
-/// G_k D⁻¹r₀ and G_kᵀs (2·2nx·n̄), the dense S_k⁻¹ (2nx²) and two diagonal scalings (2n̄).
-pub fn flops_per_stage_iteration(nx: usize, nu: usize, state_step: StateStep) -> f64 {
+/// B̄ᵀw (2·2nx·nu), the Δu step, the x̄ step and ≈ 30 n̄ elementwise operations. The dense x̄
+/// step is the dense H_k (2n̄²); the low-rank one replaces it and the Āᵀy product by G_k D⁻¹r₀
+/// and G_kᵀs (2·2nx·n̄), the dense S_k⁻¹ (2nx²) and two diagonal scalings (2n̄). The dense Δu
+/// step is the dense M_k⁻¹ (2nu²); the low-rank one is B_k(ŵ ∘ w_u) (2nx·nu), the dense
+/// (ρS_k)⁻¹ (2nx²) and two diagonal scalings (2nu), its B_kᵀy taking the place of B̄ᵀw's B_kᵀw_x.
+pub fn flops_per_stage_iteration(
+    nx: usize,
+    nu: usize,
+    state_step: StepForm,
+    input_step: StepForm,
+) -> f64 {
     let nb = nx + nu;
-    let common = 4 * nx * nx + 8 * nx * nu + 2 * nu * nu + 30 * nb;
+    let common = 4 * nx * nx + 8 * nx * nu + 30 * nb;
     let x_step = match state_step {
-        StateStep::Dense => 2 * nb * nb,
+        StepForm::Dense => 2 * nb * nb,
         // 2·2nx·n̄ + 2nx² + 2n̄ minus the Āᵀy product (2nx² + 2nx·nu) counted in `common`
-        StateStep::LowRank => 4 * nx * nx + 2 * nx * nu + 2 * nb,
+        StepForm::LowRank => 4 * nx * nx + 2 * nx * nu + 2 * nb,
     };
-    (common + x_step) as f64
+    let u_step = match input_step {
+        StepForm::Dense => 2 * nu * nu,
+        StepForm::LowRank => 2 * nx * nu + 2 * nx * nx + 2 * nu,
+    };
+    (common + x_step + u_step) as f64
 }
 
 /// SplitMix64 for reproducible benchmark inputs.
@@ -343,7 +358,8 @@ pub fn run_bench(
                 cfg.clarabel_sample.min(envs)
             };
             let repeats = if envs * n <= 5120 { 5 } else { 1 };
-            let flops = flops_per_stage_iteration(NX, nu, cfg.state_step) * (n * envs) as f64;
+            let flops = flops_per_stage_iteration(NX, nu, cfg.state_step, cfg.input_step)
+                * (n * envs) as f64;
 
             // cold, fixed iterations
             let cold = PiMpcSettings {
@@ -354,6 +370,7 @@ pub fn run_bench(
                 relaxation: cfg.relaxation,
                 adaptive_rho: cfg.adaptive_rho,
                 state_step: cfg.state_step,
+                input_step: cfg.input_step,
                 ..PiMpcSettings::default()
             };
             let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
@@ -393,6 +410,7 @@ pub fn run_bench(
                 relaxation: cfg.relaxation,
                 adaptive_rho: cfg.adaptive_rho,
                 state_step: cfg.state_step,
+                input_step: cfg.input_step,
                 ..PiMpcSettings::default()
             };
             solver.set_settings(warm)?;

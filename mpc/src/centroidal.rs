@@ -108,7 +108,9 @@ pub struct CentroidalParams {
     pub cop_heel_m: f64,
     /// Yaw friction coefficient μ_z: |τ_z| ≤ μ_z F (default 0.1 m).
     pub mu_yaw_m: f64,
-    /// Add the two hand forces (18 inputs) for loco-manipulation (default false).
+    /// Add the two hand forces (18 inputs) for loco-manipulation (default false). With hands,
+    /// `solver.input_step = "low_rank"` makes the Δu step cheaper at long horizons
+    /// (`mpc/README.md`, design decision 16).
     pub with_hands: bool,
     /// Maximum push force along world x of a hand in contact (default 300 N).
     pub hand_force_max_n: f64,

@@ -32,7 +32,7 @@ pub use centroidal::{
 };
 pub use error::MpcError;
 pub use float::Real;
-pub use pimpc::{LANES, PiMpcSettings, PiMpcSolver, StateStep, WarmStart};
+pub use pimpc::{LANES, PiMpcSettings, PiMpcSolver, StepForm, WarmStart};
 pub use problem::{
     ConeGroup, ConeKind, FrictionCones, MpcProblem, NO_BOUND, ProblemBatch, Weights,
 };

@@ -9,10 +9,12 @@
 //!
 //! Per (env, stage) the solver keeps Ā_k = [[A_k, B_k], [0, I]] implicitly as A_k and B_k (and
 //! their transposes, packed to their nonzeros); every product with Ā_k, Ā_kᵀ, B̄_k, B̄_kᵀ is done
-//! through them. The Δu step multiplies by the dense ρ(W_Δu + ρB̄_kᵀB̄_k)⁻¹; the x̄ step applies
-//! H_k = (Q̄ + ρI + ρĀ_kᵀĀ_k)⁻¹ in low-rank form, through A_k, B_k, a diagonal and the dense
-//! nx × nx inverse of S_k = ρ⁻¹I + G_kD_k⁻¹G_kᵀ ([`StateStep::LowRank`]), or as the dense
-//! inverse ([`StateStep::Dense`]).
+//! through them. Both per-stage linear solves are rank-nx updates of a diagonal and come in two
+//! forms ([`StepForm`]): the x̄ step applies H_k = (Q̄ + ρI + ρĀ_kᵀĀ_k)⁻¹ by default in low-rank
+//! form, through A_k, B_k, a diagonal and the dense nx × nx inverse of
+//! S_k = ρ⁻¹I + G_kD_k⁻¹G_kᵀ, or as the dense inverse; the Δu step multiplies by default by the
+//! dense ρ(W_Δu + ρB̄_kᵀB̄_k)⁻¹, or applies it in low-rank form through B_k, a diagonal and the
+//! dense nx × nx inverse of ρS_k = I + ρB_kD_u⁻¹B_kᵀ.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -86,23 +88,32 @@ pub struct PiMpcSettings {
     /// the z, v step and the duals use α·(x̄, B̄Δu, Āx̄ + ē) + (1 − α)·(ẑ, v̂, ẑ − v̂).
     pub relaxation: f64,
     /// How the x̄ step applies H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹ (default `low_rank`).
-    pub state_step: StateStep,
+    pub state_step: StepForm,
+    /// How the Δu step applies ρM_k⁻¹ = ρ(W_Δu + ρI + ρB_kᵀB_k)⁻¹ (default `dense`). The
+    /// low-rank form pays where nu is large against nx: with the 18-input hands model it is
+    /// 8–17 % faster at N = 30–50 and about even at N = 10; with 12 inputs it is even or slower
+    /// (`mpc/README.md`, design decision 16).
+    pub input_step: StepForm,
 }
 
-/// How the x̄ step of an iteration applies H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹.
+/// How a step of an iteration applies its per-stage inverse: the x̄ step's
+/// H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹ ([`PiMpcSettings::state_step`]) or the Δu step's
+/// M_k⁻¹ = (W_Δu + ρB̄_kᵀB̄_k)⁻¹ ([`PiMpcSettings::input_step`]).
 ///
-/// With Ā_k = [[A_k, B_k], [0, I]], Ā_kᵀĀ_k = G_kᵀG_k + diag(0, I) for G_k = [A_k B_k]
-/// (nx × nb), so H_k⁻¹ = D_k + ρG_kᵀG_k with D_k = Q̄_k + ρI + ρ·diag(0, I) diagonal: a rank-nx
-/// update of a diagonal. The two variants solve the same iteration and differ in rounding.
+/// Both are rank-nx updates of a diagonal. With Ā_k = [[A_k, B_k], [0, I]],
+/// Ā_kᵀĀ_k = G_kᵀG_k + diag(0, I) for G_k = [A_k B_k] (nx × nb), so H_k⁻¹ = D_k + ρG_kᵀG_k with
+/// D_k = Q̄_k + ρI + ρ·diag(0, I); with B̄_k = [B_k; I], M_k = D_u + ρB_kᵀB_k with
+/// D_u = W_Δu + ρI. The two forms solve the same iteration and differ in rounding.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum StateStep {
-    /// Multiply by the dense nb × nb inverse H_k (nb² multiply-adds per stage).
+pub enum StepForm {
+    /// Multiply by the dense inverse (nb² multiply-adds per stage for H_k, nu² for M_k).
     Dense,
-    /// Woodbury: H_k = D⁻¹ − D⁻¹G_kᵀ S_k⁻¹ G_k D⁻¹ with the nx × nx S_k = ρ⁻¹I + G_k D⁻¹G_kᵀ,
-    /// applied through the (sparse) A_k, B_k and a dense S_k⁻¹: nx² + 2·nnz(G_k) + 2·nb
-    /// operations per stage, and an nx × nx factor per stage instead of an nb × nb one
-    /// (centroidal model: 81 + 84 + 42 against 441; see `mpc/README.md`, design decision 15).
+    /// Woodbury: (D + ρGᵀG)⁻¹ = D⁻¹ − D⁻¹Gᵀ S⁻¹ G D⁻¹ with the nx × nx S = ρ⁻¹I + G D⁻¹Gᵀ,
+    /// applied through the (sparse) A_k, B_k and a dense S⁻¹, with an nx × nx factor per stage.
+    /// The x̄ step: nx² + 2·nnz(G_k) + 2·nb operations per stage instead of nb² (centroidal
+    /// model: 81 + 84 + 42 against 441; `mpc/README.md`, design decision 15); the Δu step:
+    /// nx² + 2·nnz(B_k) + 2·nu instead of nu² (81 + 60 + 24 against 144; design decision 16).
     LowRank,
 }
 
@@ -125,7 +136,8 @@ impl Default for PiMpcSettings {
             rho_adapt_interval: 25,
             rho_adapt_tolerance: 5.0,
             relaxation: 1.0,
-            state_step: StateStep::LowRank,
+            state_step: StepForm::LowRank,
+            input_step: StepForm::Dense,
         }
     }
 }
@@ -668,8 +680,10 @@ struct Scratch<T: Real> {
     d: Dims,
     /// AVX2 + FMA available (run-time detection).
     fma: bool,
-    /// The x̄ step through the low-rank (Woodbury) form of H_k ([`StateStep::LowRank`]).
+    /// The x̄ step through the low-rank (Woodbury) form of H_k ([`StepForm::LowRank`]).
     low_rank: bool,
+    /// The Δu step through the low-rank (Woodbury) form of M_k ([`PiMpcSettings::input_step`]).
+    low_rank_u: bool,
     ngroups: usize,
     // scaling
     sx: Vec<Lane<T>>, // nb: x̄ = s ∘ x̃
@@ -693,6 +707,10 @@ struct Scratch<T: Real> {
     ds: Vec<Lane<T>>,    // (n-1) * nx
     lm: Vec<Lane<T>>,    // n * tri(nu)
     dm: Vec<Lane<T>>,    // n * nu
+    wdu: Vec<Lane<T>>,   // nu, ρD_u⁻¹ of the low-rank Δu step
+    sinvu: Vec<Lane<T>>, // n * nx * nx, dense −(ρS_k)⁻¹ of the low-rank Δu step
+    lsu: Vec<Lane<T>>,   // tri(nx) (setup)
+    dsu: Vec<Lane<T>>,   // nx (setup)
     lo: Vec<Lane<T>>,    // n * nb
     hi: Vec<Lane<T>>,    // n * nb
     mu: Vec<Lane<T>>,    // ngroups
@@ -718,6 +736,7 @@ struct Scratch<T: Real> {
     pminv: Pattern,
     phinv: Pattern,
     psinv: Pattern,
+    psinvu: Pattern,
     ap: Vec<Lane<T>>,
     atp: Vec<Lane<T>>,
     bp: Vec<Lane<T>>,
@@ -725,6 +744,7 @@ struct Scratch<T: Real> {
     minvp: Vec<Lane<T>>,
     hinvp: Vec<Lane<T>>,
     sinvp: Vec<Lane<T>>,
+    sinvup: Vec<Lane<T>>,
     /// Lanes stopped in the current `run`.
     fin: Vec<Option<Finished<T>>>,
 }
@@ -1189,15 +1209,29 @@ fn mat_acc<T: Real, M: Madd>(
 }
 
 impl<T: Real> Scratch<T> {
-    /// Detects the block's nonzero patterns and packs A, Aᵀ, B, Bᵀ, M⁻¹, H⁻¹.
+    /// Detects the block's nonzero patterns and packs A, Aᵀ, B, Bᵀ and the per-stage inverses.
     fn pack(&mut self, sparse: bool) {
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
         self.pa = Pattern::detect(&self.a, n, nx, nx, sparse, &mut self.ap);
         self.pat = Pattern::detect(&self.at, n, nx, nx, sparse, &mut self.atp);
         self.pb = Pattern::detect(&self.b, n, nx, nu, sparse, &mut self.bp);
         self.pbt = Pattern::detect(&self.bt, n, nu, nx, sparse, &mut self.btp);
-        self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
-        self.pack_state_inverse(sparse);
+        self.pack_inverses(sparse);
+    }
+
+    /// Packs the Δu step's per-stage inverse: ρM_k⁻¹ (dense step) or −(ρS_k)⁻¹ (low-rank
+    /// step); the other is left empty.
+    fn pack_input_inverse(&mut self, sparse: bool) {
+        let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
+        if self.low_rank_u {
+            self.psinvu = Pattern::detect(&self.sinvu, n, nx, nx, sparse, &mut self.sinvup);
+            self.pminv = Pattern::default();
+            self.minvp.clear();
+        } else {
+            self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
+            self.psinvu = Pattern::default();
+            self.sinvup.clear();
+        }
     }
 
     /// Packs the x̄ step's per-stage inverse: H_k (dense step) or −S_k⁻¹ (low-rank step); the
@@ -1219,8 +1253,7 @@ impl<T: Real> Scratch<T> {
     /// Re-packs the per-stage inverses after a refactorisation (A, B and their patterns do
     /// not depend on ρ).
     fn pack_inverses(&mut self, sparse: bool) {
-        let (nu, n) = (self.d.nu, self.d.n);
-        self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
+        self.pack_input_inverse(sparse);
         self.pack_state_inverse(sparse);
     }
 
@@ -1241,6 +1274,7 @@ impl<T: Real> Scratch<T> {
             d,
             fma,
             low_rank: true,
+            low_rank_u: true,
             ngroups,
             sx: v(nb),
             a: v(n * nx * nx),
@@ -1262,6 +1296,10 @@ impl<T: Real> Scratch<T> {
             ds: v(n.saturating_sub(1) * nx),
             lm: v(n * tri(nu)),
             dm: v(n * nu),
+            wdu: v(nu),
+            sinvu: v(n * nx * nx),
+            lsu: v(tri(nx)),
+            dsu: v(nx),
             lo: v(n * nb),
             hi: v(n * nb),
             mu: v(ngroups),
@@ -1283,6 +1321,7 @@ impl<T: Real> Scratch<T> {
             pminv: Pattern::default(),
             phinv: Pattern::default(),
             psinv: Pattern::default(),
+            psinvu: Pattern::default(),
             ap: Vec::new(),
             atp: Vec::new(),
             bp: Vec::new(),
@@ -1290,6 +1329,7 @@ impl<T: Real> Scratch<T> {
             minvp: Vec::new(),
             hinvp: Vec::new(),
             sinvp: Vec::new(),
+            sinvup: Vec::new(),
             fin: (0..LANES).map(|_| None).collect(),
         }
     }
@@ -1483,8 +1523,9 @@ impl<T: Real> Scratch<T> {
         self.factor_impl(rho);
     }
 
-    /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1), the terminal diagonal
-    /// (Q̄_N + ρI)⁻¹, and Cholesky of W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1).
+    /// Per-stage factors: Cholesky of Q̄_k + ρI + ρĀ_kᵀĀ_k (k = 1…N−1; or the low-rank form's,
+    /// [`Self::factor_low_rank`]), the terminal diagonal (Q̄_N + ρI)⁻¹, and Cholesky of
+    /// W_Δu + ρ(B_kᵀB_k + I) (k = 0…N−1; or the low-rank form's, [`Self::factor_input_low_rank`]).
     #[inline(always)]
     fn factor_impl(&mut self, rho: &Lane<T>) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
@@ -1492,7 +1533,7 @@ impl<T: Real> Scratch<T> {
         // the Gram matrices below read the columns of A_k, B_k as the rows of Aᵀ_k, Bᵀ_k
         self.transpose_ab();
         // input factors
-        for k in 0..n {
+        for k in 0..if self.low_rank_u { 0 } else { n } {
             let btk = &self.bt[k * nu * nx..(k + 1) * nu * nx];
             let m = &mut self.mat[..nu * nu];
             // symmetric: the lower triangle, mirrored (x·y = y·x exactly, same summation order)
@@ -1523,6 +1564,9 @@ impl<T: Real> Scratch<T> {
                 &mut self.lm[k * tri(nu)..(k + 1) * tri(nu)],
                 &mut self.dm[k * nu..(k + 1) * nu],
             );
+        }
+        if self.low_rank_u {
+            self.factor_input_low_rank(rho);
         }
         if self.low_rank {
             self.factor_low_rank(rho);
@@ -1578,7 +1622,7 @@ impl<T: Real> Scratch<T> {
             }
         }
         // dense inverses from the factors (one solve per unit vector; symmetric)
-        for k in 0..n {
+        for k in 0..if self.low_rank_u { 0 } else { n } {
             dense_inverse(
                 &self.lm[k * tri(nu)..(k + 1) * tri(nu)],
                 &self.dm[k * nu..(k + 1) * nu],
@@ -1664,6 +1708,49 @@ impl<T: Real> Scratch<T> {
                 out,
                 &mut self.t1[..nx],
             );
+            for m in out.iter_mut() {
+                let mi = *m;
+                *m = lanes(|l| -mi[l]);
+            }
+        }
+    }
+
+    /// The low-rank Δu step's factors (k = 0…N−1): ŵ = ρD_u⁻¹ with D_u = W_Δu + ρI, and the
+    /// dense −(ρS_k)⁻¹ of ρS_k = I + B_k diag(ŵ) B_kᵀ (Cholesky, then one solve per unit
+    /// vector). ρS_k = I + (a positive semidefinite matrix), so its factor cannot break down.
+    #[inline(always)]
+    fn factor_input_low_rank(&mut self, rho: &Lane<T>) {
+        let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
+        let zero = [T::ZERO; LANES];
+        for (w, r) in self.wdu.iter_mut().zip(&self.wrate) {
+            let r = *r;
+            *w = lanes(|l| rho[l] / (r[l] + rho[l]));
+        }
+        for k in 0..n {
+            let bk = &self.b[k * nx * nu..(k + 1) * nx * nu];
+            let m = &mut self.mat[..nx * nx];
+            // symmetric: the lower triangle, mirrored
+            for i in 0..nx {
+                for j in 0..=i {
+                    let mut acc = zero;
+                    let (bi, bj) = (&bk[i * nu..(i + 1) * nu], &bk[j * nu..(j + 1) * nu]);
+                    for ((x, y), w) in bi.iter().zip(bj).zip(&self.wdu) {
+                        for l in 0..LANES {
+                            acc[l] += x[l] * y[l] * w[l];
+                        }
+                    }
+                    if i == j {
+                        for l in 0..LANES {
+                            acc[l] += T::ONE;
+                        }
+                    }
+                    m[i * nx + j] = acc;
+                    m[j * nx + i] = acc;
+                }
+            }
+            chol_factor(&self.mat[..nx * nx], nx, &mut self.lsu, &mut self.dsu);
+            let out = &mut self.sinvu[k * nx * nx..(k + 1) * nx * nx];
+            dense_inverse(&self.lsu, &self.dsu, out, &mut self.t1[..nx]);
             for m in out.iter_mut() {
                 let mi = *m;
                 *m = lanes(|l| -mi[l]);
@@ -1781,7 +1868,50 @@ impl<T: Real> Scratch<T> {
             let h1 = &*h1;
             let hs = |slot: usize| slot * nb..(slot + 1) * nb;
             // block 1a: Δu_s = (ρM_s⁻¹) B̄_sᵀ (v̂_s − β̂_s) (ρ folded into the stored inverse)
-            {
+            if self.low_rank_u {
+                // w = v̂ − β̂ = (w_x, w_u); Woodbury with B D_u⁻¹Bᵀ = S − ρ⁻¹I folds the Bᵀw_x
+                // term: Δu = ŵ ∘ (w_u − B_sᵀ(ρS_s)⁻¹(B_s(ŵ ∘ w_u) − w_x)), ŵ = ρD_u⁻¹
+                let (v, be) = (&h0[hs(SLOT_V)], &h0[hs(SLOT_BE)]);
+                let (vx, vu) = v.split_at(nx);
+                let (bx, bu) = be.split_at(nx);
+                let g = &mut self.t1[..nx];
+                for ((gi, vi), bi) in g.iter_mut().zip(vx).zip(bx) {
+                    let (vi, bi) = (*vi, *bi);
+                    *gi = lanes(|l| bi[l] - vi[l]);
+                }
+                let t = &mut self.t2[..nu];
+                let du = &mut self.du[s * nu..(s + 1) * nu];
+                for (((ti, d), vi), (bi, w)) in t
+                    .iter_mut()
+                    .zip(du.iter_mut())
+                    .zip(vu)
+                    .zip(bu.iter().zip(&self.wdu))
+                {
+                    let (vi, bi, w) = (*vi, *bi, *w);
+                    *ti = lanes(|l| vi[l] - bi[l]);
+                    let tv = *ti;
+                    *d = lanes(|l| w[l] * tv[l]);
+                }
+                // t1 = B_s(ŵ ∘ w_u) − w_x, t3 = −(ρS_s)⁻¹ t1, t2 = w_u + B_sᵀ t3
+                mat_acc::<T, M>(g, &self.pb, &self.bp, &self.b, s, du);
+                let y = &mut self.t3[..nx];
+                for x in y.iter_mut() {
+                    *x = zero;
+                }
+                mat_acc::<T, M>(
+                    y,
+                    &self.psinvu,
+                    &self.sinvup,
+                    &self.sinvu,
+                    s,
+                    &self.t1[..nx],
+                );
+                mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, &self.t3[..nx]);
+                for ((d, ti), w) in du.iter_mut().zip(t.iter()).zip(&self.wdu) {
+                    let (tv, w) = (*ti, *w);
+                    *d = lanes(|l| w[l] * tv[l]);
+                }
+            } else {
                 // w = v̂ − β̂: its state rows into t1, its input rows straight into t2 (no
                 // small copies: each is a libc memcpy call)
                 let w = &mut self.t1[..nx];
@@ -2055,7 +2185,8 @@ impl<T: Real> Scratch<T> {
     ) -> Ctl<T> {
         debug_assert_eq!(groups.len(), self.ngroups);
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
-        self.low_rank = settings.state_step == StateStep::LowRank;
+        self.low_rank = settings.state_step == StepForm::LowRank;
+        self.low_rank_u = settings.input_step == StepForm::LowRank;
         let ok = self.load(settings, groups, probs);
         self.factor(&rho);
         self.pack(settings.sparse_kernels);

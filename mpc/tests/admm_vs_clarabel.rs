@@ -4,6 +4,12 @@ use common::*;
 use mpcrl_mpc::centroidal::build_centroidal_problem;
 use mpcrl_mpc::*;
 
+/// The default forms of the x̄ and the Δu step.
+fn default_steps() -> (StepForm, StepForm) {
+    let d = PiMpcSettings::default();
+    (d.state_step, d.input_step)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn tight<T: Real>(
     n_env: usize,
@@ -13,7 +19,7 @@ fn tight<T: Real>(
     rho: f64,
     eps: f64,
     iters: u32,
-    state_step: StateStep,
+    (state_step, input_step): (StepForm, StepForm),
 ) -> PiMpcSolver<T> {
     PiMpcSolver::<T>::new(
         PiMpcSettings {
@@ -21,6 +27,7 @@ fn tight<T: Real>(
             eps,
             max_iter: iters,
             state_step,
+            input_step,
             ..Default::default()
         },
         n_env,
@@ -63,26 +70,31 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
         .filter(|u| (u.abs() - 0.5).abs() < 1e-6)
         .count();
     assert!(active > 10, "only {active} active bounds");
-    for state_step in [StateStep::LowRank, StateStep::Dense] {
-        let mut s64 = tight::<f64>(envs, nx, nu, n, 1.0, 1e-10, 20_000, state_step);
+    // the defaults (low-rank x̄ step, dense Δu step) and the other form of each step
+    for steps in [
+        (StepForm::LowRank, StepForm::Dense),
+        (StepForm::Dense, StepForm::LowRank),
+    ] {
+        let mut s64 = tight::<f64>(envs, nx, nu, n, 1.0, 1e-10, 20_000, steps);
         let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
         for (a, r) in sols.iter().zip(&refs) {
-            assert_eq!(a.status, SolveStatus::Solved, "{state_step:?}");
+            assert_eq!(a.status, SolveStatus::Solved, "{steps:?}");
             let (du, dx) = (max_abs_diff(&a.u, &r.u), max_abs_diff(&a.x, &r.x));
-            assert!(du < 1e-5, "{state_step:?}: u diff {du}");
-            assert!(dx < 1e-5, "{state_step:?}: x diff {dx}");
+            assert!(du < 1e-5, "{steps:?}: u diff {du}");
+            assert!(dx < 1e-5, "{steps:?}: x diff {dx}");
         }
     }
-    for (portable_kernels, state_step) in [
-        (false, StateStep::LowRank),
-        (true, StateStep::LowRank),
-        (false, StateStep::Dense),
+    for (portable_kernels, (state_step, input_step)) in [
+        (false, (StepForm::LowRank, StepForm::Dense)),
+        (true, (StepForm::LowRank, StepForm::Dense)),
+        (false, (StepForm::Dense, StepForm::LowRank)),
     ] {
         let settings = PiMpcSettings {
             eps: 1e-5,
             max_iter: 20_000,
             portable_kernels,
             state_step,
+            input_step,
             ..Default::default()
         };
         let mut s32 = PiMpcSolver::<f32>::new(settings, envs, nx, nu, n).unwrap();
@@ -90,12 +102,12 @@ fn random_ltv_matches_clarabel_f64_and_f32() {
         for (a, r) in sols.iter().zip(&refs) {
             assert!(
                 max_abs_diff(&a.u, &r.u) < 2e-3,
-                "{state_step:?} f32 u diff {}",
+                "{state_step:?}/{input_step:?} f32 u diff {}",
                 max_abs_diff(&a.u, &r.u)
             );
             assert!(
                 max_abs_diff(&a.x, &r.x) < 2e-3,
-                "{state_step:?} f32 x diff {}",
+                "{state_step:?}/{input_step:?} f32 x diff {}",
                 max_abs_diff(&a.x, &r.x)
             );
         }
@@ -119,73 +131,158 @@ fn centroidal_matches_clarabel_f64_and_f32() {
         .collect();
     let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
     assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
-    for state_step in [StateStep::LowRank, StateStep::Dense] {
+    for steps in [
+        (StepForm::LowRank, StepForm::Dense),
+        (StepForm::Dense, StepForm::LowRank),
+    ] {
         // f64 at residual 1e-7: first input within 1e-4 (relative), CoM trajectory within 0.1 mm
-        let mut s64 = tight::<f64>(envs, 9, 12, 10, 30.0, 1e-7, 30_000, state_step);
+        let mut s64 = tight::<f64>(envs, 9, 12, 10, 30.0, 1e-7, 30_000, steps);
         let sols = s64.solve(&probs, WarmStart::Cold).unwrap();
         for (a, r) in sols.iter().zip(&refs) {
             assert_eq!(
                 a.status,
                 SolveStatus::Solved,
-                "{state_step:?}: residual {}",
+                "{steps:?}: residual {}",
                 a.residual
             );
-            assert!(
-                rel_u0(a, r) < 1e-4,
-                "{state_step:?}: rel u0 {}",
-                rel_u0(a, r)
-            );
-            assert!(
-                com_err(a, r) < 1e-4,
-                "{state_step:?}: com {}",
-                com_err(a, r)
-            );
+            assert!(rel_u0(a, r) < 1e-4, "{steps:?}: rel u0 {}", rel_u0(a, r));
+            assert!(com_err(a, r) < 1e-4, "{steps:?}: com {}", com_err(a, r));
         }
         // f32 at residual 1e-5: first input within 5e-3 (relative), CoM within 1 mm
-        let mut s32 = tight::<f32>(envs, 9, 12, 10, 30.0, 1e-5, 30_000, state_step);
+        let mut s32 = tight::<f32>(envs, 9, 12, 10, 30.0, 1e-5, 30_000, steps);
         let sols = s32.solve(&probs, WarmStart::Cold).unwrap();
         for (a, r) in sols.iter().zip(&refs) {
             assert!(
                 rel_u0(a, r) < 5e-3,
-                "{state_step:?}: f32 rel u0 {} (status {:?}, residual {})",
+                "{steps:?}: f32 rel u0 {} (status {:?}, residual {})",
                 rel_u0(a, r),
                 a.status,
                 a.residual
             );
-            assert!(
-                com_err(a, r) < 1e-3,
-                "{state_step:?}: f32 com {}",
-                com_err(a, r)
-            );
+            assert!(com_err(a, r) < 1e-3, "{steps:?}: f32 com {}", com_err(a, r));
         }
     }
 }
 
-/// The low-rank (Woodbury) and the dense x̄ step are the same iteration in exact arithmetic:
-/// after a fixed number of f64 iterations from zero, on problems with dense A_k, B_k (random
-/// LTV) and with sparse ones (centroidal), their iterates differ only by rounding.
+/// Centroidal problems of the 18-input hands model: both hands in contact 0.4 m in front of
+/// the CoM, 0.2 m to each side.
+fn hands_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
+    let params = CentroidalParams {
+        with_hands: true,
+        ..CentroidalParams::themis()
+    };
+    let mut rng = Rng(seed);
+    (0..envs)
+        .map(|_| {
+            let mut inp = random_centroidal_input(&mut rng, &params);
+            let (s, c) = inp.base_yaw_rad.sin_cos();
+            let com = inp.com_world_m;
+            for (hand, side) in inp.hands.iter_mut().zip([1.0f32, -1.0]) {
+                hand.pos_world_m = [
+                    com[0] + 0.4 * c - 0.2 * side * s,
+                    com[1] + 0.4 * s + 0.2 * side * c,
+                    com[2],
+                ];
+                hand.in_contact = true;
+            }
+            build_centroidal_problem(&params, &inp, &[0.0; 18]).0
+        })
+        .collect()
+}
+
+/// The 18-input hands model (nu = 2nx, where the low-rank Δu step pays): both Δu forms
+/// against Clarabel, f64 and f32. With 18 inputs B_k has a 9-dimensional null space and only
+/// the small force weights fix the split between hands and feet: u₀ agrees with Clarabel to
+/// 1.1e-3 (relative) at every residual from 1e-5 to 1e-9 (measured, both precisions), while
+/// the CoM trajectory agrees to 6e-7 m. The bounds are the accuracy target for u₀ and
+/// the 12-input test's for the CoM.
 #[test]
-fn low_rank_and_dense_state_steps_take_the_same_iterates() {
+fn hands_model_matches_clarabel_with_both_input_steps() {
+    let probs = hands_batch(29, 8);
+    let refs = solve_clarabel_batch(&probs, &ClarabelSettings::default()).unwrap();
+    assert!(refs.iter().all(|r| r.status == SolveStatus::Solved));
+    // the hands must carry force in the reference, or the hand columns of B would not matter
+    let hand_force = refs
+        .iter()
+        .map(|r| r.u[0][12..].iter().map(|v| v.abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    assert!(hand_force > 1.0, "hand force {hand_force} N");
+    // the planner's ρ and input scaling: at ρ = 30, scale 1 (the 12-input test's) some envs
+    // need more than 30 000 iterations to reach 1e-7 here
+    let solver = |eps: f64, input_step| PiMpcSettings {
+        rho: 3.0,
+        input_scale: 0.05,
+        eps,
+        max_iter: 30_000,
+        input_step,
+        ..PiMpcSettings::default()
+    };
+    for input_step in [StepForm::Dense, StepForm::LowRank] {
+        let mut s64 = PiMpcSolver::<f64>::new(solver(1e-7, input_step), 8, 9, 18, 10).unwrap();
+        for (a, r) in s64
+            .solve(&probs, WarmStart::Cold)
+            .unwrap()
+            .iter()
+            .zip(&refs)
+        {
+            assert_eq!(a.status, SolveStatus::Solved, "{input_step:?}");
+            let (u0, com) = (rel_u0(a, r), com_err(a, r));
+            assert!(u0 < 5e-3, "{input_step:?}: rel u0 {u0}");
+            assert!(com < 1e-4, "{input_step:?}: com {com}");
+        }
+        let mut s32 = PiMpcSolver::<f32>::new(solver(1e-5, input_step), 8, 9, 18, 10).unwrap();
+        for (a, r) in s32
+            .solve(&probs, WarmStart::Cold)
+            .unwrap()
+            .iter()
+            .zip(&refs)
+        {
+            assert_eq!(a.status, SolveStatus::Solved, "{input_step:?} f32");
+            let (u0, com) = (rel_u0(a, r), com_err(a, r));
+            assert!(u0 < 5e-3, "{input_step:?}: f32 rel u0 {u0}");
+            assert!(com < 1e-3, "{input_step:?}: f32 com {com}");
+        }
+    }
+}
+
+/// The low-rank (Woodbury) and the dense forms of the x̄ and the Δu step are the same
+/// iteration in exact arithmetic: after a fixed number of f64 iterations from zero, on problems
+/// with dense A_k, B_k (random LTV) and with sparse ones (centroidal, 12 and 18 inputs), the
+/// iterates of every combination differ from the all-dense one only by rounding.
+#[test]
+fn low_rank_and_dense_steps_take_the_same_iterates() {
     let mut rng = Rng(23);
     let ltv: Vec<MpcProblem> = (0..9).map(|_| random_ltv(&mut rng, 4, 2, 6)).collect();
     let cen = centroidal_batch(3, 9);
-    for (probs, nx, nu, n, rho) in [(&ltv, 4, 2, 6, 1.0), (&cen, 9, 12, 10, 3.0)] {
-        let solve = |state_step| {
-            let mut s = tight::<f64>(probs.len(), nx, nu, n, rho, 0.0, 60, state_step);
+    let hands = hands_batch(31, 9);
+    for (probs, nx, nu, n, rho) in [
+        (&ltv, 4, 2, 6, 1.0),
+        (&cen, 9, 12, 10, 3.0),
+        (&hands, 9, 18, 10, 3.0),
+    ] {
+        let solve = |steps| {
+            let mut s = tight::<f64>(probs.len(), nx, nu, n, rho, 0.0, 60, steps);
             s.solve(probs, WarmStart::Cold).unwrap().to_vec()
         };
-        let (lr, de) = (solve(StateStep::LowRank), solve(StateStep::Dense));
+        let de = solve((StepForm::Dense, StepForm::Dense));
         let scale = de
             .iter()
             .flat_map(|s| s.u.iter().chain(&s.x).flatten())
             .fold(0.0f64, |m, v| m.max(v.abs()));
-        for (a, b) in lr.iter().zip(&de) {
-            assert_eq!(a.iterations, 60);
-            let (du, dx) = (max_abs_diff(&a.u, &b.u), max_abs_diff(&a.x, &b.x));
-            assert!(
-                du <= 1e-9 * scale && dx <= 1e-9 * scale,
-                "nx {nx}: u {du}, x {dx}, scale {scale}"
-            );
+        for steps in [
+            (StepForm::LowRank, StepForm::LowRank),
+            (StepForm::LowRank, StepForm::Dense),
+            (StepForm::Dense, StepForm::LowRank),
+        ] {
+            let lr = solve(steps);
+            for (a, b) in lr.iter().zip(&de) {
+                assert_eq!(a.iterations, 60);
+                let (du, dx) = (max_abs_diff(&a.u, &b.u), max_abs_diff(&a.x, &b.x));
+                assert!(
+                    du <= 1e-9 * scale && dx <= 1e-9 * scale,
+                    "nx {nx}, {steps:?}: u {du}, x {dx}, scale {scale}"
+                );
+            }
         }
         // and the iterates are not trivially equal: the test would notice a step that is
         // ignored (both zero) — 60 iterations move far from the zero start
@@ -233,7 +330,7 @@ fn scalar_problem_has_the_hand_computed_solution() {
             "clarabel {} vs {expect_u}",
             c.u[0][0]
         );
-        let mut s = tight::<f64>(1, 1, 1, 1, 1.0, 1e-12, 10_000, StateStep::LowRank);
+        let mut s = tight::<f64>(1, 1, 1, 1, 1.0, 1e-12, 10_000, default_steps());
         let sol = &s.solve(std::slice::from_ref(&p), WarmStart::Cold).unwrap()[0];
         assert!(
             (sol.u[0][0] - expect_u).abs() < 1e-8,
@@ -308,12 +405,12 @@ fn friction_cones_are_satisfied_and_match_clarabel() {
         assert_eq!(c.status, SolveStatus::Solved);
         for precision in ["f64", "f32"] {
             let sol = if precision == "f64" {
-                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000, StateStep::LowRank)
+                tight::<f64>(1, 5, 3, 6, 1.0, 1e-10, 50_000, default_steps())
                     .solve(std::slice::from_ref(&p), WarmStart::Cold)
                     .unwrap()[0]
                     .clone()
             } else {
-                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000, StateStep::LowRank)
+                tight::<f32>(1, 5, 3, 6, 1.0, 1e-6, 50_000, default_steps())
                     .solve(std::slice::from_ref(&p), WarmStart::Cold)
                     .unwrap()[0]
                     .clone()

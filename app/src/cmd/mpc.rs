@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use clap::{Args, Subcommand, ValueEnum};
 use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
 use mpcrl_mpc::io::{Backend, check_against_reference, read_batch, solve_batch, write_solutions};
-use mpcrl_mpc::{PiMpcSettings, StateStep};
+use mpcrl_mpc::{PiMpcSettings, StepForm};
 
 #[derive(Debug, Subcommand)]
 pub enum MpcCommand {
@@ -22,20 +22,21 @@ pub enum SolverArg {
     Clarabel,
 }
 
-/// How the pi^n MPC x-bar step applies H_k (mpc/README.md, design decision 15).
+/// How a pi^n MPC step applies its per-stage inverse, H_k for the x-bar step, M_k for the
+/// delta-u step (mpc/README.md, design decisions 15 and 16).
 #[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum StateStepArg {
-    /// Woodbury form through A_k, B_k and an nx x nx inverse (default).
+pub enum StepFormArg {
+    /// Woodbury form through A_k, B_k and an nx x nx inverse.
     LowRank,
-    /// Dense nb x nb inverse.
+    /// Dense inverse (nb x nb for H_k, nu x nu for M_k).
     Dense,
 }
 
-impl From<StateStepArg> for StateStep {
-    fn from(a: StateStepArg) -> Self {
+impl From<StepFormArg> for StepForm {
+    fn from(a: StepFormArg) -> Self {
         match a {
-            StateStepArg::LowRank => StateStep::LowRank,
-            StateStepArg::Dense => StateStep::Dense,
+            StepFormArg::LowRank => StepForm::LowRank,
+            StepFormArg::Dense => StepForm::Dense,
         }
     }
 }
@@ -81,7 +82,10 @@ pub struct SolveArgs {
     adaptive_rho: bool,
     /// How the x-bar step applies H_k.
     #[arg(long, value_enum, default_value = "low-rank")]
-    state_step: StateStepArg,
+    state_step: StepFormArg,
+    /// How the delta-u step applies M_k (low-rank pays with many inputs, e.g. hands).
+    #[arg(long, value_enum, default_value = "dense")]
+    input_step: StepFormArg,
     /// Also solve with Clarabel and print the per-env differences.
     #[arg(long)]
     check: bool,
@@ -111,6 +115,7 @@ impl SolveArgs {
             relaxation: self.relaxation,
             adaptive_rho: self.adaptive_rho,
             state_step: self.state_step.into(),
+            input_step: self.input_step.into(),
             ..PiMpcSettings::default()
         };
         let t = std::time::Instant::now();
@@ -187,7 +192,10 @@ pub struct BenchMpcArgs {
     adaptive_rho: bool,
     /// How the x-bar step applies H_k in both solves.
     #[arg(long, value_enum, default_value = "low-rank")]
-    state_step: StateStepArg,
+    state_step: StepFormArg,
+    /// How the delta-u step applies M_k in both solves.
+    #[arg(long, value_enum, default_value = "dense")]
+    input_step: StepFormArg,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.
     #[arg(long, default_value_t = 64)]
     clarabel_sample: usize,
@@ -211,6 +219,7 @@ impl BenchMpcArgs {
             relaxation: self.relaxation,
             adaptive_rho: self.adaptive_rho,
             state_step: self.state_step.into(),
+            input_step: self.input_step.into(),
             clarabel_sample: self.clarabel_sample,
             seed: self.seed,
         };
