@@ -90,8 +90,8 @@ pub struct PiMpcSettings {
     /// How the x̄ step applies H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹ (default `low_rank`).
     pub state_step: StepForm,
     /// How the Δu step applies ρM_k⁻¹ = ρ(W_Δu + ρI + ρB_kᵀB_k)⁻¹ (default `dense`). The
-    /// low-rank form pays where nu is large against nx: with the 18-input hands model it is
-    /// 8–17 % faster at N = 30–50 and about even at N = 10; with 12 inputs it is even or slower
+    /// low-rank form pays where nu is large against nx: with the 18-input hands model it took
+    /// 8–22 % less CPU at N = 30–50 and about the same at N = 10; with 12 inputs it is even
     /// (`mpc/README.md`, design decision 16).
     pub input_step: StepForm,
 }
