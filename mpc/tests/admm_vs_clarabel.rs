@@ -193,8 +193,8 @@ fn hands_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
 /// The 18-input hands model (nu = 2nx, where the low-rank Δu step pays): both Δu forms
 /// against Clarabel, f64 and f32. With 18 inputs B_k has a 9-dimensional null space and only
 /// the small force weights fix the split between hands and feet: u₀ agrees with Clarabel to
-/// 1.1e-3 (relative) at every residual from 1e-5 to 1e-9 (measured, both precisions), while
-/// the CoM trajectory agrees to 6e-7 m. The bounds are the accuracy target for u₀ and
+/// 1.1e-3 (relative) at every residual from 1e-5 to 1e-9 (measured with the dense Δu step,
+/// f64 and f32), while the CoM trajectory agrees to 6e-7 m. The bounds are the accuracy target for u₀ and
 /// the 12-input test's for the CoM.
 #[test]
 fn hands_model_matches_clarabel_with_both_input_steps() {
