@@ -703,14 +703,12 @@ struct Scratch<T: Real> {
     hn: Vec<Lane<T>>,    // nb, inverse of the terminal diagonal
     wd: Vec<Lane<T>>,    // (n-1) * nb, D_k⁻¹ of the low-rank x̄ step
     sinv: Vec<Lane<T>>,  // (n-1) * nx * nx, dense −S_k⁻¹ of the low-rank x̄ step
-    ls: Vec<Lane<T>>,    // (n-1) * tri(nx)
-    ds: Vec<Lane<T>>,    // (n-1) * nx
+    ls: Vec<Lane<T>>,    // tri(nx), a low-rank step's factor (setup)
+    ds: Vec<Lane<T>>,    // nx (setup)
     lm: Vec<Lane<T>>,    // n * tri(nu)
     dm: Vec<Lane<T>>,    // n * nu
     wdu: Vec<Lane<T>>,   // nu, ρD_u⁻¹ of the low-rank Δu step
     sinvu: Vec<Lane<T>>, // n * nx * nx, dense −(ρS_k)⁻¹ of the low-rank Δu step
-    lsu: Vec<Lane<T>>,   // tri(nx) (setup)
-    dsu: Vec<Lane<T>>,   // nx (setup)
     lo: Vec<Lane<T>>,    // n * nb
     hi: Vec<Lane<T>>,    // n * nb
     mu: Vec<Lane<T>>,    // ngroups
@@ -860,6 +858,24 @@ fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], c
             }
         }
         *yi = acc;
+    }
+}
+
+/// −M⁻¹ of the symmetric positive definite n × n matrix `m` (n = `tmp.len()`) into `out`:
+/// the Cholesky factor into `factor` (tri(n) and n lanes), then [`dense_inverse`], negated.
+#[inline(always)]
+fn neg_spd_inverse<T: Real>(
+    m: &[Lane<T>],
+    factor: (&mut [Lane<T>], &mut [Lane<T>]),
+    out: &mut [Lane<T>],
+    tmp: &mut [Lane<T>],
+) {
+    let (lp, dinv) = factor;
+    chol_factor(m, tmp.len(), lp, dinv);
+    dense_inverse(lp, dinv, out, tmp);
+    for v in out.iter_mut() {
+        let vi = *v;
+        *v = lanes(|l| -vi[l]);
     }
 }
 
@@ -1292,14 +1308,12 @@ impl<T: Real> Scratch<T> {
             hn: v(nb),
             wd: v(n.saturating_sub(1) * nb),
             sinv: v(n.saturating_sub(1) * nx * nx),
-            ls: v(n.saturating_sub(1) * tri(nx)),
-            ds: v(n.saturating_sub(1) * nx),
+            ls: v(tri(nx)),
+            ds: v(nx),
             lm: v(n * tri(nu)),
             dm: v(n * nu),
             wdu: v(nu),
             sinvu: v(n * nx * nx),
-            lsu: v(tri(nx)),
-            dsu: v(nx),
             lo: v(n * nb),
             hi: v(n * nb),
             mu: v(ngroups),
@@ -1695,23 +1709,12 @@ impl<T: Real> Scratch<T> {
                     m[j * nx + i] = acc;
                 }
             }
-            chol_factor(
+            neg_spd_inverse(
                 &self.mat[..nx * nx],
-                nx,
-                &mut self.ls[s * tri(nx)..(s + 1) * tri(nx)],
-                &mut self.ds[s * nx..(s + 1) * nx],
-            );
-            let out = &mut self.sinv[s * nx * nx..(s + 1) * nx * nx];
-            dense_inverse(
-                &self.ls[s * tri(nx)..(s + 1) * tri(nx)],
-                &self.ds[s * nx..(s + 1) * nx],
-                out,
+                (&mut self.ls, &mut self.ds),
+                &mut self.sinv[s * nx * nx..(s + 1) * nx * nx],
                 &mut self.t1[..nx],
             );
-            for m in out.iter_mut() {
-                let mi = *m;
-                *m = lanes(|l| -mi[l]);
-            }
         }
     }
 
@@ -1748,13 +1751,12 @@ impl<T: Real> Scratch<T> {
                     m[j * nx + i] = acc;
                 }
             }
-            chol_factor(&self.mat[..nx * nx], nx, &mut self.lsu, &mut self.dsu);
-            let out = &mut self.sinvu[k * nx * nx..(k + 1) * nx * nx];
-            dense_inverse(&self.lsu, &self.dsu, out, &mut self.t1[..nx]);
-            for m in out.iter_mut() {
-                let mi = *m;
-                *m = lanes(|l| -mi[l]);
-            }
+            neg_spd_inverse(
+                &self.mat[..nx * nx],
+                (&mut self.ls, &mut self.ds),
+                &mut self.sinvu[k * nx * nx..(k + 1) * nx * nx],
+                &mut self.t1[..nx],
+            );
         }
     }
 
