@@ -2,7 +2,9 @@
 //! [compact_below | off] [horizon] [eps] [low_rank | dense] [low_rank | dense]` (the x̄ step, then the Δu step) — the bench's centroidal family (ρ = 3, input scale 0.05),
 //! a converged cold solve (eps, default the bench's warm tolerance), one MPC step along the plans, then the shifted warm solve
 //! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
-//! the iterations summed over envs (the work an ideal packing would do).
+//! the iterations summed over envs (the work an ideal packing would do). With
+//! `WARM_PROBE_DUMP=<file>` the per-env iteration counts of the last solve are written there
+//! in env order (to count what a compaction threshold costs: `scripts/compaction_sim.py`).
 use mpcrl_mpc::bench::{next_problems, process_cpu_secs, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{CentroidalParams, MpcProblem, PiMpcSettings, PiMpcSolver, StepForm, WarmStart};
@@ -13,7 +15,7 @@ fn main() {
     let arg = |i: usize, d: usize| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
     let (envs, reps) = (arg(1, 4096), arg(2, 5));
     let compact = args.get(3).map(String::as_str) != Some("off");
-    let compact_below = arg(3, 4);
+    let compact_below = arg(3, PiMpcSettings::default().compact_below);
     let horizon = arg(4, 10);
     let eps: f64 = args
         .get(5)
@@ -64,6 +66,14 @@ fn main() {
         wall.push(t.elapsed().as_secs_f64());
         cpu.push(process_cpu_secs() - c);
         iters = sols.iter().map(|s| s.iterations).collect();
+    }
+    // WARM_PROBE_DUMP=<file>: the per-env iteration counts in env order, one per line (for
+    // simulating packing policies offline)
+    if let Ok(path) = std::env::var("WARM_PROBE_DUMP") {
+        let text: String = iters.iter().map(|i| format!("{i}\n")).collect();
+        if let Err(e) = std::fs::write(&path, text) {
+            eprintln!("{path}: {e}");
+        }
     }
     cpu.sort_by(f64::total_cmp);
     wall.sort_by(f64::total_cmp);

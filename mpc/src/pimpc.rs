@@ -61,12 +61,13 @@ pub struct PiMpcSettings {
     /// 4.7 → 1.0 mm; at N = 50 it is worse, see `mpc/README.md`); it can violate state boxes by
     /// the remaining ADMM error, the copy z cannot.
     pub rollout_states: bool,
-    /// Re-pack still-running envs into full blocks when half of a block has stopped (default
-    /// true), so a residual-stopped batch costs about its median env, not its slowest one.
+    /// Re-pack still-running envs into full blocks once most of a block has stopped (default
+    /// true; see `compact_below`), so a residual-stopped batch costs about its median env,
+    /// not its slowest one.
     /// Results do not change (each env's arithmetic is independent of its block).
     pub compact: bool,
     /// With `compact`, a block hands on its running envs once at most this many of its
-    /// [`LANES`] envs still run (default 2; 1…7).
+    /// [`LANES`] envs still run (default 3; 1…7; `mpc/README.md` design decision 17).
     pub compact_below: usize,
     /// Skip the entries of A, B, their transposes and the per-stage inverses that are zero in
     /// every env of a block and every stage (default true; the centroidal B_k is 72 % zeros,
@@ -130,7 +131,7 @@ impl Default for PiMpcSettings {
             input_scale: 1.0,
             rollout_states: true,
             compact: true,
-            compact_below: LANES / 4,
+            compact_below: 3,
             sparse_kernels: true,
             adaptive_rho: false,
             rho_adapt_interval: 25,

@@ -250,6 +250,76 @@ fn adaptive_rho_is_bit_identical_alone_in_a_batch_and_for_any_thread_count() {
     }
 }
 
+/// With ρ adapted every few iterations and a block handing on its running lanes as soon as one
+/// stops, hand-offs fall on iterations where a lane's ρ has just changed: the next round must
+/// resume those lanes with the factors of their new ρ. Every env of the compacted batch (a
+/// cold solve, then a warm one) gets the bits of the uncompacted one, in both precisions.
+/// (Checked to fail when a handed-on lane resumes with the factors of its previous ρ.)
+#[test]
+fn lanes_handed_on_right_after_a_rho_change_resume_with_its_factors() {
+    fn check<T: Real>(probs: &[MpcProblem], interval: u32, eps: f64) -> usize {
+        let settings = PiMpcSettings {
+            rho: 3.0,
+            input_scale: 0.05,
+            eps,
+            max_iter: 400,
+            adaptive_rho: true,
+            rho_adapt_interval: interval,
+            rho_adapt_tolerance: 1.5,
+            relaxation: 1.5,
+            compact: true,
+            compact_below: 7,
+            ..PiMpcSettings::default()
+        };
+        let key = |s: &EnvSolution| {
+            let bits: Vec<u64> =
+                s.u.iter()
+                    .chain(&s.x)
+                    .flatten()
+                    .map(|x| x.to_bits())
+                    .collect();
+            (s.status, s.iterations, s.residual.to_bits(), bits)
+        };
+        let run = |compact: bool| {
+            let s = PiMpcSettings {
+                compact,
+                ..settings
+            };
+            let mut solver = PiMpcSolver::<T>::new(s, probs.len(), 9, 12, 10).unwrap();
+            let cold = solver.solve(probs, WarmStart::Cold).unwrap().to_vec();
+            let warm = solver.solve(probs, WarmStart::Unshifted).unwrap().to_vec();
+            (cold, warm)
+        };
+        let (handed, plain) = (run(true), run(false));
+        for (i, (h, p)) in handed.0.iter().zip(&plain.0).enumerate() {
+            assert_eq!(key(h), key(p), "env {i}: cold, handed on vs uninterrupted");
+        }
+        for (i, (h, p)) in handed.1.iter().zip(&plain.1).enumerate() {
+            assert_eq!(key(h), key(p), "env {i}: warm, handed on vs uninterrupted");
+        }
+        // distinct stop iterations: each is a hand-off in a compacted block
+        let mut its: Vec<u32> = plain
+            .0
+            .iter()
+            .chain(&plain.1)
+            .map(|s| s.iterations)
+            .collect();
+        its.sort_unstable();
+        its.dedup();
+        its.len()
+    }
+    let probs = centroidal_batch(41, 48);
+    let mut distinct = 0;
+    for (interval, eps) in [(5, 1e-3), (10, 1e-3), (5, 1e-2), (10, 1e-2)] {
+        distinct += check::<f32>(&probs, interval, eps);
+        distinct += check::<f64>(&probs, interval, eps);
+    }
+    assert!(
+        distinct >= 40,
+        "the envs should stop at many different iterations (so blocks hand lanes on): {distinct}"
+    );
+}
+
 #[test]
 fn new_settings_are_validated_by_name() {
     for (s, field) in [
