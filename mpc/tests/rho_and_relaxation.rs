@@ -171,15 +171,7 @@ fn adaptive_rho_is_bit_identical_alone_in_a_batch_and_for_any_thread_count() {
         relaxation: 1.5,
         ..PiMpcSettings::default()
     };
-    let key = |s: &EnvSolution| {
-        let bits: Vec<u64> =
-            s.u.iter()
-                .chain(&s.x)
-                .flatten()
-                .map(|x| x.to_bits())
-                .collect();
-        (s.status, s.iterations, s.residual.to_bits(), bits)
-    };
+    let key = solution_bits;
     let run =
         |threads: usize, compact: bool, a: &[MpcProblem], b: &[MpcProblem], c: &[MpcProblem]| {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -271,15 +263,7 @@ fn lanes_handed_on_right_after_a_rho_change_resume_with_its_factors() {
             compact_below: 7,
             ..PiMpcSettings::default()
         };
-        let key = |s: &EnvSolution| {
-            let bits: Vec<u64> =
-                s.u.iter()
-                    .chain(&s.x)
-                    .flatten()
-                    .map(|x| x.to_bits())
-                    .collect();
-            (s.status, s.iterations, s.residual.to_bits(), bits)
-        };
+        let key = solution_bits;
         let run = |compact: bool| {
             let s = PiMpcSettings {
                 compact,

@@ -397,15 +397,7 @@ fn compaction_gives_each_env_its_solo_result() {
         solver.solve(probs1, WarmStart::Cold).unwrap();
         solver.solve(probs2, WarmStart::Unshifted).unwrap().to_vec()
     };
-    let key = |s: &EnvSolution| {
-        let bits: Vec<u64> =
-            s.u.iter()
-                .chain(&s.x)
-                .flatten()
-                .map(|x| x.to_bits())
-                .collect();
-        (s.status, s.iterations, s.residual.to_bits(), bits)
-    };
+    let key = solution_bits;
     let compacted = run(true, &first, &second);
     let plain = run(false, &first, &second);
     let its: Vec<u32> = compacted.iter().map(|s| s.iterations).collect();

@@ -1,7 +1,7 @@
 //! Shared test helpers: a tiny deterministic RNG and problem generators.
 #![allow(dead_code)]
 
-use mpcrl_mpc::{CentroidalInput, CentroidalParams, MpcProblem, Weights};
+use mpcrl_mpc::{CentroidalInput, CentroidalParams, EnvSolution, MpcProblem, SolveStatus, Weights};
 
 /// SplitMix64.
 pub struct Rng(pub u64);
@@ -117,4 +117,16 @@ pub fn centroidal_batch(seed: u64, envs: usize) -> Vec<MpcProblem> {
             .0
         })
         .collect()
+}
+
+/// Every bit a solve returns for one env (status, iterations, residual, inputs and states), for
+/// bit-identity assertions.
+pub fn solution_bits(s: &EnvSolution) -> (SolveStatus, u32, u64, Vec<u64>) {
+    let bits =
+        s.u.iter()
+            .chain(&s.x)
+            .flatten()
+            .map(|x| x.to_bits())
+            .collect();
+    (s.status, s.iterations, s.residual.to_bits(), bits)
 }
