@@ -7,8 +7,8 @@ threshold (`PiMpcSettings::compact_below`) it replays the solver's schedule — 
 blocks of 8 consecutive envs until at most `compact_below` of a block's envs still run (and
 at least one has stopped), later rounds re-pack the running envs in order into full blocks, a
 round with a single block runs to the end — and prints the block-iterations (what the solve
-pays for its iterations), the block setups (round 1: load and factor; later rounds: the
-carried data copied back) and the rounds, against the ideal packing (env-iterations / 8).
+pays for its iterations), the block setups (each loads and factors its block's problems) and
+the rounds, against the ideal packing (env-iterations / 8).
 
 Usage: scripts/compaction_sim.py ITERATIONS_FILE [THRESHOLDS, default 1,2,3,4,5,6]
 """
@@ -50,11 +50,17 @@ def main():
             iterations = [int(line) for line in f if line.strip()]
     except (OSError, ValueError) as e:
         sys.exit(f"{path}: expected one non-negative integer per line ({e})")
-    thresholds = [int(t) for t in (sys.argv[2] if len(sys.argv) > 2 else "1,2,3,4,5,6").split(",")]
+    if not iterations or min(iterations) < 0:
+        sys.exit(f"{path}: expected one non-negative integer per line, at least one line")
+    spec = sys.argv[2] if len(sys.argv) > 2 else "1,2,3,4,5,6"
+    try:
+        thresholds = [int(t) for t in spec.split(",")]
+    except ValueError:
+        sys.exit(f"thresholds {spec!r}: expected comma-separated integers in 1..={LANES - 1}")
     for t in thresholds:
         if not 1 <= t < LANES:
             sys.exit(f"threshold {t}: expected 1..={LANES - 1}")
-    ideal = sum(iterations) / LANES
+    ideal = max(sum(iterations), 1) / LANES
     print(f"{len(iterations)} envs, {sum(iterations)} env-iterations, ideal packing {ideal:.0f} block-iterations")
     print(f"{'compact_below':>13} {'block-iterations':>16} {'vs ideal':>8} {'setups':>6} {'rounds':>6}")
     for t in thresholds:
