@@ -4,32 +4,33 @@
 Input: the per-env iteration counts of one solve, one per line in env order, as written by
 `WARM_PROBE_DUMP=<file> warm_probe …` (mpc/examples/warm_probe.rs). For each compaction
 threshold (`PiMpcSettings::compact_below`) it replays the solver's schedule — round 1 runs the
-blocks of 8 consecutive envs until at most `compact_below` of a block's envs still run (and
+blocks of LANES consecutive envs until at most `compact_below` of a block's envs still run (and
 at least one has stopped), later rounds re-pack the running envs in order into full blocks, a
 round with a single block runs to the end — and prints the block-iterations (what the solve
 pays for its iterations), the block setups (each loads and factors its block's problems) and
-the rounds, against the ideal packing (env-iterations / 8).
+the rounds, against the ideal packing (env-iterations / LANES).
 
-Usage: scripts/compaction_sim.py ITERATIONS_FILE [THRESHOLDS, default 1,2,3,4,5,6]
+Usage: scripts/compaction_sim.py ITERATIONS_FILE [THRESHOLDS, default 1,2,3,4,5,6] [LANES]
+(LANES: envs per block, default 16 = `mpcrl_mpc::LANES`)
 """
 
 import sys
 
-LANES = 8
+DEFAULT_LANES = 16
 
 
-def replay(iterations, compact_below):
+def replay(iterations, compact_below, lanes):
     pending = [(need, 0) for need in iterations]  # (iterations needed, iterations done)
     block_iterations = 0
     setups = 0
     rounds = 0
     while pending:
         rounds += 1
-        blocks = (len(pending) + LANES - 1) // LANES
+        blocks = (len(pending) + lanes - 1) // lanes
         exit_at = compact_below if blocks > 1 else 0
         still = []
         for b in range(blocks):
-            chunk = pending[b * LANES:(b + 1) * LANES]
+            chunk = pending[b * lanes:(b + 1) * lanes]
             setups += 1
             left = sorted(need - done for need, done in chunk)
             # run until at most `exit_at` lanes are left (and at least one lane stopped)
@@ -54,19 +55,25 @@ def main():
         sys.exit(f"{path}: expected one non-negative integer per line, at least one line")
     spec = sys.argv[2] if len(sys.argv) > 2 else "1,2,3,4,5,6"
     try:
+        lanes = int(sys.argv[3]) if len(sys.argv) > 3 else DEFAULT_LANES
+    except ValueError:
+        sys.exit(f"lanes {sys.argv[3]!r}: expected an integer >= 2")
+    if lanes < 2:
+        sys.exit(f"lanes {lanes}: expected an integer >= 2")
+    try:
         thresholds = [int(t) for t in spec.split(",")]
     except ValueError:
-        sys.exit(f"thresholds {spec!r}: expected comma-separated integers in 1..={LANES - 1}")
+        sys.exit(f"thresholds {spec!r}: expected comma-separated integers in 1..={lanes - 1}")
     for t in thresholds:
-        if not 1 <= t < LANES:
-            sys.exit(f"threshold {t}: expected 1..={LANES - 1}")
-    ideal = max(sum(iterations), 1) / LANES
+        if not 1 <= t < lanes:
+            sys.exit(f"threshold {t}: expected 1..={lanes - 1}")
+    ideal = max(sum(iterations), 1) / lanes
     print(f"{len(iterations)} envs, {sum(iterations)} env-iterations, ideal packing {ideal:.0f} block-iterations")
     print(f"{'compact_below':>13} {'block-iterations':>16} {'vs ideal':>8} {'setups':>6} {'rounds':>6}")
     for t in thresholds:
-        bi, setups, rounds = replay(iterations, t)
+        bi, setups, rounds = replay(iterations, t, lanes)
         print(f"{t:>13} {bi:>16} {bi / ideal:>8.3f} {setups:>6} {rounds:>6}")
-    blocks = [max(iterations[i:i + LANES]) for i in range(0, len(iterations), LANES)]
+    blocks = [max(iterations[i:i + lanes]) for i in range(0, len(iterations), lanes)]
     print(f"{'off':>13} {sum(blocks):>16} {sum(blocks) / ideal:>8.3f} {len(blocks):>6} {1:>6}")
 
 

@@ -24,8 +24,10 @@ use crate::float::Real;
 use crate::problem::{ConeKind, MpcProblem, validate_slice};
 use crate::solution::{EnvSolution, SolveStatus};
 
-/// Envs per SoA block (8 f32 = one 256-bit vector).
-pub const LANES: usize = 8;
+/// Envs per SoA block: 16, so each lane operation is two independent 256-bit vector operations
+/// in f32 (four in f64); 16 took ≈ 25 % less CPU than 8 and 32 (`mpc/README.md`, design
+/// decision 18).
+pub const LANES: usize = 16;
 
 type Lane<T> = [T; LANES];
 
@@ -67,7 +69,7 @@ pub struct PiMpcSettings {
     /// Results do not change (each env's arithmetic is independent of its block).
     pub compact: bool,
     /// With `compact`, a block hands on its running envs once at most this many of its
-    /// [`LANES`] envs still run (default 3; 1…7; `mpc/README.md` design decision 17).
+    /// [`LANES`] envs still run (default 6; 1…15; `mpc/README.md` design decisions 17, 18).
     pub compact_below: usize,
     /// Skip the entries of A, B, their transposes and the per-stage inverses that are zero in
     /// every env of a block and every stage (default true; the centroidal B_k is 72 % zeros,
@@ -131,7 +133,7 @@ impl Default for PiMpcSettings {
             input_scale: 1.0,
             rollout_states: true,
             compact: true,
-            compact_below: 3,
+            compact_below: 6,
             sparse_kernels: true,
             adaptive_rho: false,
             rho_adapt_interval: 25,

@@ -260,7 +260,7 @@ fn lanes_handed_on_right_after_a_rho_change_resume_with_its_factors() {
             rho_adapt_tolerance: 1.5,
             relaxation: 1.5,
             compact: true,
-            compact_below: 7,
+            compact_below: LANES - 1,
             ..PiMpcSettings::default()
         };
         let key = solution_bits;

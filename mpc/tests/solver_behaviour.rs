@@ -367,7 +367,7 @@ fn batch_file_solve_and_reference_check() {
 /// alone (one env, one block, no compaction) and of the same batch without compaction.
 #[test]
 fn compaction_gives_each_env_its_solo_result() {
-    let envs = 24; // three blocks of 8
+    let envs = 24; // more than one block (16 lanes: a full one and a part-filled one)
     let first = centroidal_batch(11, envs);
     let other = centroidal_batch(12, envs);
     // even envs re-solve their converged problem (stop within a few iterations), odd envs get
