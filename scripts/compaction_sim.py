@@ -10,7 +10,7 @@ round with a single block runs to the end — and prints the block-iterations (w
 pays for its iterations), the block setups (each loads and factors its block's problems) and
 the rounds, against the ideal packing (env-iterations / LANES).
 
-Usage: scripts/compaction_sim.py ITERATIONS_FILE [THRESHOLDS, default 1,2,3,4,5,6] [LANES]
+Usage: scripts/compaction_sim.py ITERATIONS_FILE [THRESHOLDS, default all of 1..LANES-1] [LANES]
 (LANES: envs per block, default 16 = `mpcrl_mpc::LANES`)
 """
 
@@ -53,13 +53,13 @@ def main():
         sys.exit(f"{path}: expected one non-negative integer per line ({e})")
     if not iterations or min(iterations) < 0:
         sys.exit(f"{path}: expected one non-negative integer per line, at least one line")
-    spec = sys.argv[2] if len(sys.argv) > 2 else "1,2,3,4,5,6"
     try:
         lanes = int(sys.argv[3]) if len(sys.argv) > 3 else DEFAULT_LANES
     except ValueError:
         sys.exit(f"lanes {sys.argv[3]!r}: expected an integer >= 2")
     if lanes < 2:
         sys.exit(f"lanes {lanes}: expected an integer >= 2")
+    spec = sys.argv[2] if len(sys.argv) > 2 else ",".join(str(t) for t in range(1, lanes))
     try:
         thresholds = [int(t) for t in spec.split(",")]
     except ValueError:
