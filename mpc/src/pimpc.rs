@@ -752,8 +752,21 @@ struct Scratch<T: Real> {
 
 /// How the kernels compute a·b + c: separately rounded (portable baseline) or fused (only
 /// inside the AVX2+FMA kernels, where `mul_add` is one instruction).
-trait Madd {
+trait Madd: Sized {
     fn madd<T: Real>(a: T, b: T, c: T) -> T;
+
+    /// y += M_stage x ([`mat_acc_body`] with this multiply-add).
+    #[inline(always)]
+    fn mat_acc<T: Real>(
+        y: &mut [Lane<T>],
+        pat: &Pattern,
+        packed: &[Lane<T>],
+        dense: &[Lane<T>],
+        stage: usize,
+        x: &[Lane<T>],
+    ) {
+        mat_acc_body::<T, Self>(y, pat, packed, dense, stage, x);
+    }
 }
 
 /// a·b + c with two roundings.
@@ -774,6 +787,41 @@ impl Madd for Fused {
     fn madd<T: Real>(a: T, b: T, c: T) -> T {
         a.mul_add(b, c)
     }
+
+    /// One shared out-of-line copy instead of one inlined copy per call site: inlined, the
+    /// unrolled kernels of every width at every call made the iteration ≈ 280 KB of code,
+    /// which does not fit the instruction caches (`mpc/README.md`, design decision 19).
+    #[inline(always)]
+    fn mat_acc<T: Real>(
+        y: &mut [Lane<T>],
+        pat: &Pattern,
+        packed: &[Lane<T>],
+        dense: &[Lane<T>],
+        stage: usize,
+        x: &[Lane<T>],
+    ) {
+        #[allow(unsafe_code)]
+        // SAFETY: `Fused` kernels run only inside `iterate_avx2_fma`, which is entered only
+        // if AVX2 and FMA were detected at run time.
+        unsafe {
+            mat_acc_avx2::<T>(y, pat, packed, dense, stage, x)
+        }
+    }
+}
+
+/// [`mat_acc_body`] with fused multiply-adds, compiled once for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline(never)]
+fn mat_acc_avx2<T: Real>(
+    y: &mut [Lane<T>],
+    pat: &Pattern,
+    packed: &[Lane<T>],
+    dense: &[Lane<T>],
+    stage: usize,
+    x: &[Lane<T>],
+) {
+    mat_acc_body::<T, Fused>(y, pat, packed, dense, stage, x);
 }
 
 /// A lane built element by element in registers (then stored whole, so the lane loops of the
@@ -1199,7 +1247,7 @@ fn group_acc_dyn<T: Real, M: Madd>(
 /// y += M_stage x with the dense kernel or the packed nonzeros of `pat` (same summation order
 /// per row: the dense row with its zero entries left out).
 #[inline(always)]
-fn mat_acc<T: Real, M: Madd>(
+fn mat_acc_body<T: Real, M: Madd>(
     y: &mut [Lane<T>],
     pat: &Pattern,
     packed: &[Lane<T>],
@@ -1898,12 +1946,12 @@ impl<T: Real> Scratch<T> {
                     *d = lanes(|l| w[l] * tv[l]);
                 }
                 // t1 = B_s(ŵ ∘ w_u) − w_x, t3 = −(ρS_s)⁻¹ t1, t2 = w_u + B_sᵀ t3
-                mat_acc::<T, M>(g, &self.pb, &self.bp, &self.b, s, du);
+                M::mat_acc::<T>(g, &self.pb, &self.bp, &self.b, s, du);
                 let y = &mut self.t3[..nx];
                 for x in y.iter_mut() {
                     *x = zero;
                 }
-                mat_acc::<T, M>(
+                M::mat_acc::<T>(
                     y,
                     &self.psinvu,
                     &self.sinvup,
@@ -1911,7 +1959,7 @@ impl<T: Real> Scratch<T> {
                     s,
                     &self.t1[..nx],
                 );
-                mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, &self.t3[..nx]);
+                M::mat_acc::<T>(t, &self.pbt, &self.btp, &self.bt, s, &self.t3[..nx]);
                 for ((d, ti), w) in du.iter_mut().zip(t.iter()).zip(&self.wdu) {
                     let (tv, w) = (*ti, *w);
                     *d = lanes(|l| w[l] * tv[l]);
@@ -1926,12 +1974,12 @@ impl<T: Real> Scratch<T> {
                     let (vi, bi) = (*vi, *bi);
                     *wi = lanes(|l| vi[l] - bi[l]);
                 }
-                mat_acc::<T, M>(t, &self.pbt, &self.btp, &self.bt, s, w);
+                M::mat_acc::<T>(t, &self.pbt, &self.btp, &self.bt, s, w);
                 let du = &mut self.du[s * nu..(s + 1) * nu];
                 for d in du.iter_mut() {
                     *d = zero;
                 }
-                mat_acc::<T, M>(du, &self.pminv, &self.minvp, &self.minv, s, t);
+                M::mat_acc::<T>(du, &self.pminv, &self.minvp, &self.minv, s, t);
             }
             // block 1b: x̄_k = H_k [q̄_k + ρ(ẑ_k − θ̂_k) + ρĀ_kᵀ(ẑ_{k+1} − v̂_k + λ̂_k − ē_k)]
             {
@@ -1958,17 +2006,17 @@ impl<T: Real> Scratch<T> {
                     }
                     // t1 = G_k D⁻¹r₀ − w, then t3 = −S⁻¹ t1, then t2 = r₀ + G_kᵀ t3
                     let mw = &mut self.t1[..nx];
-                    mat_acc::<T, M>(mw, &self.pa, &self.ap, &self.a, k, &xb[..nx]);
-                    mat_acc::<T, M>(mw, &self.pb, &self.bp, &self.b, k, &xb[nx..nb]);
+                    M::mat_acc::<T>(mw, &self.pa, &self.ap, &self.a, k, &xb[..nx]);
+                    M::mat_acc::<T>(mw, &self.pb, &self.bp, &self.b, k, &xb[nx..nb]);
                     let sv = &mut self.t3[..nx];
                     for x in sv.iter_mut() {
                         *x = zero;
                     }
-                    mat_acc::<T, M>(sv, &self.psinv, &self.sinvp, &self.sinv, s, &self.t1[..nx]);
+                    M::mat_acc::<T>(sv, &self.psinv, &self.sinvp, &self.sinv, s, &self.t1[..nx]);
                     let (rx, ru) = self.t2[..nb].split_at_mut(nx);
                     let sv = &self.t3[..nx];
-                    mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, sv);
-                    mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, sv);
+                    M::mat_acc::<T>(rx, &self.pat, &self.atp, &self.at, k, sv);
+                    M::mat_acc::<T>(ru, &self.pbt, &self.btp, &self.bt, k, sv);
                     for ((x, r), w) in xb.iter_mut().zip(&self.t2[..nb]).zip(wd) {
                         let (r, w) = (*r, *w);
                         *x = lanes(|l| r[l] * w[l]);
@@ -1987,13 +2035,13 @@ impl<T: Real> Scratch<T> {
                     state_rhs(&mut self.t2[..nb], nx, q, (z, th), (z1, v, be), &rho);
                     let (rx, ru) = self.t2[..nb].split_at_mut(nx);
                     let yx = &self.t1[..nx];
-                    mat_acc::<T, M>(rx, &self.pat, &self.atp, &self.at, k, yx);
-                    mat_acc::<T, M>(ru, &self.pbt, &self.btp, &self.bt, k, yx);
+                    M::mat_acc::<T>(rx, &self.pat, &self.atp, &self.at, k, yx);
+                    M::mat_acc::<T>(ru, &self.pbt, &self.btp, &self.bt, k, yx);
                     let xb = &mut self.xbar[s * nb..(s + 1) * nb];
                     for x in xb.iter_mut() {
                         *x = zero;
                     }
-                    mat_acc::<T, M>(xb, &self.phinv, &self.hinvp, &self.hinv, s, &self.t2[..nb]);
+                    M::mat_acc::<T>(xb, &self.phinv, &self.hinvp, &self.hinv, s, &self.t2[..nb]);
                 } else {
                     // terminal stage: H_N is diagonal; the right-hand side is built in x̄
                     let xb = &mut self.xbar[s * nb..(s + 1) * nb];
@@ -2016,14 +2064,14 @@ impl<T: Real> Scratch<T> {
             };
             let cm = &mut self.t1[..nx];
             cm.copy_from_slice(&self.e[s * nx..(s + 1) * nx]);
-            mat_acc::<T, M>(cm, &self.pa, &self.ap, &self.a, s, &xs[..nx]);
-            mat_acc::<T, M>(cm, &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
+            M::mat_acc::<T>(cm, &self.pa, &self.ap, &self.a, s, &xs[..nx]);
+            M::mat_acc::<T>(cm, &self.pb, &self.bp, &self.b, s, &xs[nx..nb]);
             let du = &self.du[s * nu..(s + 1) * nu];
             let bm = &mut self.t2[..nx];
             for b in bm.iter_mut() {
                 *b = zero;
             }
-            mat_acc::<T, M>(bm, &self.pb, &self.bp, &self.b, s, du);
+            M::mat_acc::<T>(bm, &self.pb, &self.bp, &self.b, s, du);
             let (hz, hv, hth, hbe) = (
                 &h0[hs(SLOT_Z)],
                 &h0[hs(SLOT_V)],
