@@ -789,8 +789,9 @@ impl Madd for Fused {
     }
 
     /// One shared out-of-line copy instead of one inlined copy per call site: inlined, the
-    /// unrolled kernels of every width at every call made the iteration ≈ 280 KB of code,
-    /// which does not fit the instruction caches (`mpc/README.md`, design decision 19).
+    /// unrolled kernels of every width at every call made the iteration ≈ 280 KB of code.
+    /// Out of line the solve is as fast and a binary that instantiates the solver compiles
+    /// ≈ 7× faster (`mpc/README.md`, design decision 19).
     #[inline(always)]
     fn mat_acc<T: Real>(
         y: &mut [Lane<T>],
