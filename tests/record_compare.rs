@@ -8,9 +8,7 @@ use mpcrl_recordings::synthetic::{Perturbation, SyntheticSpec, write_synthetic};
 use mpcrl_recordings::{Reader, Tolerances, compare, inspect, topic};
 
 fn golden(file: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("golden")
-        .join(file)
+    manifest_dir().join("golden").join(file)
 }
 
 fn temp(file: &str) -> PathBuf {
@@ -72,4 +70,13 @@ fn golden_compare_catches_a_behaviour_change() {
     assert!(
         survival.complete && !survival.truncated && messages.len() == survival.messages as usize
     );
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }

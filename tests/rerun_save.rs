@@ -102,7 +102,7 @@ fn verify(rrd: &Path, dir: &Path) {
 
 /// The rerun package's view of the file.
 fn dump(rrd: &Path) -> Value {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/rerun_rrd_dump.py");
+    let script = manifest_dir().join("../scripts/rerun_rrd_dump.py");
     let out = Command::new("python3")
         .arg(script)
         .arg(rrd)
@@ -732,4 +732,13 @@ fn rerun_spawns_the_viewer_on_path_bound_to_loopback_when_none_listens() {
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
     panic!("the spawned viewer did not receive the 6 steps");
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }

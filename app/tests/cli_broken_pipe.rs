@@ -4,8 +4,7 @@ use std::process::{Command, Stdio};
 
 #[test]
 fn closed_stdout_is_not_a_panic() {
-    let golden =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/golden/synthetic.mcap");
+    let golden = manifest_dir().join("../tests/golden/synthetic.mcap");
     let mut child = Command::new(env!("CARGO_BIN_EXE_mpcrl"))
         .arg("inspect")
         .arg(&golden)
@@ -22,4 +21,13 @@ fn closed_stdout_is_not_a_panic() {
         "no panic on a closed pipe: {stderr}"
     );
     assert_eq!(out.status.code(), Some(0), "{stderr}");
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }

@@ -83,9 +83,7 @@ fn fixed_scene() -> RenderScene {
 }
 
 fn golden_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/golden")
-        .join(name)
+    manifest_dir().join("tests/golden").join(name)
 }
 
 /// Pixels whose largest channel difference exceeds this count as different.
@@ -236,4 +234,13 @@ fn plan_overlay_pixels_appear_where_the_plan_projects() {
             );
         }
     }
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }

@@ -236,7 +236,7 @@ fn themis_class_model_follows_the_spec() {
 
 #[test]
 fn reference_themis_mjcf_imports() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(THEMIS_REFERENCE);
+    let path = manifest_dir().join(THEMIS_REFERENCE);
     if !path.exists() {
         eprintln!("skipping: {} not present", path.display());
         return;
@@ -337,4 +337,13 @@ fn bad_element_reports_element_and_line() {
         err2.to_string().contains("bad2.xml:4: <inertial>") && err2.to_string().contains("abc"),
         "{err2}"
     );
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }

@@ -100,7 +100,7 @@ fn themis_class_stands_for_5_s() {
 
 #[test]
 fn reference_themis_mjcf_stands_for_5_s() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(THEMIS_REFERENCE);
+    let path = manifest_dir().join(THEMIS_REFERENCE);
     if !path.exists() {
         eprintln!("skipping: {} not present", path.display());
         return;
@@ -147,4 +147,13 @@ fn biped_stands_for_5_s_at_100_hz_physics() {
     let r = stand_with(robots::biped().expect("biped loads"), config, 5.0);
     check("biped, 100 Hz physics", &r);
     assert!((r.z0 - 0.984).abs() < 0.01, "biped root starts at {}", r.z0);
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }

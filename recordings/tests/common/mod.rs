@@ -48,7 +48,7 @@ pub fn python_mcap_available(test: &str) -> bool {
 
 /// Runs the Python checker script on `file` and returns its stdout (a JSON document).
 pub fn python_read(file: &Path, mode: &str) -> serde_json::Value {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/read_mcap.py");
+    let script = manifest_dir().join("tests/py/read_mcap.py");
     let out = Command::new("python3")
         .arg(script)
         .arg(file)
@@ -62,4 +62,13 @@ pub fn python_read(file: &Path, mode: &str) -> serde_json::Value {
         String::from_utf8_lossy(&out.stderr)
     );
     serde_json::from_slice(&out.stdout).expect("python checker prints JSON")
+}
+
+/// The package directory: Cargo's run-time value first, which stays right when a build cache
+/// made at another checkout path is reused, else the compile-time one.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    )
 }
