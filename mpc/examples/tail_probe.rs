@@ -9,6 +9,12 @@
 //!   percentile, envs not there by 300);
 //! - with the residual stop (eps 3e-2, cap 200): iterations (median, 90th percentile, share at
 //!   the cap) and the accuracy reached (median relative u₀ error, median CoM error).
+//!
+//! Environment: `TAIL_PROBE_PREP_EPS` / `TAIL_PROBE_PREP_CAP` set the stop of the solve the
+//! warm start comes from (default: the variant's own), e.g. `1e-4` / `3000` to warm-start from
+//! a nearly exact previous solution; `TAIL_PROBE_DUMP=1` prints, per env, the warm and cold
+//! iterations to the target with the env's gait phase (rad) and command.
+
 use mpcrl_mpc::bench::{errors_against, next_problems, random_inputs};
 use mpcrl_mpc::centroidal::{NX, build_centroidal_problem};
 use mpcrl_mpc::{
@@ -177,11 +183,35 @@ fn main() {
             s.max_iter,
         );
         // warm: each solver first solves the cold problems with this variant's stop settings
+        let prep_eps: f64 = std::env::var("TAIL_PROBE_PREP_EPS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(s.eps);
+        let prep_cap: u32 = std::env::var("TAIL_PROBE_PREP_CAP")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(s.max_iter);
+        let sp = PiMpcSettings {
+            eps: prep_eps,
+            max_iter: prep_cap,
+            ..s
+        };
         let mut prep = |sv: &mut PiMpcSolver<f32>| {
-            let _ = sv.set_settings(s);
+            let _ = sv.set_settings(sp);
             let _ = sv.solve(&problems, WarmStart::Cold);
         };
         let warm_first = grid(s, &next, &refs_warm, WarmStart::Shifted, &mut prep);
+        if std::env::var("TAIL_PROBE_DUMP").is_ok() {
+            for (i, f) in warm_first.iter().enumerate() {
+                let inp = &inputs[i];
+                let c0 = &cold_first[i];
+                println!(
+                    "env {i} warm {f} cold {c0} phase {:.3} cmd {:?}",
+                    inp.gait_phase_rad.rem_euclid(std::f32::consts::TAU),
+                    inp.command_body
+                );
+            }
+        }
         let Ok(stop) = solver
             .solve(&next, WarmStart::Shifted)
             .map(<[EnvSolution]>::to_vec)

@@ -230,13 +230,20 @@ pub fn advance_along_plans(
     }
 }
 
-/// Moves each input one MPC step along its plan (x̂₁ becomes the new measurement).
+/// Moves each input one MPC step along its plan: x̂₁ becomes the new measurement, and the feet
+/// stand where the plan has them at stage 1 (a foot that lands there is at its planned
+/// foothold, as in [`advance_along_plans`]; the others do not move).
 pub fn advance_inputs(
     params: &CentroidalParams,
     inputs: &mut [CentroidalInput],
     sols: &[EnvSolution],
 ) {
     for (inp, sol) in inputs.iter_mut().zip(sols) {
+        // the footholds depend on the input only, not on the previous applied input
+        let (_, contact) = build_centroidal_problem(params, inp, &[]);
+        if let Some(f) = contact.footholds_world_m.get(1) {
+            inp.foot_pos_world_m = *f;
+        }
         if let Some(x) = sol
             .x
             .first()

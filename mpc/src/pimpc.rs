@@ -29,6 +29,11 @@ use crate::solution::{EnvSolution, SolveStatus};
 /// decision 18).
 pub const LANES: usize = 16;
 
+/// Coordinate-descent sweeps of the shifted warm start's last-stage input fit
+/// (`PiMpcSolver`'s `fit_last_input`; 3, 10 and 30 sweeps gave the same warm iterations within
+/// 1 %, `mpc/README.md` design decision 20).
+const LAST_FIT_SWEEPS: usize = 10;
+
 type Lane<T> = [T; LANES];
 
 /// Settings of the π^n MPC solver. Defaults are the MPC-RL settings (spec §2.9) plus a
@@ -2321,10 +2326,11 @@ impl<T: Real> Scratch<T> {
         self.prev.copy_from_slice(&self.cur);
     }
 
-    /// The shifted warm start's new last stage for lane `l`: the input of the stage before held
-    /// (clipped to the last stage's box), the state propagated through the new problem's last
-    /// stage, x_N = A x_{N−1} + B_{N−1} u + e (clipped), and v = B̄Δu consistent with it; the
-    /// duals stay repeated. Repeating the old last stage instead puts x_N one stage behind.
+    /// The shifted warm start's new last stage for lane `l`: an input u that does to the state
+    /// what the stage before's input does, fitted within the last stage's box (see
+    /// [`Self::fit_last_input`]), the state propagated through the new problem's last stage,
+    /// x_N = A x_{N−1} + B_{N−1} u + e (clipped), and v = B̄Δu consistent with it; the duals
+    /// stay repeated. Repeating the old last stage instead puts x_N one stage behind.
     fn extend_last_stage(&mut self, l: usize) {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         if n < 2 {
@@ -2338,13 +2344,14 @@ impl<T: Real> Scratch<T> {
         let clip = |v: T, i: usize, lo: &[Lane<T>], hi: &[Lane<T>]| {
             v.max(lo[s * nb + i][l]).min(hi[s * nb + i][l])
         };
-        let mut u = vec![T::ZERO; nu];
-        let mut du = vec![T::ZERO; nu];
-        for j in 0..nu {
-            let prev = self.cur[zp + nx + j][l];
-            u[j] = clip(prev, nx + j, &self.lo, &self.hi);
-            du[j] = u[j] - prev;
-        }
+        let held: Vec<T> = (0..nu).map(|j| self.cur[zp + nx + j][l]).collect();
+        let mut u: Vec<T> = held
+            .iter()
+            .enumerate()
+            .map(|(j, &v)| clip(v, nx + j, &self.lo, &self.hi))
+            .collect();
+        self.fit_last_input(l, &held, &mut u);
+        let du: Vec<T> = u.iter().zip(&held).map(|(a, b)| *a - *b).collect();
         for i in 0..nx {
             let mut acc = self.e[s * nx + i][l];
             let mut bdu = T::ZERO;
@@ -2362,6 +2369,57 @@ impl<T: Real> Scratch<T> {
         for j in 0..nu {
             self.cur[zs + nx + j][l] = u[j];
             self.cur[vs + nx + j][l] = du[j];
+        }
+    }
+
+    /// The new last stage's input for lane `l` (design decision 20): starting from the held
+    /// input clipped to the box (`u` on entry), `LAST_FIT_SWEEPS` sweeps of cyclic coordinate
+    /// descent on
+    ///
+    ///   min ½‖B_{N−1}u − B_{N−2}u_{N−2}‖² + ½γ‖u − u_clip‖²,  lo ≤ u ≤ hi,
+    ///
+    /// (scaled units; u_{N−2} = `held`, the shifted stage before's input; γ = 10⁻² × the mean
+    /// squared column norm of B_{N−1}, which only settles the directions B_{N−1} does not see).
+    /// Where the input-to-state map changes at the new stage (in the centroidal model: a gait
+    /// switch enters the horizon, the lifting foot's forces are boxed to zero and the landing
+    /// foot's columns appear), the held input would leave the new stage's momentum rate short;
+    /// the fit moves that effect to the inputs that can carry it. Where B_{N−1} = B_{N−2} and the
+    /// held input is inside the box, the start is already the minimiser and nothing moves.
+    fn fit_last_input(&self, l: usize, held: &[T], u: &mut [T]) {
+        let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
+        let (s, p) = (n - 1, n - 2);
+        let bs = |i: usize, j: usize| self.b[(s * nx + i) * nu + j][l];
+        let bp = |i: usize, j: usize| self.b[(p * nx + i) * nu + j][l];
+        let col_sq: Vec<T> = (0..nu)
+            .map(|j| (0..nx).fold(T::ZERO, |acc, i| acc + bs(i, j) * bs(i, j)))
+            .collect();
+        let mean_sq = col_sq.iter().fold(T::ZERO, |acc, c| acc + *c) / T::from_f64(nu as f64);
+        if !(mean_sq > T::ZERO && mean_sq.is_finite()) {
+            return;
+        }
+        let gamma = T::from_f64(1e-2) * mean_sq;
+        let start: Vec<T> = u.to_vec();
+        // r = B_{N−1}u − B_{N−2}u_{N−2}
+        let mut r: Vec<T> = (0..nx)
+            .map(|i| (0..nu).fold(T::ZERO, |acc, j| acc + bs(i, j) * u[j] - bp(i, j) * held[j]))
+            .collect();
+        if !r.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        for _ in 0..LAST_FIT_SWEEPS {
+            for j in 0..nu {
+                let grad = (0..nx).fold(gamma * (u[j] - start[j]), |acc, i| acc + bs(i, j) * r[i]);
+                let next = (u[j] - grad / (col_sq[j] + gamma))
+                    .max(self.lo[s * nb + nx + j][l])
+                    .min(self.hi[s * nb + nx + j][l]);
+                let step = next - u[j];
+                if step != T::ZERO {
+                    for (i, ri) in r.iter_mut().enumerate() {
+                        *ri += bs(i, j) * step;
+                    }
+                    u[j] = next;
+                }
+            }
         }
     }
 

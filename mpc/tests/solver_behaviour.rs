@@ -510,3 +510,134 @@ fn rollout_states_follow_the_dynamics_and_beat_the_copy() {
         "median CoM error: rollout {mr} m vs copy {mc} m"
     );
 }
+
+/// A double integrator (position, velocity; dt 0.1 s) under a constant drift of −1 m/s² that one
+/// of two acceleration inputs must cancel, tracking a 0.5 m/s ramp: input a carries the load up
+/// to absolute stage `switch_stage`, input b from there on (the other is boxed to zero, like a
+/// lifting and a landing foot). The optimum is close to the ramp with the active input at 1.
+fn handover_problem(start_stage: usize, switch_stage: usize, n: usize) -> MpcProblem {
+    let (dt, v, g) = (0.1, 0.5, 1.0);
+    let pos = |k: usize| (start_stage + k) as f64 * dt * v;
+    let col = [dt * dt / 2.0, dt];
+    let b_active = |k: usize| start_stage + k >= switch_stage;
+    MpcProblem {
+        nx: 2,
+        nu: 2,
+        horizon_steps: n,
+        a: vec![vec![1.0, dt, 0.0, 1.0]],
+        b: (0..n)
+            .map(|k| {
+                if b_active(k) {
+                    vec![0.0, col[0], 0.0, col[1]]
+                } else {
+                    vec![col[0], 0.0, col[1], 0.0]
+                }
+            })
+            .collect(),
+        e: vec![vec![-g * col[0], -g * col[1]]],
+        x0: vec![pos(0), v],
+        u_prev: vec![g, 0.0],
+        x_ref: (1..=n).map(|k| vec![pos(k), v]).collect(),
+        u_ref: (0..n)
+            .map(|k| {
+                if b_active(k) {
+                    vec![0.0, g]
+                } else {
+                    vec![g, 0.0]
+                }
+            })
+            .collect(),
+        weights: Weights {
+            q_diag: vec![1.0, 1.0],
+            qf_diag: vec![10.0, 10.0],
+            r_diag: vec![1.0, 1.0],
+            r_rate_diag: vec![1e-2, 1e-2],
+        },
+        x_min: vec![],
+        x_max: vec![],
+        u_min: (0..n)
+            .map(|k| {
+                if b_active(k) {
+                    vec![0.0, -10.0]
+                } else {
+                    vec![-10.0, 0.0]
+                }
+            })
+            .collect(),
+        u_max: (0..n)
+            .map(|k| {
+                if b_active(k) {
+                    vec![0.0, 10.0]
+                } else {
+                    vec![10.0, 0.0]
+                }
+            })
+            .collect(),
+        cones: None,
+    }
+}
+
+/// The shifted warm start when the input that carries the load changes at the new last stage
+/// (design decision 20): the held input is boxed to zero there, so the old extension (the held
+/// input clipped) dropped the load and left x_N falling; fitting the last input to the stage
+/// before's effect on the state hands the load over. Measured when this test was written (f64,
+/// eps 1e-4, cold 106 iterations): the fit's warm start took 20 iterations, the clipped held
+/// input 32. The solution is checked against Clarabel.
+#[test]
+fn shifted_warm_start_hands_the_last_stage_input_over() {
+    let n = 8;
+    let settings = PiMpcSettings {
+        eps: 1e-4,
+        max_iter: 20_000,
+        ..Default::default()
+    };
+    let tight = PiMpcSettings {
+        eps: 1e-10,
+        ..settings
+    };
+    // the first problem has no handover in its horizon; the next one has it at its last stage
+    let mut s = PiMpcSolver::<f64>::new(tight, 1, 2, 2, n).unwrap();
+    let first = s
+        .solve(&[handover_problem(0, n, n)], WarmStart::Cold)
+        .unwrap()
+        .to_vec();
+    assert_eq!(first[0].status, SolveStatus::Solved);
+    s.set_settings(settings).unwrap();
+    let next = handover_problem(1, n, n);
+    let warm = s
+        .solve(&[next.clone()], WarmStart::Shifted)
+        .unwrap()
+        .to_vec();
+    let mut c = PiMpcSolver::<f64>::new(settings, 1, 2, 2, n).unwrap();
+    let cold = c.solve(&[next.clone()], WarmStart::Cold).unwrap().to_vec();
+    eprintln!(
+        "handover: warm {} cold {} iterations",
+        warm[0].iterations, cold[0].iterations
+    );
+    assert_eq!(warm[0].status, SolveStatus::Solved);
+    assert_eq!(cold[0].status, SolveStatus::Solved);
+    assert!(
+        warm[0].iterations * 4 <= cold[0].iterations,
+        "shifted warm start took {} iterations, cold {}",
+        warm[0].iterations,
+        cold[0].iterations
+    );
+    let r = solve_clarabel(&next, 0, &ClarabelSettings::default()).unwrap();
+    assert!(
+        max_abs_diff(&warm[0].u, &r.u) < 3e-3,
+        "{:?} vs {:?}",
+        warm[0].u,
+        r.u
+    );
+    assert!(
+        max_abs_diff(&warm[0].x, &r.x) < 3e-3,
+        "{:?} vs {:?}",
+        warm[0].x,
+        r.x
+    );
+    let last = &r.u[n - 1];
+    assert!(
+        last[0].abs() < 1e-6 && (last[1] - 1.0).abs() < 0.05,
+        "{last:?}"
+    );
+}
