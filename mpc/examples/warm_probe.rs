@@ -1,5 +1,7 @@
 //! Where the bench's warm closed-loop solve spends its time: `warm_probe [envs] [repeats]
-//! [compact_below | off] [horizon] [eps] [low_rank | dense] [low_rank | dense]` (the x̄ step, then the Δu step) — the bench's centroidal family (ρ = 3, input scale 0.05),
+//! [compact_below | off] [horizon] [eps] [low_rank | dense] [low_rank | dense] [rho] [input_scale]`
+//! (the x̄ step, then the Δu step; ρ and the input scale default to the bench's) — the bench's
+//! centroidal family,
 //! a converged cold solve (eps, default the bench's warm tolerance), one MPC step along the plans, then the shifted warm solve
 //! timed (CPU = summed per-thread schedstat, and wall), with the iteration distribution and
 //! the iterations summed over envs (the work an ideal packing would do). With
@@ -36,9 +38,11 @@ fn main() {
         Some("low_rank") => StepForm::LowRank,
         _ => default,
     };
+    let bench = mpcrl_mpc::bench::BenchConfig::default();
+    let float = |i: usize, d: f64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
     let s = PiMpcSettings {
-        rho: 3.0,
-        input_scale: 0.05,
+        rho: float(8, bench.rho),
+        input_scale: float(9, bench.input_scale),
         eps,
         max_iter: 200,
         compact,
@@ -87,7 +91,9 @@ fn main() {
     let sum: u64 = iters.iter().map(|&i| u64::from(i)).sum();
     let at_cap = iters.iter().filter(|&&i| i >= 200).count();
     println!(
-        "{envs} x {horizon} warm, compaction {}: CPU min {:.1} ms, wall min {:.1} ms; iterations median {} p90 {} max {}, {at_cap} at the cap, mean {:.1} ({} env-iterations)",
+        "{envs} x {horizon} warm, rho {} scale {}, compaction {}: CPU min {:.1} ms, wall min {:.1} ms; iterations median {} p90 {} max {}, {at_cap} at the cap, mean {:.1} ({} env-iterations)",
+        s.rho,
+        s.input_scale,
         if compact {
             format!("below {compact_below}")
         } else {
