@@ -1,5 +1,6 @@
 //! Where the bench's warm closed-loop solve spends its time: `warm_probe [envs] [repeats]
-//! [compact_below | off] [horizon] [eps] [low_rank | dense] [low_rank | dense] [rho] [input_scale]`
+//! [compact_below | off] [horizon] [eps] [low_rank | dense] [low_rank | dense] [rho] [input_scale]
+//! [polish_rounds]`
 //! (the x̄ step, then the Δu step; ρ and the input scale default to the bench's) — the bench's
 //! centroidal family,
 //! a converged cold solve (eps, default the bench's warm tolerance), one MPC step along the plans, then the shifted warm solve
@@ -49,6 +50,7 @@ fn main() {
         compact_below,
         state_step: step(6, defaults.state_step),
         input_step: step(7, defaults.input_step),
+        polish_rounds: arg(10, 0) as u32,
         ..PiMpcSettings::default()
     };
     let Ok(mut solver) = PiMpcSolver::<f32>::new(s, envs, NX, 12, horizon) else {
@@ -91,9 +93,10 @@ fn main() {
     let sum: u64 = iters.iter().map(|&i| u64::from(i)).sum();
     let at_cap = iters.iter().filter(|&&i| i >= 200).count();
     println!(
-        "{envs} x {horizon} warm, rho {} scale {}, compaction {}: CPU min {:.1} ms, wall min {:.1} ms; iterations median {} p90 {} max {}, {at_cap} at the cap, mean {:.1} ({} env-iterations)",
+        "{envs} x {horizon} warm, rho {} scale {}, polish {}, compaction {}: CPU min {:.1} ms, wall min {:.1} ms; iterations median {} p90 {} max {}, {at_cap} at the cap, mean {:.1} ({} env-iterations)",
         s.rho,
         s.input_scale,
+        s.polish_rounds,
         if compact {
             format!("below {compact_below}")
         } else {

@@ -39,6 +39,9 @@ pub struct BenchConfig {
     /// How the Δu step applies M_k⁻¹ in both solves (default dense;
     /// `PiMpcSettings::input_step`).
     pub input_step: StepForm,
+    /// Active-set polish rounds of a third case, "polish": the warm closed-loop solve with
+    /// `PiMpcSettings::polish_rounds` (default 8; 0 = no polish case).
+    pub polish_rounds: u32,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
     pub clarabel_sample: usize,
@@ -60,6 +63,7 @@ impl Default for BenchConfig {
             adaptive_rho: false,
             state_step: StepForm::LowRank,
             input_step: StepForm::Dense,
+            polish_rounds: 8,
             clarabel_sample: 64,
             seed: 0,
         }
@@ -73,8 +77,9 @@ pub struct BenchRow {
     pub envs: usize,
     /// Horizon N.
     pub horizon: usize,
-    /// `"cold"` (fixed iterations, zero start) or `"warm"` (closed loop, shifted warm start,
-    /// residual stop).
+    /// `"cold"` (fixed iterations, zero start), `"warm"` (closed loop, shifted warm start,
+    /// residual stop) or `"polish"` (the warm solve with the active-set polish first; its
+    /// `iters` are the ADMM iterations of the envs the polish left to ADMM, 0 for the others).
     pub mode: &'static str,
     /// Wall time of one batched solve (median of the repeats), s.
     pub time_secs: f64,
@@ -452,6 +457,39 @@ pub fn run_bench(
             };
             progress(&row);
             rows.push(row);
+
+            // the same warm solve, polished first (exact where the KKT check passes)
+            if cfg.polish_rounds > 0 {
+                solver.set_settings(PiMpcSettings {
+                    polish_rounds: cfg.polish_rounds,
+                    ..warm
+                })?;
+                let (t_pol, sols) = timed_solve(
+                    &mut solver,
+                    &next,
+                    WarmStart::Shifted,
+                    repeats,
+                    &mut restore,
+                )?;
+                let (rel, com, com_med, csecs) = accuracy(&next, &sols, sample)?;
+                let it = median(sols.iter().map(|s| s.iterations as f64).collect());
+                let row = BenchRow {
+                    envs,
+                    horizon: n,
+                    mode: "polish",
+                    time_secs: t_pol,
+                    iters_median: it,
+                    residual_median: median(sols.iter().map(|s| s.residual).collect()),
+                    u0_rel_err_median: rel,
+                    com_err_max_m: com,
+                    com_err_median_m: com_med,
+                    clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
+                    clarabel_envs: sample,
+                    gflops: flops * it / t_pol / 1e9,
+                };
+                progress(&row);
+                rows.push(row);
+            }
         }
     }
     Ok(rows)
@@ -483,7 +521,7 @@ pub fn threads() -> usize {
 /// Header of the table printed by `mpcrl bench mpc`.
 pub fn table_header() -> String {
     format!(
-        "{:>6} {:>4} {:>5} {:>11} {:>6} {:>9} {:>10} {:>12} {:>12} {:>13} {:>9} {:>8}",
+        "{:>6} {:>4} {:>6} {:>11} {:>6} {:>9} {:>10} {:>12} {:>12} {:>13} {:>9} {:>8}",
         "envs",
         "N",
         "mode",
@@ -502,7 +540,7 @@ pub fn table_header() -> String {
 /// One table line.
 pub fn table_row(r: &BenchRow) -> String {
     format!(
-        "{:>6} {:>4} {:>5} {:>11.2} {:>6.0} {:>9.1e} {:>10.1e} {:>12.3} {:>12.2} {:>13.3} {:>8.1}x {:>8.1}",
+        "{:>6} {:>4} {:>6} {:>11.2} {:>6.0} {:>9.1e} {:>10.1e} {:>12.3} {:>12.2} {:>13.3} {:>8.1}x {:>8.1}",
         r.envs,
         r.horizon,
         r.mode,

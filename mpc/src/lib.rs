@@ -22,6 +22,7 @@ mod error;
 pub mod float;
 pub mod io;
 pub mod pimpc;
+pub mod polish;
 pub mod problem;
 pub mod reference;
 pub mod solution;

@@ -102,7 +102,29 @@ pub struct PiMpcSettings {
     /// 8–22 % less CPU at N = 30–50 and about the same at N = 10; with 12 inputs it is even
     /// (`mpc/README.md`, design decision 16).
     pub input_step: StepForm,
+    /// Active-set polish of warm-started solves, in Riccati solves per env (default 0 = off;
+    /// `mpc/README.md`, design decision 21). With `WarmStart::Shifted` or `Unshifted` and a
+    /// previous plan, an env's previous inputs (shifted like the warm start) give a guess of
+    /// which inputs sit at their bounds; [`crate::polish::polish_batch`] solves the problem with
+    /// those inputs fixed exactly (a Riccati recursion in f64) and updates the guess from the
+    /// KKT conditions, at most this many times. An env whose KKT conditions then hold is
+    /// returned as solved with 0 ADMM iterations and the exact QP solution (to rounding); the
+    /// others run ADMM as usual. Box constraints only: batches with friction cones are not
+    /// polished. A polished env has no ADMM iterate for the next warm start: if a later solve
+    /// of it falls back to ADMM, that solve starts cold.
+    pub polish_rounds: u32,
 }
+
+/// Relative distance to a bound within which a previous plan's input counts as fixed there in
+/// the polish's first guess (`max(1, |bound|)` units; the guess is corrected by the KKT check).
+const POLISH_GUESS_TOL: f64 = 1e-5;
+
+/// KKT tolerances of the solver's polish: a free input may leave its box by 1e-6 input units,
+/// a fixed input's cost gradient may point into its box by 1e-6 cost units per input unit.
+const POLISH_TOL: crate::polish::PolishTolerances = crate::polish::PolishTolerances {
+    primal: 1e-6,
+    dual: 1e-6,
+};
 
 /// How a step of an iteration applies its per-stage inverse: the x̄ step's
 /// H_k = (Q̄_k + ρI + ρĀ_kᵀĀ_k)⁻¹ ([`PiMpcSettings::state_step`]) or the Δu step's
@@ -146,6 +168,7 @@ impl Default for PiMpcSettings {
             relaxation: 1.0,
             state_step: StepForm::LowRank,
             input_step: StepForm::Dense,
+            polish_rounds: 0,
         }
     }
 }
@@ -199,6 +222,12 @@ impl PiMpcSettings {
             return Err(MpcError::Config {
                 field: "relaxation",
                 reason: format!("expected in (0, 2), got {}", self.relaxation),
+            });
+        }
+        if self.polish_rounds > 1000 {
+            return Err(MpcError::Config {
+                field: "polish_rounds",
+                reason: format!("expected 0..=1000, got {}", self.polish_rounds),
             });
         }
         if !(self.restart_eta > 0.0 && self.restart_eta <= 1.0) {
@@ -270,6 +299,8 @@ pub struct PiMpcSolver<T: Real> {
     num_envs: usize,
     warm: Vec<WarmBlock<T>>,
     solutions: Vec<EnvSolution>,
+    /// `solutions[env]` is a plan of this env's last solve (the polish's first guess).
+    has_plan: Vec<bool>,
 }
 
 impl<T: Real> PiMpcSolver<T> {
@@ -311,6 +342,7 @@ impl<T: Real> PiMpcSolver<T> {
                 residual: 0.0,
                 u: vec![vec![0.0; nu]; horizon_steps],
                 x: vec![vec![0.0; nx]; horizon_steps],
+                polish_rounds: 0,
             })
             .collect();
         Ok(Self {
@@ -319,6 +351,7 @@ impl<T: Real> PiMpcSolver<T> {
             num_envs,
             warm,
             solutions,
+            has_plan: vec![false; num_envs],
         })
     }
 
@@ -347,6 +380,9 @@ impl<T: Real> PiMpcSolver<T> {
                 num_envs: self.num_envs,
             });
         }
+        if let Some(h) = self.has_plan.get_mut(env) {
+            *h = false;
+        }
         if let Some(w) = self.warm.get_mut(env / LANES) {
             if let Some(v) = w.valid.get_mut(env % LANES) {
                 *v = false;
@@ -365,6 +401,7 @@ impl<T: Real> PiMpcSolver<T> {
         for w in &mut self.warm {
             w.valid = [false; LANES];
         }
+        self.has_plan.fill(false);
     }
 
     /// Solutions of the last solve.
@@ -420,6 +457,7 @@ impl<T: Real> PiMpcSolver<T> {
         let compact = settings.compact && settings.eps > 0.0;
         let new_scratch = || Scratch::<T>::new(dims, groups.len(), settings.portable_kernels);
         let rho0 = T::from_f64(settings.rho);
+        let skip = self.polish(problems, warm);
         // Round 1: the env blocks in order, warm-started in place. With compaction a block
         // stops once half of its lanes have finished and hands its running lanes on.
         let exit_first = if compact && self.warm.len() > 1 {
@@ -432,8 +470,12 @@ impl<T: Real> PiMpcSolver<T> {
             .par_iter_mut()
             .zip(self.solutions.par_chunks_mut(LANES))
             .zip(problems.par_chunks(LANES))
+            .zip(skip.par_chunks(LANES))
             .enumerate()
-            .map_init(new_scratch, |scratch, (bi, ((wb, out), probs))| {
+            .map_init(new_scratch, |scratch, (bi, (((wb, out), probs), skip))| {
+                if skip.iter().all(|&s| s) {
+                    return Vec::new();
+                }
                 let refs: Vec<&MpcProblem> = probs.iter().collect();
                 let mut rho = splat(rho0);
                 if settings.adaptive_rho && warm != WarmStart::Cold {
@@ -444,10 +486,18 @@ impl<T: Real> PiMpcSolver<T> {
                     }
                 }
                 let mut ctl = scratch.start_block(&settings, &groups, &refs, rho);
+                for (l, &s) in skip.iter().enumerate() {
+                    if s && let Some(d) = ctl.done.get_mut(l) {
+                        *d = true;
+                    }
+                }
                 scratch.init_from_warm(wb, warm, &ctl);
                 scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_first);
                 let mut left = Vec::new();
                 for l in 0..refs.len() {
+                    if skip.get(l).copied().unwrap_or(false) {
+                        continue;
+                    }
                     match scratch.fin.get_mut(l).and_then(Option::take) {
                         Some(f) => {
                             store_lane(wb, l, f.y.as_deref(), f.rho);
@@ -508,7 +558,60 @@ impl<T: Real> PiMpcSolver<T> {
                 pending.extend(left);
             }
         }
+        for (h, s) in self.has_plan.iter_mut().zip(&self.solutions) {
+            *h = s.status != SolveStatus::NumericalError;
+        }
         Ok(&self.solutions)
+    }
+
+    /// The active-set polish of a warm-started solve (`PiMpcSettings::polish_rounds`): writes
+    /// the solutions of the envs it solved and returns which envs those are (ADMM skips them).
+    fn polish(&mut self, problems: &[MpcProblem], warm: WarmStart) -> Vec<bool> {
+        use crate::polish::{active_set_of, polish_batch, polishable};
+        let mut skip = vec![false; self.num_envs];
+        let rounds = self.settings.polish_rounds;
+        if rounds == 0 || warm == WarmStart::Cold {
+            return skip;
+        }
+        let starts: Vec<_> = problems
+            .iter()
+            .enumerate()
+            .map(|(env, p)| {
+                if !(self.has_plan.get(env).copied().unwrap_or(false) && polishable(p)) {
+                    return None;
+                }
+                let prev = &self.solutions.get(env)?.u;
+                let guess: Vec<Vec<f64>> = match warm {
+                    WarmStart::Shifted => prev.iter().skip(1).chain(prev.last()).cloned().collect(),
+                    _ => prev.clone(),
+                };
+                Some(active_set_of(p, &guess, POLISH_GUESS_TOL))
+            })
+            .collect();
+        let polished = polish_batch(problems, &starts, rounds, POLISH_TOL);
+        for (env, pol) in polished.into_iter().enumerate() {
+            let Some(pol) = pol.filter(|p| p.optimal) else {
+                continue;
+            };
+            if let Some(s) = skip.get_mut(env) {
+                *s = true;
+            }
+            if let Some(o) = self.solutions.get_mut(env) {
+                *o = EnvSolution {
+                    status: SolveStatus::Solved,
+                    iterations: 0,
+                    residual: 0.0,
+                    u: pol.u,
+                    x: pol.x,
+                    polish_rounds: pol.rounds,
+                };
+            }
+            // the stored ADMM iterate is older than this plan: no ADMM warm start from it
+            if let Some(wb) = self.warm.get_mut(env / LANES) {
+                store_lane(wb, env % LANES, None, T::ZERO);
+            }
+        }
+        skip
     }
 }
 

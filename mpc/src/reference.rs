@@ -244,6 +244,7 @@ pub fn solve_clarabel(
         residual: sol.r_prim,
         u,
         x,
+        polish_rounds: 0,
     })
 }
 
@@ -268,5 +269,6 @@ pub(crate) fn nan_solution(nx: usize, nu: usize, n: usize) -> EnvSolution {
         residual: f64::NAN,
         u: vec![vec![f64::NAN; nu]; n],
         x: vec![vec![f64::NAN; nx]; n],
+        polish_rounds: 0,
     }
 }

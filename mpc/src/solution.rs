@@ -49,6 +49,10 @@ pub struct EnvSolution {
     pub u: Vec<Vec<f64>>,
     /// States, `x[k]` = x_{k+1}, N vectors of length nx.
     pub x: Vec<Vec<f64>>,
+    /// Riccati solves of the active-set polish that solved this env (π^n MPC with
+    /// `polish_rounds`; then `iterations` is 0); 0 where the polish was off or did not solve it.
+    #[serde(default)]
+    pub polish_rounds: u32,
 }
 
 /// Solutions of a batch, as written by `mpcrl mpc solve`.

@@ -196,6 +196,10 @@ pub struct BenchMpcArgs {
     /// How the delta-u step applies M_k in both solves.
     #[arg(long, value_enum, default_value = "dense")]
     input_step: StepFormArg,
+    /// Active-set polish rounds of the third case ("polish": the warm solve, polished first);
+    /// 0 = no polish case.
+    #[arg(long, default_value_t = 8)]
+    polish_rounds: u32,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.
     #[arg(long, default_value_t = 64)]
     clarabel_sample: usize,
@@ -220,6 +224,7 @@ impl BenchMpcArgs {
             adaptive_rho: self.adaptive_rho,
             state_step: self.state_step.into(),
             input_step: self.input_step.into(),
+            polish_rounds: self.polish_rounds,
             clarabel_sample: self.clarabel_sample,
             seed: self.seed,
         };

@@ -1,0 +1,255 @@
+//! The active-set polish (`mpcrl_mpc::polish`) against Clarabel, and inside the π^n MPC solver.
+mod common;
+use common::*;
+use mpcrl_mpc::polish::{BoundState, PolishTolerances, active_set_of, polish, polish_batch};
+use mpcrl_mpc::*;
+
+/// Clarabel at a tighter tolerance than its default, so that its distance to the exact optimum
+/// (interior points approach active bounds from the inside) is well below the comparison's.
+fn clarabel(p: &MpcProblem) -> EnvSolution {
+    let settings = ClarabelSettings {
+        tol: 1e-11,
+        ..ClarabelSettings::default()
+    };
+    solve_clarabel(p, 0, &settings).unwrap()
+}
+
+fn rel_diff(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+    let scale = b.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+    max_abs_diff(a, b) / scale
+}
+
+const TOL: PolishTolerances = PolishTolerances {
+    primal: 1e-9,
+    dual: 1e-9,
+};
+
+/// Agreement with Clarabel at tolerance 1e-11, relative to the largest input (at its default
+/// 1e-8 Clarabel's inputs sit up to 2.5e-5 away, approaching active bounds from the inside).
+const CLARABEL_AGREE: f64 = 1e-6;
+
+/// From an all-free guess the primal-dual active-set iteration finds the optimum of random
+/// box-constrained LTV problems (boxes active part of the time), equal to Clarabel's.
+#[test]
+fn polish_from_an_all_free_guess_matches_clarabel_on_random_ltv() {
+    let mut rng = Rng(11);
+    let probs: Vec<MpcProblem> = (0..12).map(|_| random_ltv(&mut rng, 4, 3, 8)).collect();
+    let starts: Vec<_> = probs
+        .iter()
+        .map(|p| Some(vec![BoundState::Free; p.horizon_steps * p.nu]))
+        .collect();
+    let out = polish_batch(&probs, &starts, 50, TOL);
+    let mut active = 0;
+    for (p, o) in probs.iter().zip(&out) {
+        let o = o.as_ref().expect("polished");
+        assert!(o.optimal, "KKT not reached in {} rounds", o.rounds);
+        let r = clarabel(p);
+        assert!(
+            rel_diff(&o.u, &r.u) < CLARABEL_AGREE,
+            "u {}",
+            rel_diff(&o.u, &r.u)
+        );
+        assert!(
+            rel_diff(&o.x, &r.x) < CLARABEL_AGREE,
+            "x {}",
+            rel_diff(&o.x, &r.x)
+        );
+        active +=
+            o.u.iter()
+                .flatten()
+                .filter(|v| v.abs() >= 0.5 - 1e-9)
+                .count();
+        assert!(o.u.iter().flatten().all(|v| v.abs() <= 0.5 + 1e-9));
+    }
+    assert!(
+        active > 20,
+        "the boxes must be active somewhere ({active} inputs at a bound)"
+    );
+}
+
+/// Centroidal problems (swing feet forced to zero, friction and CoP boxes), guessed from a cold
+/// f32 ADMM solve at its 200-iteration setting: exact against Clarabel within a few rounds.
+#[test]
+fn polish_of_a_cold_admm_guess_matches_clarabel_on_centroidal_problems() {
+    let probs = centroidal_batch(5, 10);
+    let cold = PiMpcSettings {
+        eps: 0.0,
+        ..CentroidalParams::themis().solver
+    };
+    let mut s = PiMpcSolver::<f32>::new(cold, probs.len(), 9, 12, 10).unwrap();
+    let admm = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+    let starts: Vec<_> = probs
+        .iter()
+        .zip(&admm)
+        .map(|(p, a)| Some(active_set_of(p, &a.u, 1e-5)))
+        .collect();
+    // swing feet are forced to zero: part of every guess is `Equal`
+    assert!(
+        starts[0]
+            .as_ref()
+            .unwrap()
+            .iter()
+            .any(|s| *s == BoundState::Equal)
+    );
+    let tol = PolishTolerances {
+        primal: 1e-6,
+        dual: 1e-6,
+    };
+    let out = polish_batch(&probs, &starts, 8, tol);
+    for (p, o) in probs.iter().zip(&out) {
+        let o = o.as_ref().expect("polished");
+        assert!(o.optimal, "{} rounds", o.rounds);
+        let r = clarabel(p);
+        assert!(
+            rel_diff(&o.u, &r.u) < CLARABEL_AGREE,
+            "u {}",
+            rel_diff(&o.u, &r.u)
+        );
+        // CoM within 10 µm
+        let com =
+            o.x.iter()
+                .zip(&r.x)
+                .flat_map(|(a, b)| (0..3).map(move |i| (a[i] - b[i]).abs()))
+                .fold(0.0, f64::max);
+        assert!(com < 1e-5, "CoM {com}");
+    }
+}
+
+/// A one-round polish from a wrong guess reports `optimal = false` (its KKT check fails); and
+/// the batched result of an env equals the env polished alone, bit for bit.
+#[test]
+fn wrong_guess_is_not_reported_optimal_and_batch_equals_alone() {
+    let mut rng = Rng(3);
+    let probs: Vec<MpcProblem> = (0..11).map(|_| random_ltv(&mut rng, 3, 2, 6)).collect();
+    // every input fixed at its lower bound is wrong somewhere (Clarabel's optimum is not)
+    let lower = |p: &MpcProblem| vec![BoundState::Lower; p.horizon_steps * p.nu];
+    let one = polish(&probs[0], &lower(&probs[0]), 1, TOL).unwrap();
+    assert!(!one.optimal);
+    assert_eq!(one.rounds, 1);
+    let starts: Vec<_> = probs.iter().map(|p| Some(lower(p))).collect();
+    let all = polish_batch(&probs, &starts, 30, TOL);
+    for (i, p) in probs.iter().enumerate() {
+        let alone = polish(p, &lower(p), 30, TOL).unwrap();
+        let b = all[i].as_ref().unwrap();
+        assert_eq!(alone.rounds, b.rounds);
+        let bits = |v: &[Vec<f64>]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&alone.u), bits(&b.u), "env {i}");
+        assert!(b.optimal);
+        assert!(rel_diff(&b.u, &clarabel(p).u) < CLARABEL_AGREE);
+    }
+}
+
+/// Cones are not boxes: such problems are not polished.
+#[test]
+fn problems_with_cones_are_not_polished() {
+    let mut p = centroidal_batch(1, 1).remove(0);
+    p.cones = Some(FrictionCones {
+        kind: ConeKind::SecondOrder,
+        groups: vec![ConeGroup {
+            first_input: 0,
+            mu: 0.7,
+        }],
+    });
+    let guess = vec![BoundState::Free; p.horizon_steps * p.nu];
+    assert!(polish(&p, &guess, 5, TOL).is_none());
+}
+
+fn settings(polish_rounds: u32) -> PiMpcSettings {
+    PiMpcSettings {
+        polish_rounds,
+        ..CentroidalParams::themis().solver
+    }
+}
+
+/// In the solver: a closed-loop re-plan (one MPC step along the plans, shifted warm start) is
+/// solved by the polish for almost every env, with 0 ADMM iterations, the exact solution, and
+/// bit-identical results for 1 and 2 threads and for an env solved alone.
+#[test]
+fn solver_polishes_the_warm_closed_loop_exactly() {
+    let params = CentroidalParams::themis();
+    let envs = 24;
+    let mut inputs = mpcrl_mpc::bench::random_inputs(&params, envs, 4);
+    let probs: Vec<MpcProblem> = inputs
+        .iter()
+        .map(|i| mpcrl_mpc::centroidal::build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
+    let solve_pair = |threads: usize, probs: &[MpcProblem], inputs: &mut Vec<CentroidalInput>| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut s = PiMpcSolver::<f32>::new(settings(8), probs.len(), 9, 12, 10).unwrap();
+            let first = s.solve(probs, WarmStart::Cold).unwrap().to_vec();
+            // polish is off for a cold solve
+            assert!(
+                first
+                    .iter()
+                    .all(|f| f.polish_rounds == 0 && f.iterations > 0)
+            );
+            let next = mpcrl_mpc::bench::next_problems(&params, inputs, &first);
+            let sols = s.solve(&next, WarmStart::Shifted).unwrap().to_vec();
+            (next, sols)
+        })
+    };
+    let mut inputs2 = inputs.clone();
+    let (next, one) = solve_pair(1, &probs, &mut inputs);
+    let (_, two) = solve_pair(2, &probs, &mut inputs2);
+    let polished = one.iter().filter(|s| s.polish_rounds > 0).count();
+    assert!(polished * 10 >= envs * 9, "{polished} of {envs} polished");
+    for (i, (a, b)) in one.iter().zip(&two).enumerate() {
+        assert_eq!(solution_bits(a), solution_bits(b), "env {i}");
+        let r = clarabel(&next[i]);
+        if a.polish_rounds > 0 {
+            assert_eq!((a.status, a.iterations), (SolveStatus::Solved, 0));
+            assert!(
+                rel_diff(&a.u, &r.u) < CLARABEL_AGREE,
+                "env {i}: {}",
+                rel_diff(&a.u, &r.u)
+            );
+        } else {
+            assert!(a.iterations > 0);
+        }
+    }
+    // env 5 alone: the same bits as inside the batch
+    let mut s = PiMpcSolver::<f32>::new(settings(8), 1, 9, 12, 10).unwrap();
+    s.solve(&probs[5..6], WarmStart::Cold).unwrap();
+    let alone = s.solve(&next[5..6], WarmStart::Shifted).unwrap()[0].clone();
+    assert_eq!(solution_bits(&alone), solution_bits(&one[5]));
+}
+
+/// NaN in one env's problem: that env reports a numerical error, the others are polished.
+#[test]
+fn nan_env_is_isolated_from_the_polish() {
+    let probs = centroidal_batch(8, 16);
+    let mut s = PiMpcSolver::<f32>::new(settings(8), 16, 9, 12, 10).unwrap();
+    s.solve(&probs, WarmStart::Cold).unwrap();
+    let mut bad = probs.clone();
+    bad[3].x0[2] = f64::NAN;
+    let sols = s.solve(&bad, WarmStart::Unshifted).unwrap().to_vec();
+    assert_eq!(sols[3].status, SolveStatus::NumericalError);
+    assert!(sols[3].u.iter().flatten().all(|v| v.is_nan()));
+    for (i, sol) in sols.iter().enumerate().filter(|(i, _)| *i != 3) {
+        assert_ne!(sol.status, SolveStatus::NumericalError, "env {i}");
+        if sol.polish_rounds > 0 {
+            let d = rel_diff(&sol.u, &clarabel(&probs[i]).u);
+            assert!(d < CLARABEL_AGREE, "env {i}: {d}");
+        }
+    }
+    assert!(sols.iter().filter(|s| s.polish_rounds > 0).count() >= 13);
+    // reset: no previous plan, so no polish (ADMM from zero)
+    s.reset_all();
+    let again = s.solve(&probs, WarmStart::Unshifted).unwrap();
+    assert!(
+        again
+            .iter()
+            .all(|s| s.polish_rounds == 0 && s.iterations > 0)
+    );
+}
+
+#[test]
+fn polish_rounds_out_of_range_is_a_config_error() {
+    let err = PiMpcSolver::<f32>::new(settings(5000), 1, 9, 12, 10).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("polish_rounds"), "{msg}");
+}
