@@ -16,7 +16,7 @@ fn main() {
     if let Some(cap) = arg(2) {
         p.solver.max_iter = cap as u32;
     }
-    // arg 3: settings variant, e.g. `relax=1.6,adaptive,interval=10,tol=2,rho=4`
+    // arg 3: settings variant, e.g. `relax=1.6,adaptive,interval=10,tol=2,rho=4,polish=8`
     for part in std::env::args().nth(3).unwrap_or_default().split(',') {
         let (k, v) = part.split_once('=').unwrap_or((part, ""));
         let num = v.parse::<f64>().ok();
@@ -26,6 +26,7 @@ fn main() {
             ("interval", Some(i)) => p.solver.rho_adapt_interval = i as u32,
             ("tol", Some(t)) => p.solver.rho_adapt_tolerance = t,
             ("rho", Some(r)) => p.solver.rho = r,
+            ("polish", Some(r)) => p.solver.polish_rounds = r as u32,
             _ => {}
         }
     }

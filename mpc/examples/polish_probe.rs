@@ -56,11 +56,52 @@ fn main() {
         let sets: Vec<_> = next
             .iter()
             .zip(starts)
-            .map(|(p, u)| Some(active_set_of(p, u, 1e-6)))
+            .map(|(p, u)| {
+                let mut set = active_set_of(p, u, 1e-6);
+                // POLISH_LAST=free: the last stage's guess all free (except forced inputs)
+                if std::env::var("POLISH_LAST").as_deref() == Ok("free") {
+                    let nu = p.nu;
+                    let n = p.horizon_steps;
+                    for s in &mut set[(n - 1) * nu..] {
+                        if *s != mpcrl_mpc::polish::BoundState::Equal {
+                            *s = mpcrl_mpc::polish::BoundState::Free;
+                        }
+                    }
+                }
+                // POLISH_LAST=landing: a last-stage input forced at the stage before (its held
+                // value is that forced value) starts free
+                if std::env::var("POLISH_LAST").as_deref() == Ok("landing") {
+                    let (nu, n) = (p.nu, p.horizon_steps);
+                    for j in 0..nu {
+                        if set[(n - 2) * nu + j] == mpcrl_mpc::polish::BoundState::Equal
+                            && set[(n - 1) * nu + j] != mpcrl_mpc::polish::BoundState::Equal
+                        {
+                            set[(n - 1) * nu + j] = mpcrl_mpc::polish::BoundState::Free;
+                        }
+                    }
+                }
+                Some(set)
+            })
             .collect();
         let (c0, t0) = (process_cpu_secs(), std::time::Instant::now());
         let pols = polish_batch(&next, &sets, max_rounds, tol);
         let (cpu, wall) = (process_cpu_secs() - c0, t0.elapsed().as_secs_f64());
+        // where the first guess was wrong: per stage, inputs whose final state differs
+        let mut by_stage = vec![0usize; horizon];
+        let mut by_rounds = vec![0usize; max_rounds as usize + 1];
+        for ((p, pol), set) in next.iter().zip(&pols).zip(&sets) {
+            let (Some(pol), Some(set)) = (pol, set) else {
+                continue;
+            };
+            by_rounds[pol.rounds as usize] += 1;
+            let fin = active_set_of(p, &pol.u, 1e-9);
+            for (i, (a, b)) in fin.iter().zip(set).enumerate() {
+                if a != b {
+                    by_stage[i / p.nu] += 1;
+                }
+            }
+        }
+        println!("  wrong guesses by stage {by_stage:?}; envs by rounds {by_rounds:?}");
         for (i, pol) in pols.into_iter().enumerate() {
             let Some(pol) = pol else {
                 rounds.push(u32::MAX);
@@ -110,6 +151,12 @@ fn main() {
         })
         .collect();
     report("previous plan shifted", &shifted);
+    if std::env::var("POLISH_ONLY").is_ok() {
+        for _ in 0..5 {
+            report("previous plan shifted", &shifted);
+        }
+        return;
+    }
     for k in [1u32, 3, 5, 10, 20, 40] {
         // the stored warm start is the converged cold solve; then k warm iterations
         if solver.set_settings(settings(200)).is_err()

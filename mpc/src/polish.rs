@@ -135,13 +135,16 @@ struct Group {
     chols: Vec<V>,
     inv_diags: Vec<V>,
     ffwd: Vec<V>,
-    /// Rows of each column of A_k / B_k that are nonzero in some lane.
-    a_cols: Vec<Vec<usize>>,
-    b_cols: Vec<Vec<usize>>,
-    a: Vec<V>,
+    /// A_k, B_k, e_k of every stage and, per column of A_k / B_k, the rows that are nonzero in
+    /// some lane; loaded once per solve (one entry for A and e where every lane shares one).
+    a_st: Vec<Vec<V>>,
+    b_st: Vec<Vec<V>>,
+    e_st: Vec<Vec<V>>,
+    a_cols_st: Vec<Vec<Vec<usize>>>,
+    b_cols_st: Vec<Vec<Vec<usize>>>,
+    shared_a: bool,
+    shared_e: bool,
     pa: Vec<V>,
-    b: Vec<V>,
-    e: Vec<V>,
     t: Vec<V>,
     huu: Vec<V>,
     hus: Vec<V>,
@@ -193,12 +196,14 @@ impl Group {
             chols: v(n * nu * nu),
             inv_diags: v(n * nu),
             ffwd: v(n * nu),
-            a_cols: vec![Vec::new(); nx],
-            b_cols: vec![Vec::new(); nu],
-            a: v(nx * nx),
+            a_st: vec![v(nx * nx); n],
+            b_st: vec![v(nx * nu); n],
+            e_st: vec![v(nx); n],
+            a_cols_st: vec![vec![Vec::new(); nx]; n],
+            b_cols_st: vec![vec![Vec::new(); nu]; n],
+            shared_a: false,
+            shared_e: false,
             pa: v(nx * nx),
-            b: v(nx * nu),
-            e: v(nx),
             t: v(nu * nx),
             huu: v(nu * nu),
             hus: v(nu * ns),
@@ -225,19 +230,29 @@ impl Group {
         }
     }
 
-    fn load_stage(&mut self, probs: &[&MpcProblem; PL], k: usize) {
+    /// Loads every stage's A_k, B_k, e_k and column patterns (A and e once where all lanes
+    /// share one).
+    fn load_all(&mut self, probs: &[&MpcProblem; PL]) {
         let (nx, nu) = (self.nx, self.nu);
-        gather(&mut self.a, &probs.map(|p| at(&p.a, k)));
-        gather(&mut self.b, &probs.map(|p| at(&p.b, k)));
-        gather(&mut self.e, &probs.map(|p| at(&p.e, k)));
+        self.shared_a = probs.iter().all(|p| p.a.len() == 1);
+        self.shared_e = probs.iter().all(|p| p.e.len() == 1);
         let nonzero = |v: &V| v.iter().any(|x| *x != 0.0);
-        for (c, rows) in self.a_cols.iter_mut().enumerate() {
-            rows.clear();
-            rows.extend((0..nx).filter(|&r| nonzero(&self.a[r * nx + c])));
-        }
-        for (c, rows) in self.b_cols.iter_mut().enumerate() {
-            rows.clear();
-            rows.extend((0..nx).filter(|&r| nonzero(&self.b[r * nu + c])));
+        for k in 0..self.n {
+            if k == 0 || !self.shared_a {
+                gather(&mut self.a_st[k], &probs.map(|p| at(&p.a, k)));
+                for (c, rows) in self.a_cols_st[k].iter_mut().enumerate() {
+                    rows.clear();
+                    rows.extend((0..nx).filter(|&r| nonzero(&self.a_st[k][r * nx + c])));
+                }
+            }
+            if k == 0 || !self.shared_e {
+                gather(&mut self.e_st[k], &probs.map(|p| at(&p.e, k)));
+            }
+            gather(&mut self.b_st[k], &probs.map(|p| at(&p.b, k)));
+            for (c, rows) in self.b_cols_st[k].iter_mut().enumerate() {
+                rows.clear();
+                rows.extend((0..nx).filter(|&r| nonzero(&self.b_st[k][r * nu + c])));
+            }
         }
     }
 
@@ -249,21 +264,67 @@ impl Group {
         let (nx, nu, n) = (self.nx, self.nu, self.n);
         let ns = nx + nu;
         self.ok = [true; PL];
-        gather(&mut self.q, &probs.map(|p| p.weights.q_diag.as_slice()));
-        gather(&mut self.qf, &probs.map(|p| p.weights.qf_diag.as_slice()));
-        gather(&mut self.r, &probs.map(|p| p.weights.r_diag.as_slice()));
-        gather(
-            &mut self.rr,
-            &probs.map(|p| p.weights.r_rate_diag.as_slice()),
-        );
+        self.load_all(probs);
+        let Group {
+            pm,
+            pv,
+            pn,
+            pvn,
+            ys,
+            chols,
+            inv_diags,
+            ffwd,
+            a_st,
+            b_st,
+            e_st,
+            a_cols_st,
+            b_cols_st,
+            shared_a,
+            shared_e,
+            pa,
+            t,
+            huu,
+            hus,
+            ht,
+            chol,
+            inv_diag,
+            y,
+            rhs,
+            gu,
+            ph,
+            free,
+            value,
+            q,
+            qf,
+            r,
+            rr,
+            lam,
+            lam_next,
+            s,
+            us,
+            xs,
+            grads,
+            ok,
+            ..
+        } = self;
+        let (shared_a, shared_e) = (*shared_a, *shared_e);
+        let stage = |k: usize| {
+            let ka = if shared_a { 0 } else { k };
+            let ke = if shared_e { 0 } else { k };
+            (ka, ke)
+        };
+        gather(q, &probs.map(|p| p.weights.q_diag.as_slice()));
+        gather(qf, &probs.map(|p| p.weights.qf_diag.as_slice()));
+        gather(r, &probs.map(|p| p.weights.r_diag.as_slice()));
+        gather(rr, &probs.map(|p| p.weights.r_rate_diag.as_slice()));
         // V_N(s) = ½(x − r)ᵀQ_f(x − r)
-        self.pm.fill(VZ);
-        self.pv.fill(VZ);
-        gather(&mut self.pv[..nx], &probs.map(|p| at(&p.x_ref, n - 1)));
+        pm.fill(VZ);
+        pv.fill(VZ);
+        gather(&mut pv[..nx], &probs.map(|p| at(&p.x_ref, n - 1)));
         for i in 0..nx {
-            let (qf, pv) = (self.qf[i], &mut self.pv[i]);
+            let (qf, pv) = (qf[i], &mut pv[i]);
             for l in 0..PL {
-                self.pm[i * ns + i][l] = qf[l];
+                pm[i * ns + i][l] = qf[l];
                 pv[l] = -qf[l] * pv[l];
             }
         }
@@ -271,8 +332,11 @@ impl Group {
         let mut hi = vec![VZ; nu];
         let mut uref = vec![VZ; nu];
         let mut xr = vec![VZ; nx];
+        let mut w = vec![VZ; nu];
         for k in (0..n).rev() {
-            self.load_stage(probs, k);
+            let (ka, ke) = stage(k);
+            let (a, b, e) = (&a_st[ka][..], &b_st[k][..], &e_st[ke][..]);
+            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
             gather(&mut lo, &probs.map(|p| at(&p.u_min, k)));
             gather(&mut hi, &probs.map(|p| at(&p.u_max, k)));
             gather(&mut uref, &probs.map(|p| at(&p.u_ref, k)));
@@ -283,122 +347,122 @@ impl Group {
                         Some(BoundState::Upper) => (0.0, hi[j][l]),
                         _ => (1.0, 0.0),
                     };
-                    self.free[j][l] = f;
-                    self.value[j][l] = c;
+                    free[j][l] = f;
+                    value[j][l] = c;
                 }
             }
             // ph = P h + p, h = [e; 0]
             for i in 0..ns {
-                let mut s = self.pv[i];
+                let mut s = pv[i];
                 for c in 0..nx {
-                    acc(&mut s, &self.pm[i * ns + c], &self.e[c]);
+                    acc(&mut s, &pm[i * ns + c], &e[c]);
                 }
-                self.ph[i] = s;
+                ph[i] = s;
             }
             // T = BᵀP_xx + P_wx (nu × nx)
             for i in 0..nu {
                 for c in 0..nx {
-                    let mut s = self.pm[(nx + i) * ns + c];
-                    for &row in &self.b_cols[i] {
-                        acc(&mut s, &self.b[row * nu + i], &self.pm[row * ns + c]);
+                    let mut s = pm[(nx + i) * ns + c];
+                    for &row in &b_cols[i] {
+                        acc(&mut s, &b[row * nu + i], &pm[row * ns + c]);
                     }
-                    self.t[i * nx + c] = s;
+                    t[i * nx + c] = s;
                 }
             }
             // H_uu = R + R_Δ + T B + BᵀP_xw + P_ww (lower triangle, mirrored)
             for i in 0..nu {
                 for j in 0..=i {
-                    let mut s = self.pm[(nx + i) * ns + nx + j];
-                    for &row in &self.b_cols[j] {
-                        acc(&mut s, &self.t[i * nx + row], &self.b[row * nu + j]);
+                    let mut s = pm[(nx + i) * ns + nx + j];
+                    for &row in &b_cols[j] {
+                        acc(&mut s, &t[i * nx + row], &b[row * nu + j]);
                     }
-                    for &row in &self.b_cols[i] {
-                        acc(&mut s, &self.b[row * nu + i], &self.pm[row * ns + nx + j]);
+                    for &row in &b_cols[i] {
+                        acc(&mut s, &b[row * nu + i], &pm[row * ns + nx + j]);
                     }
                     if i == j {
                         for l in 0..PL {
-                            s[l] += self.r[i][l] + self.rr[i][l];
+                            s[l] += r[i][l] + rr[i][l];
                         }
                     }
-                    self.huu[i * nu + j] = s;
-                    self.huu[j * nu + i] = s;
+                    huu[i * nu + j] = s;
+                    huu[j * nu + i] = s;
                 }
             }
             // H_us = [T A, −R_Δ]
             for i in 0..nu {
                 for c in 0..nx {
                     let mut s = VZ;
-                    for &row in &self.a_cols[c] {
-                        acc(&mut s, &self.t[i * nx + row], &self.a[row * nx + c]);
+                    for &row in &a_cols[c] {
+                        acc(&mut s, &t[i * nx + row], &a[row * nx + c]);
                     }
-                    self.hus[i * ns + c] = s;
+                    hus[i * ns + c] = s;
                 }
                 for j in 0..nu {
-                    self.hus[i * ns + nx + j] = if i == j { self.rr[i].map(|v| -v) } else { VZ };
+                    hus[i * ns + nx + j] = if i == j { rr[i].map(|v| -v) } else { VZ };
                 }
             }
             // g_u = −R u_ref + Bᵀph_x + ph_w
             for i in 0..nu {
-                let mut s = self.ph[nx + i];
+                let mut s = ph[nx + i];
                 for l in 0..PL {
-                    s[l] -= self.r[i][l] * uref[i][l];
+                    s[l] -= r[i][l] * uref[i][l];
                 }
-                for &row in &self.b_cols[i] {
-                    acc(&mut s, &self.b[row * nu + i], &self.ph[row]);
+                for &row in &b_cols[i] {
+                    acc(&mut s, &b[row * nu + i], &ph[row]);
                 }
-                self.gu[i] = s;
+                gu[i] = s;
             }
             // masked system: fixed rows and columns become identity, their values move to the
             // right-hand side; M H_us has the fixed rows zero
             for i in 0..nu {
-                let fi = self.free[i];
-                let mut rhs = self.gu[i];
+                let fi = free[i];
+                let mut rv = gu[i];
                 for j in 0..nu {
-                    let (fj, h) = (self.free[j], self.huu[i * nu + j]);
+                    let (fj, h) = (free[j], huu[i * nu + j]);
                     let mut m = VZ;
                     for l in 0..PL {
                         m[l] = fi[l] * fj[l] * h[l];
-                        rhs[l] = fma((1.0 - fj[l]) * h[l], self.value[j][l], rhs[l]);
+                        rv[l] = fma((1.0 - fj[l]) * h[l], value[j][l], rv[l]);
                     }
                     if i == j {
                         for l in 0..PL {
                             m[l] += 1.0 - fi[l];
                         }
                     }
-                    self.ht[i * nu + j] = m;
+                    ht[i * nu + j] = m;
                 }
                 for l in 0..PL {
-                    rhs[l] = -fi[l] * rhs[l] + (1.0 - fi[l]) * self.value[i][l];
+                    rv[l] = -fi[l] * rv[l] + (1.0 - fi[l]) * value[i][l];
                 }
-                self.rhs[i] = rhs;
+                rhs[i] = rv;
                 for c in 0..ns {
-                    let h = self.hus[i * ns + c];
-                    self.y[i * ns + c] = std::array::from_fn(|l| fi[l] * h[l]);
+                    let h = hus[i * ns + c];
+                    y[i * ns + c] = std::array::from_fn(|l| fi[l] * h[l]);
                 }
             }
             // Cholesky H̃ = L Lᵀ (lower, row-major)
             for j in 0..nu {
-                let mut d = self.ht[j * nu + j];
+                let mut d = ht[j * nu + j];
                 for c in 0..j {
-                    let lj = self.chol[j * nu + c];
+                    let lj = chol[j * nu + c];
                     for l in 0..PL {
                         d[l] = fma(-lj[l], lj[l], d[l]);
                     }
                 }
                 for l in 0..PL {
                     if !(d[l] > 0.0 && d[l].is_finite()) {
-                        self.ok[l] = false;
+                        ok[l] = false;
                         d[l] = 1.0;
                     }
                 }
                 let dj = d.map(f64::sqrt);
                 let inv = dj.map(|v| 1.0 / v);
-                self.chol[j * nu + j] = dj;
-                self.inv_diag[j] = inv;
+                chol[j * nu + j] = dj;
+                inv_diag[j] = inv;
                 for i in j + 1..nu {
-                    let mut s = self.ht[i * nu + j];
+                    let mut s = ht[i * nu + j];
                     for c in 0..j {
-                        let (li, lj) = (self.chol[i * nu + c], self.chol[j * nu + c]);
+                        let (li, lj) = (chol[i * nu + c], chol[j * nu + c]);
                         for l in 0..PL {
                             s[l] = fma(-li[l], lj[l], s[l]);
                         }
@@ -406,29 +470,47 @@ impl Group {
                     for l in 0..PL {
                         s[l] *= inv[l];
                     }
-                    self.chol[i * nu + j] = s;
+                    chol[i * nu + j] = s;
                 }
             }
             // Y = L⁻¹ M H_us (rows), then k = H̃⁻¹ rhs
+            // (four columns at a time: eight independent FMA chains)
             for i in 0..nu {
-                let inv = self.inv_diag[i];
-                for col in 0..ns {
-                    let mut s = self.y[i * ns + col];
+                let inv = inv_diag[i];
+                let mut col = 0;
+                while col + 4 <= ns {
+                    let mut s4: [V; 4] = std::array::from_fn(|m| y[i * ns + col + m]);
                     for c in 0..i {
-                        let lic = self.chol[i * nu + c];
-                        let yc = self.y[c * ns + col];
+                        let lic = chol[i * nu + c];
+                        for (m, sm) in s4.iter_mut().enumerate() {
+                            let yc = y[c * ns + col + m];
+                            for l in 0..PL {
+                                sm[l] = fma(-lic[l], yc[l], sm[l]);
+                            }
+                        }
+                    }
+                    for (m, sm) in s4.iter().enumerate() {
+                        y[i * ns + col + m] = std::array::from_fn(|l| sm[l] * inv[l]);
+                    }
+                    col += 4;
+                }
+                for col in col..ns {
+                    let mut s = y[i * ns + col];
+                    for c in 0..i {
+                        let lic = chol[i * nu + c];
+                        let yc = y[c * ns + col];
                         for l in 0..PL {
                             s[l] = fma(-lic[l], yc[l], s[l]);
                         }
                     }
-                    self.y[i * ns + col] = std::array::from_fn(|l| s[l] * inv[l]);
+                    y[i * ns + col] = std::array::from_fn(|l| s[l] * inv[l]);
                 }
             }
-            self.tri_solve_rhs();
-            self.ys[k * nu * ns..(k + 1) * nu * ns].copy_from_slice(&self.y);
-            self.chols[k * nu * nu..(k + 1) * nu * nu].copy_from_slice(&self.chol);
-            self.inv_diags[k * nu..(k + 1) * nu].copy_from_slice(&self.inv_diag);
-            self.ffwd[k * nu..(k + 1) * nu].copy_from_slice(&self.rhs);
+            tri_solve(rhs, chol, inv_diag, nu);
+            ys[k * nu * ns..(k + 1) * nu * ns].copy_from_slice(&y);
+            chols[k * nu * nu..(k + 1) * nu * nu].copy_from_slice(&chol);
+            inv_diags[k * nu..(k + 1) * nu].copy_from_slice(&inv_diag);
+            ffwd[k * nu..(k + 1) * nu].copy_from_slice(&rhs);
             // P_k = H_ss − YᵀY, H_ss = [Q + AᵀP_xxA, 0; 0, R_Δ]; p_k = g_s + H_usᵀk
             let stage_cost = k >= 1;
             if stage_cost {
@@ -437,42 +519,61 @@ impl Group {
             for row in 0..nx {
                 for j in 0..nx {
                     let mut s = VZ;
-                    for &c in &self.a_cols[j] {
-                        acc(&mut s, &self.pm[row * ns + c], &self.a[c * nx + j]);
+                    for &c in &a_cols[j] {
+                        acc(&mut s, &pm[row * ns + c], &a[c * nx + j]);
                     }
-                    self.pa[row * nx + j] = s;
+                    pa[row * nx + j] = s;
                 }
             }
-            self.pn.fill(VZ);
+            pn.fill(VZ);
             for i in 0..nx {
                 for j in 0..=i {
                     let mut s = VZ;
-                    for &row in &self.a_cols[i] {
-                        acc(&mut s, &self.a[row * nx + i], &self.pa[row * nx + j]);
+                    for &row in &a_cols[i] {
+                        acc(&mut s, &a[row * nx + i], &pa[row * nx + j]);
                     }
                     if i == j && stage_cost {
                         for l in 0..PL {
-                            s[l] += self.q[i][l];
+                            s[l] += q[i][l];
                         }
                     }
-                    self.pn[i * ns + j] = s;
+                    pn[i * ns + j] = s;
                 }
             }
             for i in 0..nu {
-                self.pn[(nx + i) * ns + nx + i] = self.rr[i];
+                pn[(nx + i) * ns + nx + i] = rr[i];
             }
             // − YᵀY on the lower triangle, then mirrored (P stays exactly symmetric)
+            // (four entries of a row at a time: eight independent FMA chains)
             for i in 0..ns {
-                for j in 0..=i {
-                    let mut p = self.pn[i * ns + j];
+                let mut j = 0;
+                while j + 4 <= i + 1 {
+                    let mut p4: [V; 4] = std::array::from_fn(|m| pn[i * ns + j + m]);
                     for c in 0..nu {
-                        let (yi, yj) = (self.y[c * ns + i], self.y[c * ns + j]);
+                        let yi = y[c * ns + i];
+                        for (m, pm) in p4.iter_mut().enumerate() {
+                            let yj = y[c * ns + j + m];
+                            for l in 0..PL {
+                                pm[l] = fma(-yi[l], yj[l], pm[l]);
+                            }
+                        }
+                    }
+                    for (m, p) in p4.iter().enumerate() {
+                        pn[i * ns + j + m] = *p;
+                        pn[(j + m) * ns + i] = *p;
+                    }
+                    j += 4;
+                }
+                for j in j..=i {
+                    let mut p = pn[i * ns + j];
+                    for c in 0..nu {
+                        let (yi, yj) = (y[c * ns + i], y[c * ns + j]);
                         for l in 0..PL {
                             p[l] = fma(-yi[l], yj[l], p[l]);
                         }
                     }
-                    self.pn[i * ns + j] = p;
-                    self.pn[j * ns + i] = p;
+                    pn[i * ns + j] = p;
+                    pn[j * ns + i] = p;
                 }
             }
             for i in 0..ns {
@@ -480,37 +581,39 @@ impl Group {
                 if i < nx {
                     if stage_cost {
                         for l in 0..PL {
-                            s[l] = -self.q[i][l] * xr[i][l];
+                            s[l] = -q[i][l] * xr[i][l];
                         }
                     }
-                    for &row in &self.a_cols[i] {
-                        acc(&mut s, &self.a[row * nx + i], &self.ph[row]);
+                    for &row in &a_cols[i] {
+                        acc(&mut s, &a[row * nx + i], &ph[row]);
                     }
                 }
                 for c in 0..nu {
-                    acc(&mut s, &self.hus[c * ns + i], &self.rhs[c]);
+                    acc(&mut s, &hus[c * ns + i], &rhs[c]);
                 }
-                self.pvn[i] = s;
+                pvn[i] = s;
             }
-            std::mem::swap(&mut self.pm, &mut self.pn);
-            std::mem::swap(&mut self.pv, &mut self.pvn);
+            std::mem::swap(pm, pn);
+            std::mem::swap(pv, pvn);
         }
         // forward pass: u_k = K_k s_k + k_k, x_{k+1} = A x_k + B u_k + e_k
-        gather(&mut self.s[..nx], &probs.map(|p| p.x0.as_slice()));
-        gather(&mut self.s[nx..], &probs.map(|p| p.u_prev.as_slice()));
+        gather(&mut s[..nx], &probs.map(|p| p.x0.as_slice()));
+        gather(&mut s[nx..], &probs.map(|p| p.u_prev.as_slice()));
         for k in 0..n {
-            self.load_stage(probs, k);
+            let (ka, ke) = stage(k);
+            let (a, b, e) = (&a_st[ka][..], &b_st[k][..], &e_st[ke][..]);
             // w = Y_k s_k, u_k = k_k − L_k⁻ᵀ w
             let (ys, ch) = (
-                &self.ys[k * nu * ns..(k + 1) * nu * ns],
-                &self.chols[k * nu * nu..(k + 1) * nu * nu],
+                &ys[k * nu * ns..(k + 1) * nu * ns],
+                &chols[k * nu * nu..(k + 1) * nu * nu],
             );
-            let inv = &self.inv_diags[k * nu..(k + 1) * nu];
-            let mut w = vec![VZ; nu];
+            let inv = &inv_diags[k * nu..(k + 1) * nu];
             for (i, wi) in w.iter_mut().enumerate() {
+                let mut v = VZ;
                 for c in 0..ns {
-                    acc(wi, &ys[i * ns + c], &self.s[c]);
+                    acc(&mut v, &ys[i * ns + c], &s[c]);
                 }
+                *wi = v;
             }
             for i in (0..nu).rev() {
                 let mut v = w[i];
@@ -523,107 +626,75 @@ impl Group {
                 w[i] = std::array::from_fn(|l| v[l] * inv[i][l]);
             }
             for i in 0..nu {
-                let (f, wi) = (self.ffwd[k * nu + i], w[i]);
-                self.us[k * nu + i] = std::array::from_fn(|l| f[l] - wi[l]);
+                let (f, wi) = (ffwd[k * nu + i], w[i]);
+                us[k * nu + i] = std::array::from_fn(|l| f[l] - wi[l]);
             }
             for i in 0..nx {
-                let mut v = self.e[i];
+                let mut v = e[i];
                 for c in 0..nx {
-                    acc(&mut v, &self.a[i * nx + c], &self.s[c]);
+                    acc(&mut v, &a[i * nx + c], &s[c]);
                 }
                 for c in 0..nu {
-                    acc(&mut v, &self.b[i * nu + c], &self.us[k * nu + c]);
+                    acc(&mut v, &b[i * nu + c], &us[k * nu + c]);
                 }
-                self.xs[k * nx + i] = v;
+                xs[k * nx + i] = v;
             }
-            self.s[..nx].copy_from_slice(&self.xs[k * nx..(k + 1) * nx]);
-            self.s[nx..].copy_from_slice(&self.us[k * nu..(k + 1) * nu]);
+            s[..nx].copy_from_slice(&xs[k * nx..(k + 1) * nx]);
+            s[nx..].copy_from_slice(&us[k * nu..(k + 1) * nu]);
         }
         // adjoint pass: the cost gradient with respect to each u_k (other inputs held)
         gather(&mut xr, &probs.map(|p| at(&p.x_ref, n - 1)));
         for i in 0..nx {
-            let x = self.xs[(n - 1) * nx + i];
-            self.lam[i] = std::array::from_fn(|l| self.qf[i][l] * (x[l] - xr[i][l]));
+            let x = xs[(n - 1) * nx + i];
+            lam[i] = std::array::from_fn(|l| qf[i][l] * (x[l] - xr[i][l]));
         }
         for k in (0..n).rev() {
-            self.load_stage(probs, k);
+            let ka = stage(k).0;
+            let (a, b) = (&a_st[ka][..], &b_st[k][..]);
+            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
             gather(&mut uref, &probs.map(|p| at(&p.u_ref, k)));
             for i in 0..nu {
-                let uk = self.us[k * nu + i];
+                let uk = us[k * nu + i];
                 let um = if k == 0 {
-                    self.s_prev(probs, i)
+                    std::array::from_fn(|l| probs[l].u_prev.get(i).copied().unwrap_or(0.0))
                 } else {
-                    self.us[(k - 1) * nu + i]
+                    us[(k - 1) * nu + i]
                 };
                 let mut g: V = std::array::from_fn(|l| {
-                    self.r[i][l] * (uk[l] - uref[i][l]) + self.rr[i][l] * (uk[l] - um[l])
+                    r[i][l] * (uk[l] - uref[i][l]) + rr[i][l] * (uk[l] - um[l])
                 });
                 if k + 1 < n {
-                    let up = self.us[(k + 1) * nu + i];
+                    let up = us[(k + 1) * nu + i];
                     for l in 0..PL {
-                        g[l] -= self.rr[i][l] * (up[l] - uk[l]);
+                        g[l] -= rr[i][l] * (up[l] - uk[l]);
                     }
                 }
-                for row in 0..nx {
-                    acc(&mut g, &self.b[row * nu + i], &self.lam[row]);
+                for &row in &b_cols[i] {
+                    acc(&mut g, &b[row * nu + i], &lam[row]);
                 }
-                self.grads[k * nu + i] = g;
+                grads[k * nu + i] = g;
             }
             if k >= 1 {
                 gather(&mut xr, &probs.map(|p| at(&p.x_ref, k - 1)));
                 for i in 0..nx {
-                    let x = self.xs[(k - 1) * nx + i];
-                    let mut v: V = std::array::from_fn(|l| self.q[i][l] * (x[l] - xr[i][l]));
-                    for c in 0..nx {
-                        acc(&mut v, &self.a[c * nx + i], &self.lam[c]);
+                    let x = xs[(k - 1) * nx + i];
+                    let mut v: V = std::array::from_fn(|l| q[i][l] * (x[l] - xr[i][l]));
+                    for &c in &a_cols[i] {
+                        acc(&mut v, &a[c * nx + i], &lam[c]);
                     }
-                    self.lam_next[i] = v;
+                    lam_next[i] = v;
                 }
-                std::mem::swap(&mut self.lam, &mut self.lam_next);
+                std::mem::swap(lam, lam_next);
             }
         }
         for l in 0..PL {
-            let finite = self
-                .us
+            let finite = us
                 .iter()
-                .chain(&self.xs)
-                .chain(&self.grads)
+                .chain(xs.iter())
+                .chain(grads.iter())
                 .all(|v| v[l].is_finite());
-            self.ok[l] &= finite;
+            ok[l] &= finite;
         }
-    }
-
-    /// `rhs ← H̃⁻¹ rhs` through the current stage's factor (forward, then backward).
-    #[inline(always)]
-    fn tri_solve_rhs(&mut self) {
-        let nu = self.nu;
-        for i in 0..nu {
-            let mut v = self.rhs[i];
-            for c in 0..i {
-                let (lic, rc) = (self.chol[i * nu + c], self.rhs[c]);
-                for l in 0..PL {
-                    v[l] = fma(-lic[l], rc[l], v[l]);
-                }
-            }
-            let inv = self.inv_diag[i];
-            self.rhs[i] = std::array::from_fn(|l| v[l] * inv[l]);
-        }
-        for i in (0..nu).rev() {
-            let mut v = self.rhs[i];
-            for c in i + 1..nu {
-                let (lci, rc) = (self.chol[c * nu + i], self.rhs[c]);
-                for l in 0..PL {
-                    v[l] = fma(-lci[l], rc[l], v[l]);
-                }
-            }
-            let inv = self.inv_diag[i];
-            self.rhs[i] = std::array::from_fn(|l| v[l] * inv[l]);
-        }
-    }
-
-    /// Component `i` of every lane's previous input u_{−1}.
-    fn s_prev(&self, probs: &[&MpcProblem; PL], i: usize) -> V {
-        std::array::from_fn(|l| probs[l].u_prev.get(i).copied().unwrap_or(0.0))
     }
 
     fn solve(&mut self, probs: &[&MpcProblem; PL], sets: &[&[BoundState]; PL]) {
@@ -638,6 +709,33 @@ impl Group {
             return;
         }
         self.solve_impl(probs, sets);
+    }
+}
+
+/// `rhs ← H̃⁻¹ rhs` through a stage's factor L (forward, then backward substitution).
+#[inline(always)]
+fn tri_solve(rhs: &mut [V], chol: &[V], inv_diag: &[V], nu: usize) {
+    for i in 0..nu {
+        let mut v = rhs[i];
+        for c in 0..i {
+            let (lic, rc) = (chol[i * nu + c], rhs[c]);
+            for l in 0..PL {
+                v[l] = fma(-lic[l], rc[l], v[l]);
+            }
+        }
+        let inv = inv_diag[i];
+        rhs[i] = std::array::from_fn(|l| v[l] * inv[l]);
+    }
+    for i in (0..nu).rev() {
+        let mut v = rhs[i];
+        for c in i + 1..nu {
+            let (lci, rc) = (chol[c * nu + i], rhs[c]);
+            for l in 0..PL {
+                v[l] = fma(-lci[l], rc[l], v[l]);
+            }
+        }
+        let inv = inv_diag[i];
+        rhs[i] = std::array::from_fn(|l| v[l] * inv[l]);
     }
 }
 
