@@ -492,7 +492,12 @@ impl<T: Real> PiMpcSolver<T> {
                     }
                 }
                 scratch.init_from_warm(wb, warm, &ctl);
-                scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_first);
+                // a block with polished lanes hands its ADMM lanes on before iterating: the
+                // later rounds pack them with the other blocks' (their arithmetic is that of an
+                // uninterrupted solve either way)
+                if !skip.iter().any(|&s| s) {
+                    scratch.run(&settings, &groups, cone_kind, &refs, &mut ctl, exit_first);
+                }
                 let mut left = Vec::new();
                 for l in 0..refs.len() {
                     if skip.get(l).copied().unwrap_or(false) {

@@ -474,13 +474,20 @@ impl Group {
                 }
             }
             // Y = L⁻¹ M H_us (rows), then k = H̃⁻¹ rhs
-            // (four columns at a time: eight independent FMA chains)
+            // (four columns at a time: eight independent FMA chains). The u_{k−1} columns of
+            // M H_us are the diagonal −M R_Δ, so Y's column nx + j is zero in rows < j: those
+            // rows are skipped and the sums start at row j.
             for i in 0..nu {
                 let inv = inv_diag[i];
                 let mut col = 0;
                 while col + 4 <= ns {
+                    let c0 = col.saturating_sub(nx);
+                    if i < c0 {
+                        col += 4;
+                        continue;
+                    }
                     let mut s4: [V; 4] = std::array::from_fn(|m| y[i * ns + col + m]);
-                    for c in 0..i {
+                    for c in c0..i {
                         let lic = chol[i * nu + c];
                         for (m, sm) in s4.iter_mut().enumerate() {
                             let yc = y[c * ns + col + m];
@@ -495,8 +502,12 @@ impl Group {
                     col += 4;
                 }
                 for col in col..ns {
+                    let c0 = col.saturating_sub(nx);
+                    if i < c0 {
+                        continue;
+                    }
                     let mut s = y[i * ns + col];
-                    for c in 0..i {
+                    for c in c0..i {
                         let lic = chol[i * nu + c];
                         let yc = y[c * ns + col];
                         for l in 0..PL {
@@ -544,12 +555,14 @@ impl Group {
                 pn[(nx + i) * ns + nx + i] = rr[i];
             }
             // − YᵀY on the lower triangle, then mirrored (P stays exactly symmetric)
-            // (four entries of a row at a time: eight independent FMA chains)
+            // (four entries of a row at a time: eight independent FMA chains; Y's column i ≥ nx
+            // is zero above row i − nx, so row i's sums start there)
             for i in 0..ns {
+                let c0 = i.saturating_sub(nx);
                 let mut j = 0;
                 while j + 4 <= i + 1 {
                     let mut p4: [V; 4] = std::array::from_fn(|m| pn[i * ns + j + m]);
-                    for c in 0..nu {
+                    for c in c0..nu {
                         let yi = y[c * ns + i];
                         for (m, pm) in p4.iter_mut().enumerate() {
                             let yj = y[c * ns + j + m];
@@ -566,7 +579,7 @@ impl Group {
                 }
                 for j in j..=i {
                     let mut p = pn[i * ns + j];
-                    for c in 0..nu {
+                    for c in c0..nu {
                         let (yi, yj) = (y[c * ns + i], y[c * ns + j]);
                         for l in 0..PL {
                             p[l] = fma(-yi[l], yj[l], p[l]);
@@ -610,7 +623,8 @@ impl Group {
             let inv = &inv_diags[k * nu..(k + 1) * nu];
             for (i, wi) in w.iter_mut().enumerate() {
                 let mut v = VZ;
-                for c in 0..ns {
+                // Y_k's column nx + j is zero in rows < j
+                for c in 0..(nx + i + 1).min(ns) {
                     acc(&mut v, &ys[i * ns + c], &s[c]);
                 }
                 *wi = v;
@@ -790,9 +804,8 @@ pub fn polish_batch(
     while !pending.is_empty() {
         let results: Vec<Vec<(usize, Step)>> = pending
             .par_chunks(PL)
-            .map_init(
-                || Group::new(nx, nu, n),
-                |g, chunk| {
+            .map(|chunk| {
+                with_group(nx, nu, n, |g| {
                     let pick = |l: usize| chunk.get(l).or(chunk.first());
                     let probs: [&MpcProblem; PL] = std::array::from_fn(|l| {
                         pick(l).and_then(|c| problems.get(c.0)).unwrap_or(first)
@@ -811,9 +824,9 @@ pub fn polish_batch(
                             }
                             Some((*env, g.update(l, p, set, rounds, max_rounds, tol)))
                         })
-                        .collect()
-                },
-            )
+                        .collect::<Vec<_>>()
+                })
+            })
             .collect();
         pending = Vec::new();
         for (env, r) in results.into_iter().flatten() {
@@ -829,6 +842,29 @@ pub fn polish_batch(
         }
     }
     out
+}
+
+thread_local! {
+    /// Each rayon worker's group scratch, reused across rounds and calls (every solve
+    /// overwrites what it reads, so results do not depend on what a group held before).
+    static GROUP: std::cell::RefCell<Option<Group>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` on this thread's group scratch for dimensions (nx, nu, n), made on first use.
+fn with_group<R>(nx: usize, nu: usize, n: usize, f: impl FnOnce(&mut Group) -> R) -> R {
+    let fits = |g: &Group| g.nx == nx && g.nu == nu && g.n == n;
+    GROUP.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut slot) => {
+            if !slot.as_ref().is_some_and(fits) {
+                *slot = Some(Group::new(nx, nu, n));
+            }
+            match slot.as_mut() {
+                Some(g) => f(g),
+                None => f(&mut Group::new(nx, nu, n)),
+            }
+        }
+        Err(_) => f(&mut Group::new(nx, nu, n)),
+    })
 }
 
 /// What a round does with an env.
