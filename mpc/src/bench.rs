@@ -432,39 +432,18 @@ pub fn run_bench(
             let mut restore = |s: &mut PiMpcSolver<f32>| {
                 let _ = s.solve(&problems, WarmStart::Cold);
             };
-            let (t_warm, sols) = timed_solve(
-                &mut solver,
-                &next,
-                WarmStart::Shifted,
-                repeats,
-                &mut restore,
-            )?;
-            let (rel, com, com_med, csecs) = accuracy(&next, &sols, sample)?;
-            let it = median(sols.iter().map(|s| s.iterations as f64).collect());
-            let row = BenchRow {
-                envs,
-                horizon: n,
-                mode: "warm",
-                time_secs: t_warm,
-                iters_median: it,
-                residual_median: median(sols.iter().map(|s| s.residual).collect()),
-                u0_rel_err_median: rel,
-                com_err_max_m: com,
-                com_err_median_m: com_med,
-                clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
-                clarabel_envs: sample,
-                gflops: flops * it / t_warm / 1e9,
-            };
-            progress(&row);
-            rows.push(row);
-
-            // the same warm solve, polished first (exact where the KKT check passes)
-            if cfg.polish_rounds > 0 {
+            // the warm solve, then the same solve polished first (exact where the KKT check
+            // passes)
+            let modes = [("warm", 0), ("polish", cfg.polish_rounds)];
+            for (mode, polish_rounds) in modes {
+                if mode == "polish" && polish_rounds == 0 {
+                    continue;
+                }
                 solver.set_settings(PiMpcSettings {
-                    polish_rounds: cfg.polish_rounds,
+                    polish_rounds,
                     ..warm
                 })?;
-                let (t_pol, sols) = timed_solve(
+                let (t, sols) = timed_solve(
                     &mut solver,
                     &next,
                     WarmStart::Shifted,
@@ -476,8 +455,8 @@ pub fn run_bench(
                 let row = BenchRow {
                     envs,
                     horizon: n,
-                    mode: "polish",
-                    time_secs: t_pol,
+                    mode,
+                    time_secs: t,
                     iters_median: it,
                     residual_median: median(sols.iter().map(|s| s.residual).collect()),
                     u0_rel_err_median: rel,
@@ -485,7 +464,7 @@ pub fn run_bench(
                     com_err_median_m: com_med,
                     clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
                     clarabel_envs: sample,
-                    gflops: flops * it / t_pol / 1e9,
+                    gflops: flops * it / t / 1e9,
                 };
                 progress(&row);
                 rows.push(row);
