@@ -102,12 +102,13 @@ pub struct PiMpcSettings {
     /// 8–22 % less CPU at N = 30–50 and about the same at N = 10; with 12 inputs it is even
     /// (`mpc/README.md`, design decision 16).
     pub input_step: StepForm,
-    /// Active-set polish of warm-started solves, in Riccati solves per env (default 0 = off;
-    /// `mpc/README.md`, design decision 21). With `WarmStart::Shifted` or `Unshifted` and a
+    /// Active-set polish of warm-started solves, in rounds per env (default 0 = off;
+    /// `mpc/README.md`, design decisions 21 and 22). With `WarmStart::Shifted` or `Unshifted` and a
     /// previous plan, an env's previous inputs (shifted like the warm start) give a guess of
     /// which inputs sit at their bounds; [`crate::polish::polish_batch`] solves the problem with
-    /// those inputs fixed exactly (a Riccati recursion in f64) and updates the guess from the
-    /// KKT conditions, at most this many times. An env whose KKT conditions then hold is
+    /// those inputs fixed exactly (a Riccati recursion in f64, later rounds as low-rank
+    /// updates from its factors) and updates the guess from the KKT conditions, at most this
+    /// many times. An env whose KKT conditions then hold is
     /// returned as solved with 0 ADMM iterations and the exact QP solution (to rounding); the
     /// others run ADMM as usual. Box constraints only: batches with friction cones are not
     /// polished. A polished env has no ADMM iterate for the next warm start: if a later solve
@@ -572,25 +573,29 @@ impl<T: Real> PiMpcSolver<T> {
     /// The active-set polish of a warm-started solve (`PiMpcSettings::polish_rounds`): writes
     /// the solutions of the envs it solved and returns which envs those are (ADMM skips them).
     fn polish(&mut self, problems: &[MpcProblem], warm: WarmStart) -> Vec<bool> {
-        use crate::polish::{active_set_of, polish_batch, polishable};
+        use crate::polish::{active_set_with, polish_batch, polishable};
         let mut skip = vec![false; self.num_envs];
         let rounds = self.settings.polish_rounds;
         if rounds == 0 || warm == WarmStart::Cold {
             return skip;
         }
         let starts: Vec<_> = problems
-            .iter()
+            .par_iter()
             .enumerate()
             .map(|(env, p)| {
                 if !(self.has_plan.get(env).copied().unwrap_or(false) && polishable(p)) {
                     return None;
                 }
                 let prev = &self.solutions.get(env)?.u;
-                let guess: Vec<Vec<f64>> = match warm {
-                    WarmStart::Shifted => prev.iter().skip(1).chain(prev.last()).cloned().collect(),
-                    _ => prev.clone(),
+                let shift = usize::from(warm == WarmStart::Shifted);
+                // stage k's guess: the plan's stage k + shift, its last stage held
+                let guess = |k: usize| {
+                    prev.get(k + shift)
+                        .or(prev.last())
+                        .map(Vec::as_slice)
+                        .unwrap_or(&[])
                 };
-                let mut set = active_set_of(p, &guess, POLISH_GUESS_TOL);
+                let mut set = active_set_with(p, guess, POLISH_GUESS_TOL);
                 if warm == WarmStart::Shifted {
                     held_stage_guess(&mut set, p.nu);
                 }
@@ -598,28 +603,33 @@ impl<T: Real> PiMpcSolver<T> {
             })
             .collect();
         let polished = polish_batch(problems, &starts, rounds, POLISH_TOL);
-        for (env, pol) in polished.into_iter().enumerate() {
-            let Some(pol) = pol.filter(|p| p.optimal) else {
-                continue;
-            };
-            if let Some(s) = skip.get_mut(env) {
-                *s = true;
-            }
-            if let Some(o) = self.solutions.get_mut(env) {
-                *o = EnvSolution {
-                    status: SolveStatus::Solved,
-                    iterations: 0,
-                    residual: 0.0,
-                    u: pol.u,
-                    x: pol.x,
-                    polish_rounds: pol.rounds,
-                };
-            }
-            // the stored ADMM iterate is older than this plan: no ADMM warm start from it
-            if let Some(wb) = self.warm.get_mut(env / LANES) {
-                store_lane(wb, env % LANES, None, T::ZERO);
-            }
-        }
+        // (in parallel: replacing a plan frees the old one's vectors)
+        self.solutions
+            .par_iter_mut()
+            .zip(skip.par_iter_mut())
+            .zip(polished.into_par_iter())
+            .for_each(|((o, s), pol)| {
+                if let Some(pol) = pol.filter(|p| p.optimal) {
+                    *s = true;
+                    *o = EnvSolution {
+                        status: SolveStatus::Solved,
+                        iterations: 0,
+                        residual: 0.0,
+                        u: pol.u,
+                        x: pol.x,
+                        polish_rounds: pol.rounds,
+                    };
+                }
+            });
+        // the stored ADMM iterate is older than a polished plan: no ADMM warm start from it
+        self.warm
+            .par_iter_mut()
+            .zip(skip.par_chunks(LANES))
+            .for_each(|(wb, lanes)| {
+                for (l, _) in lanes.iter().enumerate().filter(|(_, s)| **s) {
+                    store_lane(wb, l, None, T::ZERO);
+                }
+            });
         skip
     }
 }

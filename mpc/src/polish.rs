@@ -18,6 +18,16 @@
 //! every stage keeps the full input dimension. u_k = K_k s_k + k_k with K = −H̃⁻¹MH_us, and the
 //! next value is P = H_ss − YᵀY, Y = L⁻¹MH_us (L the Cholesky factor of H̃), p = g_s + H_usᵀk.
 //!
+//! Rounds after the first are low-rank updates, not new factorizations. The problem is linear
+//! in its data, so the solution for a guess that differs from the factored one in m inputs is
+//! the factored solution plus a combination of m directions: the factored problem's response
+//! to a unit change of a fixed input's value, or of a free input's linear cost. Each direction
+//! is one backward pass over the vector part, one forward and one adjoint pass with the stored
+//! factors (T_k = BᵀP_xx + P_wx, L_k, the masks), about a tenth of a factorization; an m × m
+//! system per env then puts the newly fixed inputs at their bounds and the newly freed ones at
+//! zero gradient. A guess more than [`MAX_UPDATES`] inputs away, or a singular system, is
+//! factored anew.
+//!
 //! Scope: input boxes only. Problems with friction cones are not polished (the cone is not a
 //! box); finite state bounds are checked on the result, and a violated one makes the polish
 //! fail (the caller keeps its ADMM solution).
@@ -44,7 +54,7 @@ pub struct Polished {
     pub u: Vec<Vec<f64>>,
     /// States `x[k]` = x_{k+1}.
     pub x: Vec<Vec<f64>>,
-    /// Riccati solves used.
+    /// Rounds used: Riccati solves and low-rank updates from one.
     pub rounds: u32,
     /// Whether the KKT conditions hold (to the tolerances) at the returned solution.
     pub optimal: bool,
@@ -79,10 +89,19 @@ fn at<'a>(v: &'a [Vec<f64>], k: usize) -> &'a [f64] {
 /// The active-set guess of an input trajectory: a component is fixed where it lies within
 /// `tol`·max(1, |bound|) of a bound (a box with equal bounds is always [`BoundState::Equal`]).
 pub fn active_set_of(problem: &MpcProblem, u: &[Vec<f64>], tol: f64) -> Vec<BoundState> {
+    active_set_with(problem, |k| at(u, k), tol)
+}
+
+/// [`active_set_of`] with stage k's inputs given by `u(k)`.
+pub fn active_set_with<'a>(
+    problem: &MpcProblem,
+    u: impl Fn(usize) -> &'a [f64],
+    tol: f64,
+) -> Vec<BoundState> {
     let (n, nu) = (problem.horizon_steps, problem.nu);
     let mut set = vec![BoundState::Free; n * nu];
     for k in 0..n {
-        let (lo, hi, uk) = (at(&problem.u_min, k), at(&problem.u_max, k), at(u, k));
+        let (lo, hi, uk) = (at(&problem.u_min, k), at(&problem.u_max, k), u(k));
         for j in 0..nu {
             let (l, h) = (lo.get(j).copied(), hi.get(j).copied());
             let v = uk.get(j).copied().unwrap_or(0.0);
@@ -135,6 +154,11 @@ struct Group {
     chols: Vec<V>,
     inv_diags: Vec<V>,
     ffwd: Vec<V>,
+    /// Per stage: T (nu × nx), the unmasked H_uu (nu × nu) and the free mask (nu) of the
+    /// last solve, for the low-rank active-set updates ([`Group::refine`]).
+    t_st: Vec<V>,
+    huu_st: Vec<V>,
+    free_st: Vec<V>,
     /// A_k, B_k, e_k of every stage and, per column of A_k / B_k, the rows that are nonzero in
     /// some lane; loaded once per solve (one entry for A and e where every lane shares one).
     a_st: Vec<Vec<V>>,
@@ -169,6 +193,13 @@ struct Group {
     xs: Vec<V>,
     grads: Vec<V>,
     ok: [bool; PL],
+    /// Scratch of the direction passes of [`Group::refine`], their results, and the current
+    /// round's solutions (u, x, cost gradient).
+    dir: DirScratch,
+    store: Vec<PassResult>,
+    cur_u: Vec<V>,
+    cur_x: Vec<V>,
+    cur_g: Vec<V>,
 }
 
 /// `dst[i][l] = src_l[i]` for the lanes' vectors (missing entries 0).
@@ -196,6 +227,9 @@ impl Group {
             chols: v(n * nu * nu),
             inv_diags: v(n * nu),
             ffwd: v(n * nu),
+            t_st: v(n * nu * nx),
+            huu_st: v(n * nu * nu),
+            free_st: v(n * nu),
             a_st: vec![v(nx * nx); n],
             b_st: vec![v(nx * nu); n],
             e_st: vec![v(nx); n],
@@ -227,6 +261,11 @@ impl Group {
             xs: v(n * nx),
             grads: v(n * nu),
             ok: [true; PL],
+            dir: DirScratch::new(nx, nu, n),
+            store: Vec::new(),
+            cur_u: v(n * nu),
+            cur_x: v(n * nx),
+            cur_g: v(n * nu),
         }
     }
 
@@ -274,6 +313,9 @@ impl Group {
             chols,
             inv_diags,
             ffwd,
+            t_st,
+            huu_st,
+            free_st,
             a_st,
             b_st,
             e_st,
@@ -522,6 +564,9 @@ impl Group {
             chols[k * nu * nu..(k + 1) * nu * nu].copy_from_slice(&chol);
             inv_diags[k * nu..(k + 1) * nu].copy_from_slice(&inv_diag);
             ffwd[k * nu..(k + 1) * nu].copy_from_slice(&rhs);
+            t_st[k * nu * nx..(k + 1) * nu * nx].copy_from_slice(&t);
+            huu_st[k * nu * nu..(k + 1) * nu * nu].copy_from_slice(&huu);
+            free_st[k * nu..(k + 1) * nu].copy_from_slice(&free);
             // P_k = H_ss − YᵀY, H_ss = [Q + AᵀP_xxA, 0; 0, R_Δ]; p_k = g_s + H_usᵀk
             let stage_cost = k >= 1;
             if stage_cost {
@@ -767,10 +812,12 @@ pub fn polishable(problem: &MpcProblem) -> bool {
 }
 
 /// Primal-dual active-set polish of a batch, each env from its guess `starts[i]` (`None`: not
-/// polished), at most `max_rounds` Riccati solves per env. Each round fixes the free inputs that
-/// left their box and frees the fixed inputs whose gradient points into it; an env stops when no
+/// polished), at most `max_rounds` rounds per env. Each round fixes the free inputs that left
+/// their box and frees the fixed inputs whose gradient points into it; an env stops when no
 /// input changes (its KKT conditions hold: [`Polished::optimal`]) or at the round cap. Envs are
-/// solved in SoA groups of [`POLISH_LANES`], re-packed every round, in parallel (rayon); an
+/// solved in SoA groups of [`POLISH_LANES`] in parallel (rayon): a Riccati solve, then rounds
+/// of low-rank updates from its factors (module docs); an env whose guess moved too far is
+/// re-packed into a new group solve. An
 /// env's result depends only on its own problem and guess (bit-identical for any batch and
 /// thread count). `None` for envs without a guess, with cones, with dimensions other than the
 /// first env's, or whose solve failed (a stage Hessian not positive definite, a non-finite
@@ -813,17 +860,13 @@ pub fn polish_batch(
                     let sets: [&[BoundState]; PL] =
                         std::array::from_fn(|l| pick(l).map(|c| c.1.as_slice()).unwrap_or(&[]));
                     g.solve(&probs, &sets);
+                    let lanes = chunk.len().min(PL);
+                    let rounds: Vec<u32> = chunk.iter().map(|c| c.2 + 1).collect();
+                    let steps = g.refine(&probs, &sets[..lanes], &rounds, max_rounds, tol);
                     chunk
                         .iter()
-                        .enumerate()
-                        .filter_map(|(l, (env, set, rounds))| {
-                            let p = problems.get(*env)?;
-                            let rounds = rounds + 1;
-                            if !g.ok[l] {
-                                return Some((*env, Step::Failed));
-                            }
-                            Some((*env, g.update(l, p, set, rounds, max_rounds, tol)))
-                        })
+                        .zip(steps)
+                        .map(|((env, _, _), step)| (*env, step))
                         .collect::<Vec<_>>()
                 })
             })
@@ -877,69 +920,688 @@ enum Step {
     Failed,
 }
 
-impl Group {
-    /// One PDAS update of lane `l` after a solve: the next guess (`Err`) or the result.
-    fn update(
-        &self,
-        l: usize,
+/// At most this many inputs may differ from the factored active set in a low-rank update; a
+/// guess further away is factored anew.
+pub const MAX_UPDATES: usize = 24;
+
+/// The PDAS rule on one env's solution for the active set `set`: fix the free inputs that left
+/// their box, free the fixed inputs whose cost gradient points into it. Returns the next set
+/// and whether it differs.
+fn pdas_next(
+    problem: &MpcProblem,
+    set: &[BoundState],
+    u: impl Fn(usize) -> f64,
+    grads: impl Fn(usize) -> f64,
+    tol: PolishTolerances,
+) -> (Vec<BoundState>, bool) {
+    let (nu, n) = (problem.nu, problem.horizon_steps);
+    let mut next = set.to_vec();
+    let mut changed = false;
+    for k in 0..n {
+        let (lo, hi) = (at(&problem.u_min, k), at(&problem.u_max, k));
+        for j in 0..nu {
+            let i = k * nu + j;
+            let Some(s) = next.get_mut(i) else {
+                continue;
+            };
+            let (v, g) = (u(i), grads(i));
+            let (lj, hj) = (
+                lo.get(j).copied().unwrap_or(f64::NEG_INFINITY),
+                hi.get(j).copied().unwrap_or(f64::INFINITY),
+            );
+            let new = match *s {
+                BoundState::Equal => BoundState::Equal,
+                BoundState::Free if v < lj - tol.primal => BoundState::Lower,
+                BoundState::Free if v > hj + tol.primal => BoundState::Upper,
+                BoundState::Lower if g < -tol.dual => BoundState::Free,
+                BoundState::Upper if g > tol.dual => BoundState::Free,
+                other => other,
+            };
+            changed |= new != *s;
+            *s = new;
+        }
+    }
+    (next, changed)
+}
+
+/// The bound an input of `set` is fixed at (`None`: free).
+fn fixed_value(problem: &MpcProblem, state: BoundState, i: usize) -> Option<f64> {
+    let nu = problem.nu.max(1);
+    let (k, j) = (i / nu, i % nu);
+    match state {
+        BoundState::Lower | BoundState::Equal => at(&problem.u_min, k).get(j).copied(),
+        BoundState::Upper => at(&problem.u_max, k).get(j).copied(),
+        BoundState::Free => None,
+    }
+}
+
+/// The result of an env's solve (`u`, `x` flat, stage-major), its state bounds checked.
+fn finish(
+    problem: &MpcProblem,
+    u: &[f64],
+    x: &[f64],
+    rounds: u32,
+    kkt: bool,
+    tol: PolishTolerances,
+) -> Polished {
+    let (nx, nu) = (problem.nx, problem.nu);
+    let u: Vec<Vec<f64>> = u
+        .chunks(nu.max(1))
+        .map(|c| c.iter().map(|v| v + 0.0).collect())
+        .collect();
+    let x: Vec<Vec<f64>> = x
+        .chunks(nx.max(1))
+        .map(|c| c.iter().map(|v| v + 0.0).collect())
+        .collect();
+    let states_ok = x.iter().enumerate().all(|(k, xk)| {
+        let (lo, hi) = (at(&problem.x_min, k), at(&problem.x_max, k));
+        xk.iter().enumerate().all(|(i, v)| {
+            lo.get(i)
+                .is_none_or(|b| *b <= -NO_BOUND || *v >= b - tol.primal)
+                && hi
+                    .get(i)
+                    .is_none_or(|b| *b >= NO_BOUND || *v <= b + tol.primal)
+        })
+    });
+    Polished {
+        u,
+        x,
+        rounds,
+        optimal: kkt && states_ok,
+    }
+}
+
+/// A unit change at one input of a lane: `var` (stage-major index) and whether it is a change
+/// of a fixed input's value (`true`) or of a free input's linear cost.
+#[derive(Clone, Copy)]
+struct Unit {
+    var: usize,
+    value: bool,
+}
+
+/// Scratch of the direction passes (struct of arrays, like [`Group`]).
+struct DirScratch {
+    p: Vec<V>,
+    v: Vec<V>,
+    pn: Vec<V>,
+    rhs: Vec<V>,
+    ax: Vec<V>,
+    w: Vec<V>,
+    lam: Vec<V>,
+    lam_next: Vec<V>,
+    kff: Vec<V>,
+    du: Vec<V>,
+    dx: Vec<V>,
+    dg: Vec<V>,
+}
+
+impl DirScratch {
+    fn new(nx: usize, nu: usize, n: usize) -> Self {
+        let v = |len: usize| vec![VZ; len];
+        Self {
+            p: v(nx + nu),
+            v: v(nx),
+            pn: v(nx),
+            rhs: v(nu),
+            ax: v(nx),
+            w: v(nu),
+            lam: v(nx),
+            lam_next: v(nx),
+            kff: v(n * nu),
+            du: v(n * nu),
+            dx: v(n * nx),
+            dg: v(n * nu),
+        }
+    }
+}
+
+/// One env's state between the rounds of [`Group::refine`] (its solutions stay in the group's
+/// struct-of-arrays scratch).
+struct LaneRun {
+    set: Vec<BoundState>,
+    rounds: u32,
+    /// The directions solved for this lane: input and the pass that holds it.
+    dirs: Vec<(usize, usize)>,
+    /// The next guess, its differences from the factored set, and the units still to solve.
+    next: Vec<BoundState>,
+    changes: Vec<usize>,
+    todo: Vec<Unit>,
+    done: Option<Step>,
+}
+
+/// The solutions of one direction pass (`n × nu`, `n × nx`, `n × nu`, struct of arrays).
+struct PassResult {
+    du: Vec<V>,
+    dx: Vec<V>,
+    dg: Vec<V>,
+}
+
+/// Solves the dense `m × m` system `mat · α = rhs` (row-major) by Gaussian elimination with
+/// partial pivoting; `None` where a pivot is zero or a value is not finite.
+fn solve_dense(mut mat: Vec<f64>, mut rhs: Vec<f64>, m: usize) -> Option<Vec<f64>> {
+    for c in 0..m {
+        let piv = (c..m).max_by(|&i, &j| mat[i * m + c].abs().total_cmp(&mat[j * m + c].abs()))?;
+        let pv = mat[piv * m + c];
+        if !(pv != 0.0 && pv.is_finite()) {
+            return None;
+        }
+        if piv != c {
+            for j in 0..m {
+                mat.swap(c * m + j, piv * m + j);
+            }
+            rhs.swap(c, piv);
+        }
+        for i in c + 1..m {
+            let f = mat[i * m + c] / pv;
+            for j in c..m {
+                mat[i * m + j] = (-f).mul_add(mat[c * m + j], mat[i * m + j]);
+            }
+            rhs[i] = (-f).mul_add(rhs[c], rhs[i]);
+        }
+    }
+    for c in (0..m).rev() {
+        let mut v = rhs[c];
+        for j in c + 1..m {
+            v = (-mat[c * m + j]).mul_add(rhs[j], v);
+        }
+        rhs[c] = v / mat[c * m + c];
+    }
+    rhs.iter().all(|v| v.is_finite()).then_some(rhs)
+}
+
+impl LaneRun {
+    /// The next PDAS guess from lane `l`'s current solution in `cur` (u, x, cost gradient);
+    /// `false` where the lane is finished (its result in `done`).
+    #[allow(clippy::too_many_arguments)]
+    fn advance(
+        &mut self,
         problem: &MpcProblem,
-        set: &[BoundState],
-        rounds: u32,
+        base: &[BoundState],
+        cur: (&[V], &[V], &[V]),
+        l: usize,
         max_rounds: u32,
         tol: PolishTolerances,
-    ) -> Step {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let mut next = set.to_vec();
-        let mut changed = false;
-        for k in 0..n {
-            let (lo, hi) = (at(&problem.u_min, k), at(&problem.u_max, k));
-            for j in 0..nu {
-                let (v, g) = (self.us[k * nu + j][l], self.grads[k * nu + j][l]);
-                let (lj, hj) = (
-                    lo.get(j).copied().unwrap_or(f64::NEG_INFINITY),
-                    hi.get(j).copied().unwrap_or(f64::INFINITY),
-                );
-                let Some(s) = next.get_mut(k * nu + j) else {
+    ) -> bool {
+        let (cu, cx, cg) = cur;
+        let (next, changed) = pdas_next(problem, &self.set, |i| cu[i][l], |i| cg[i][l], tol);
+        if !changed || self.rounds >= max_rounds {
+            let lane = |src: &[V]| -> Vec<f64> { src.iter().map(|v| v[l]).collect() };
+            self.done = Some(Step::Done(finish(
+                problem,
+                &lane(cu),
+                &lane(cx),
+                self.rounds,
+                !changed,
+                tol,
+            )));
+            return false;
+        }
+        self.changes = (0..next.len())
+            .filter(|&i| next.get(i) != base.get(i))
+            .collect();
+        if self.changes.len() > MAX_UPDATES {
+            self.done = Some(Step::Again(next, self.rounds));
+            return false;
+        }
+        self.todo = self
+            .changes
+            .iter()
+            .filter(|c| !self.dirs.iter().any(|d| d.0 == **c))
+            .map(|&var| Unit {
+                var,
+                value: base.get(var) != Some(&BoundState::Free),
+            })
+            .collect();
+        self.next = next;
+        true
+    }
+
+    /// The coefficients of lane `l`'s directions that solve `next` exactly from the factored
+    /// solution (`u0`, `g0`): the fixed inputs of `next` at their bounds, the free ones at zero
+    /// gradient. Writes them into `coef[pass][l]`; `false` (the lane goes back for a group
+    /// solve) where the system is singular.
+    fn coefficients(
+        &mut self,
+        problem: &MpcProblem,
+        base: (&[V], &[V]),
+        store: &[PassResult],
+        coef: &mut [V],
+        l: usize,
+    ) -> bool {
+        let (u0, g0) = base;
+        let m = self.changes.len();
+        let cols: Vec<usize> = self
+            .changes
+            .iter()
+            .filter_map(|c| self.dirs.iter().find(|d| d.0 == *c).map(|d| d.1))
+            .collect();
+        if cols.len() != m {
+            self.done = Some(Step::Again(std::mem::take(&mut self.next), self.rounds));
+            return false;
+        }
+        let mut mat = vec![0.0; m * m];
+        let mut rhs = vec![0.0; m];
+        for (row, &c) in self.changes.iter().enumerate() {
+            let fixed = self.next.get(c).and_then(|s| fixed_value(problem, *s, c));
+            for (col, &pass) in cols.iter().enumerate() {
+                let Some(d) = store.get(pass) else {
                     continue;
                 };
-                let new = match *s {
-                    BoundState::Equal => BoundState::Equal,
-                    BoundState::Free if v < lj - tol.primal => BoundState::Lower,
-                    BoundState::Free if v > hj + tol.primal => BoundState::Upper,
-                    BoundState::Lower if g < -tol.dual => BoundState::Free,
-                    BoundState::Upper if g > tol.dual => BoundState::Free,
-                    other => other,
+                mat[row * m + col] = match fixed {
+                    Some(_) => d.du[c][l],
+                    None => d.dg[c][l],
                 };
-                changed |= new != *s;
-                *s = new;
+            }
+            rhs[row] = match fixed {
+                Some(b) => b - u0[c][l],
+                None => -g0[c][l],
+            };
+        }
+        let Some(alpha) = solve_dense(mat, rhs, m) else {
+            self.done = Some(Step::Again(std::mem::take(&mut self.next), self.rounds));
+            return false;
+        };
+        for (a, &pass) in alpha.iter().zip(&cols) {
+            if let Some(cv) = coef.get_mut(pass) {
+                cv[l] = *a;
             }
         }
-        if changed && rounds < max_rounds {
-            return Step::Again(next, rounds);
-        }
-        let u: Vec<Vec<f64>> = (0..n)
-            .map(|k| (0..nu).map(|j| self.us[k * nu + j][l] + 0.0).collect())
-            .collect();
-        let x: Vec<Vec<f64>> = (0..n)
-            .map(|k| (0..nx).map(|i| self.xs[k * nx + i][l] + 0.0).collect())
-            .collect();
-        let states_ok = x.iter().enumerate().all(|(k, xk)| {
-            let (lo, hi) = (at(&problem.x_min, k), at(&problem.x_max, k));
-            xk.iter().enumerate().all(|(i, v)| {
-                lo.get(i)
-                    .is_none_or(|b| *b <= -NO_BOUND || *v >= b - tol.primal)
-                    && hi
-                        .get(i)
-                        .is_none_or(|b| *b >= NO_BOUND || *v <= b + tol.primal)
-            })
-        });
-        Step::Done(Polished {
-            u,
-            x,
-            rounds,
-            optimal: !changed && states_ok,
-        })
+        true
     }
+
+    /// After the combination: the fixed inputs exactly at their bounds, a finiteness check,
+    /// and `next` becomes the current set.
+    fn settle(&mut self, problem: &MpcProblem, cur: (&mut [V], &[V], &[V]), l: usize) {
+        let (cu, cx, cg) = cur;
+        let next = std::mem::take(&mut self.next);
+        for &c in &self.changes {
+            if let Some(b) = next.get(c).and_then(|s| fixed_value(problem, *s, c))
+                && let Some(v) = cu.get_mut(c)
+            {
+                v[l] = b;
+            }
+        }
+        self.rounds += 1;
+        let finite = cu
+            .iter()
+            .chain(cx.iter())
+            .chain(cg.iter())
+            .all(|v| v[l].is_finite());
+        if !finite {
+            self.done = Some(Step::Again(next, self.rounds));
+            return;
+        }
+        self.set = next;
+    }
+}
+
+impl Group {
+    /// One direction pass: for every lane with a unit, the factored problem's response to it
+    /// (into the scratch's `du`, `dx`, `dg`). The problem is linear in its data, so the
+    /// response solves the homogeneous problem (x₀, u₋₁, e, references zero) with the stored
+    /// factors: a backward pass over the vector part, a forward and an adjoint pass, no
+    /// factorization. With H_us = [TA, −R_Δ]: p_x ← Aᵀ(p_x + Tᵀk), p_w ← −R_Δk backward, and
+    /// u = k − H̃⁻¹M(TAx − R_Δu₋) forward. A lane without a unit computes zeros.
+    #[inline(always)]
+    fn direction_pass(&mut self, units: &[Option<Unit>; PL]) {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let Group {
+            chols,
+            inv_diags,
+            t_st,
+            huu_st,
+            free_st,
+            a_st,
+            b_st,
+            a_cols_st,
+            b_cols_st,
+            shared_a,
+            q,
+            qf,
+            r,
+            rr,
+            dir,
+            ..
+        } = self;
+        let stage_a = |k: usize| if *shared_a { 0 } else { k };
+        let DirScratch {
+            p,
+            v,
+            pn,
+            rhs,
+            ax,
+            w,
+            lam,
+            lam_next,
+            kff,
+            du,
+            dx,
+            dg,
+        } = dir;
+        let at_stage: [Option<(usize, usize, bool)>; PL] =
+            units.map(|u| u.map(|u| (u.var / nu, u.var % nu, u.value)));
+        let last = at_stage
+            .iter()
+            .filter_map(|s| s.map(|s| s.0))
+            .max()
+            .unwrap_or(0)
+            .min(n.saturating_sub(1));
+        p.fill(VZ);
+        kff.fill(VZ);
+        // backward: a lane's stages after its unit's see no data (k = 0, p = 0)
+        for k in (0..=last).rev() {
+            let ka = stage_a(k);
+            let (a, b) = (&a_st[ka][..], &b_st[k][..]);
+            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
+            let free = &free_st[k * nu..(k + 1) * nu];
+            let t = &t_st[k * nu * nx..(k + 1) * nu * nx];
+            // g_u = p_w + Bᵀp_x
+            for i in 0..nu {
+                let mut s = p[nx + i];
+                for &row in &b_cols[i] {
+                    acc(&mut s, &b[row * nu + i], &p[row]);
+                }
+                rhs[i] = s;
+            }
+            // the units of this stage: a value change adds its H_uu column, a cost change 1
+            let mut val = [[0.0; PL]; 1];
+            let mut val_row = [usize::MAX; PL];
+            for (l, s) in at_stage.iter().enumerate() {
+                if let Some((k0, j0, value)) = *s
+                    && k0 == k
+                {
+                    if value {
+                        for (i, ri) in rhs.iter_mut().enumerate() {
+                            ri[l] += huu_st[(k * nu + i) * nu + j0][l];
+                        }
+                        val[0][l] = 1.0;
+                        val_row[l] = j0;
+                    } else {
+                        rhs[j0][l] += 1.0;
+                    }
+                }
+            }
+            for (i, ri) in rhs.iter_mut().enumerate() {
+                let f = free[i];
+                for l in 0..PL {
+                    let c = if val_row[l] == i { val[0][l] } else { 0.0 };
+                    ri[l] = -f[l] * ri[l] + (1.0 - f[l]) * c;
+                }
+            }
+            let (chol, inv) = (
+                &chols[k * nu * nu..(k + 1) * nu * nu],
+                &inv_diags[k * nu..(k + 1) * nu],
+            );
+            tri_solve(rhs, chol, inv, nu);
+            kff[k * nu..(k + 1) * nu].copy_from_slice(rhs);
+            // v = p_x + Tᵀk
+            for (rr_, vr) in v.iter_mut().enumerate() {
+                let mut s = p[rr_];
+                for c in 0..nu {
+                    acc(&mut s, &t[c * nx + rr_], &rhs[c]);
+                }
+                *vr = s;
+            }
+            // p_x ← Aᵀv, p_w ← −R_Δk
+            for (i, o) in pn.iter_mut().enumerate() {
+                let mut s = VZ;
+                for &row in &a_cols[i] {
+                    acc(&mut s, &a[row * nx + i], &v[row]);
+                }
+                *o = s;
+            }
+            p[..nx].copy_from_slice(pn);
+            for i in 0..nu {
+                p[nx + i] = std::array::from_fn(|l| -rr[i][l] * rhs[i][l]);
+            }
+        }
+        // forward from x₀ = 0, u₋₁ = 0
+        for k in 0..n {
+            let ka = stage_a(k);
+            let (a, b) = (&a_st[ka][..], &b_st[k][..]);
+            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
+            let free = &free_st[k * nu..(k + 1) * nu];
+            let t = &t_st[k * nu * nx..(k + 1) * nu * nx];
+            ax.fill(VZ);
+            if k > 0 {
+                for c in 0..nx {
+                    let xc = dx[(k - 1) * nx + c];
+                    for &row in &a_cols[c] {
+                        acc(&mut ax[row], &a[row * nx + c], &xc);
+                    }
+                }
+            }
+            for i in 0..nu {
+                let mut s: V = if k == 0 {
+                    VZ
+                } else {
+                    let um = du[(k - 1) * nu + i];
+                    std::array::from_fn(|l| -rr[i][l] * um[l])
+                };
+                for c in 0..nx {
+                    acc(&mut s, &t[i * nx + c], &ax[c]);
+                }
+                w[i] = std::array::from_fn(|l| free[i][l] * s[l]);
+            }
+            let (chol, inv) = (
+                &chols[k * nu * nu..(k + 1) * nu * nu],
+                &inv_diags[k * nu..(k + 1) * nu],
+            );
+            tri_solve(w, chol, inv, nu);
+            for i in 0..nu {
+                let (f, wi) = (kff[k * nu + i], w[i]);
+                du[k * nu + i] = std::array::from_fn(|l| f[l] - wi[l]);
+            }
+            dx[k * nx..(k + 1) * nx].copy_from_slice(ax);
+            for c in 0..nu {
+                let uc = du[k * nu + c];
+                for &row in &b_cols[c] {
+                    acc(&mut dx[k * nx + row], &b[row * nu + c], &uc);
+                }
+            }
+        }
+        // adjoint: dg = H du
+        for i in 0..nx {
+            let x = dx[(n - 1) * nx + i];
+            lam[i] = std::array::from_fn(|l| qf[i][l] * x[l]);
+        }
+        for k in (0..n).rev() {
+            let ka = stage_a(k);
+            let (a, b) = (&a_st[ka][..], &b_st[k][..]);
+            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
+            for i in 0..nu {
+                let uk = du[k * nu + i];
+                let um = if k == 0 { VZ } else { du[(k - 1) * nu + i] };
+                let mut g: V =
+                    std::array::from_fn(|l| r[i][l] * uk[l] + rr[i][l] * (uk[l] - um[l]));
+                if k + 1 < n {
+                    let up = du[(k + 1) * nu + i];
+                    for l in 0..PL {
+                        g[l] -= rr[i][l] * (up[l] - uk[l]);
+                    }
+                }
+                for &row in &b_cols[i] {
+                    acc(&mut g, &b[row * nu + i], &lam[row]);
+                }
+                dg[k * nu + i] = g;
+            }
+            if k >= 1 {
+                for i in 0..nx {
+                    let x = dx[(k - 1) * nx + i];
+                    let mut s: V = std::array::from_fn(|l| q[i][l] * x[l]);
+                    for &c in &a_cols[i] {
+                        acc(&mut s, &a[c * nx + i], &lam[c]);
+                    }
+                    lam_next[i] = s;
+                }
+                std::mem::swap(lam, lam_next);
+            }
+        }
+    }
+
+    /// The PDAS rounds of a group's lanes after a solve for their sets `sets` (`rounds`: the
+    /// rounds each has used, this solve included). A round's guess that differs from the
+    /// factored set in at most [`MAX_UPDATES`] inputs is solved exactly from this solve's
+    /// factors by a low-rank update: one direction per differing input (solved for all lanes
+    /// at once, a pass costing about a tenth of a factorization), a dense system in their
+    /// count per lane, and the combination of the directions (struct of arrays). A guess
+    /// further away, or an update whose system is singular, goes back for a new group solve.
+    /// Each lane's result depends only on its own problem and guess.
+    #[inline(always)]
+    fn refine_impl(
+        &mut self,
+        probs: &[&MpcProblem; PL],
+        sets: &[&[BoundState]],
+        rounds: &[u32],
+        max_rounds: u32,
+        tol: PolishTolerances,
+    ) -> Vec<Step> {
+        let mut runs: Vec<LaneRun> = sets
+            .iter()
+            .zip(rounds)
+            .enumerate()
+            .map(|(l, (set, &rounds))| LaneRun {
+                set: set.to_vec(),
+                rounds,
+                dirs: Vec::new(),
+                next: Vec::new(),
+                changes: Vec::new(),
+                todo: Vec::new(),
+                done: (!self.ok[l]).then_some(Step::Failed),
+            })
+            .collect();
+        self.cur_u.clone_from(&self.us);
+        self.cur_x.clone_from(&self.xs);
+        self.cur_g.clone_from(&self.grads);
+        let mut passes = 0usize;
+        loop {
+            let mut any = false;
+            for (l, run) in runs.iter_mut().enumerate() {
+                if run.done.is_none() {
+                    let cur = (&self.cur_u[..], &self.cur_x[..], &self.cur_g[..]);
+                    any |= run.advance(probs[l], sets[l], cur, l, max_rounds, tol);
+                }
+            }
+            if !any {
+                break;
+            }
+            let todo = runs
+                .iter()
+                .filter(|r| r.done.is_none())
+                .map(|r| r.todo.len())
+                .max()
+                .unwrap_or(0);
+            for j in 0..todo {
+                let units: [Option<Unit>; PL] = std::array::from_fn(|l| {
+                    runs.get(l)
+                        .filter(|r| r.done.is_none())
+                        .and_then(|r| r.todo.get(j).copied())
+                });
+                self.direction_pass(&units);
+                if self.store.len() <= passes {
+                    let (nx, nu, n) = (self.nx, self.nu, self.n);
+                    self.store.push(PassResult {
+                        du: vec![VZ; n * nu],
+                        dx: vec![VZ; n * nx],
+                        dg: vec![VZ; n * nu],
+                    });
+                }
+                if let Some(s) = self.store.get_mut(passes) {
+                    s.du.copy_from_slice(&self.dir.du);
+                    s.dx.copy_from_slice(&self.dir.dx);
+                    s.dg.copy_from_slice(&self.dir.dg);
+                }
+                for (l, run) in runs.iter_mut().enumerate() {
+                    if let Some(Some(u)) = units.get(l) {
+                        run.dirs.push((u.var, passes));
+                    }
+                }
+                passes += 1;
+            }
+            // per lane its coefficients, then u = u₀ + Σ α du (and x, g) for all lanes at once
+            let mut coef = vec![VZ; passes];
+            let mut used = vec![false; passes];
+            for (l, run) in runs.iter_mut().enumerate() {
+                if run.done.is_none()
+                    && run.coefficients(
+                        probs[l],
+                        (&self.us, &self.grads),
+                        &self.store[..passes],
+                        &mut coef,
+                        l,
+                    )
+                {
+                    for d in &run.dirs {
+                        if let Some(u) = used.get_mut(d.1) {
+                            *u = true;
+                        }
+                    }
+                }
+            }
+            self.cur_u.copy_from_slice(&self.us);
+            self.cur_x.copy_from_slice(&self.xs);
+            self.cur_g.copy_from_slice(&self.grads);
+            for (pass, c) in coef.iter().enumerate() {
+                if !used[pass] {
+                    continue;
+                }
+                let Some(s) = self.store.get(pass) else {
+                    continue;
+                };
+                for (dst, src) in [
+                    (&mut self.cur_u, &s.du),
+                    (&mut self.cur_x, &s.dx),
+                    (&mut self.cur_g, &s.dg),
+                ] {
+                    for (v, d) in dst.iter_mut().zip(src) {
+                        acc(v, c, d);
+                    }
+                }
+            }
+            for (l, run) in runs.iter_mut().enumerate() {
+                if run.done.is_none() {
+                    let cur = (&mut self.cur_u[..], &self.cur_x[..], &self.cur_g[..]);
+                    run.settle(probs[l], cur, l);
+                }
+            }
+        }
+        runs.into_iter()
+            .map(|r| r.done.unwrap_or(Step::Failed))
+            .collect()
+    }
+
+    fn refine(
+        &mut self,
+        probs: &[&MpcProblem; PL],
+        sets: &[&[BoundState]],
+        rounds: &[u32],
+        max_rounds: u32,
+        tol: PolishTolerances,
+    ) -> Vec<Step> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            #[allow(unsafe_code)]
+            // SAFETY: entered only if AVX2 and FMA were detected at run time.
+            return unsafe { refine_avx2_fma(self, probs, sets, rounds, max_rounds, tol) };
+        }
+        self.refine_impl(probs, sets, rounds, max_rounds, tol)
+    }
+}
+
+/// [`Group::refine_impl`] compiled with AVX2 and FMA (`mul_add` in both builds: the same
+/// bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn refine_avx2_fma(
+    g: &mut Group,
+    probs: &[&MpcProblem; PL],
+    sets: &[&[BoundState]],
+    rounds: &[u32],
+    max_rounds: u32,
+    tol: PolishTolerances,
+) -> Vec<Step> {
+    g.refine_impl(probs, sets, rounds, max_rounds, tol)
 }
 
 /// [`polish_batch`] for one problem.

@@ -445,7 +445,7 @@ pub fn validate_slice(problems: &[MpcProblem]) -> Result<(), MpcError> {
     let Some(first) = problems.first() else {
         return Ok(());
     };
-    for (env, p) in problems.iter().enumerate() {
+    let check = |env: usize, p: &MpcProblem| -> Result<(), MpcError> {
         for (field, expected, got) in [
             ("nx", first.nx, p.nx),
             ("nu", first.nu, p.nu),
@@ -460,7 +460,17 @@ pub fn validate_slice(problems: &[MpcProblem]) -> Result<(), MpcError> {
                 });
             }
         }
-        p.validate(env)?;
+        p.validate(env)
+    };
+    // in parallel; the error reported is the first env's, as in a sequential pass
+    use rayon::prelude::*;
+    match problems
+        .par_iter()
+        .enumerate()
+        .filter_map(|(env, p)| check(env, p).err())
+        .find_first(|_| true)
+    {
+        Some(e) => Err(e),
+        None => Ok(()),
     }
-    Ok(())
 }

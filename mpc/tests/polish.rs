@@ -1,7 +1,9 @@
 //! The active-set polish (`mpcrl_mpc::polish`) against Clarabel, and inside the π^n MPC solver.
 mod common;
 use common::*;
-use mpcrl_mpc::polish::{BoundState, PolishTolerances, active_set_of, polish, polish_batch};
+use mpcrl_mpc::polish::{
+    BoundState, MAX_UPDATES, PolishTolerances, active_set_of, polish, polish_batch,
+};
 use mpcrl_mpc::*;
 
 /// Clarabel at a tighter tolerance than its default, so that its distance to the exact optimum
@@ -136,6 +138,76 @@ fn wrong_guess_is_not_reported_optimal_and_batch_equals_alone() {
         assert_eq!(bits(&alone.u), bits(&b.u), "env {i}");
         assert!(b.optimal);
         assert!(rel_diff(&b.u, &clarabel(p).u) < CLARABEL_AGREE);
+    }
+}
+
+/// Rounds after the first are low-rank updates from the first round's factors: from the exact
+/// active set with a few inputs flipped, the polish needs more than one round and ends at
+/// Clarabel's optimum, equal (to 1e-10) to a fresh factorization at the final active set.
+#[test]
+fn low_rank_rounds_equal_a_fresh_factorization() {
+    let mut rng = Rng(29);
+    let mut updated = 0;
+    for case in 0..10 {
+        let p = random_ltv(&mut rng, 4, 3, 8);
+        let exact = clarabel(&p);
+        let mut guess = active_set_of(&p, &exact.u, 1e-7);
+        // flip 1–3 inputs: free ↔ fixed at the bound nearest to Clarabel's value
+        for f in 0..=(case % 3) {
+            let i = (case * 7 + f * 5) % guess.len();
+            let v = exact.u[i / p.nu][i % p.nu];
+            guess[i] = match guess[i] {
+                BoundState::Free if v < 0.0 => BoundState::Lower,
+                BoundState::Free => BoundState::Upper,
+                _ => BoundState::Free,
+            };
+        }
+        let o = polish(&p, &guess, 20, TOL).expect("polished");
+        assert!(o.optimal, "case {case}: {} rounds", o.rounds);
+        updated += usize::from(o.rounds > 1);
+        assert!(rel_diff(&o.u, &exact.u) < CLARABEL_AGREE, "case {case}");
+        // one factorization at the final set: the same solution
+        let fresh = polish(&p, &active_set_of(&p, &o.u, 1e-9), 1, TOL).expect("polished");
+        assert!(fresh.optimal && fresh.rounds == 1, "case {case}");
+        assert!(
+            rel_diff(&o.u, &fresh.u) < 1e-10,
+            "case {case}: u {}",
+            rel_diff(&o.u, &fresh.u)
+        );
+        assert!(
+            rel_diff(&o.x, &fresh.x) < 1e-10,
+            "case {case}: x {}",
+            rel_diff(&o.x, &fresh.x)
+        );
+    }
+    assert!(
+        updated >= 8,
+        "only {updated} of 10 cases needed an update round"
+    );
+}
+
+/// A guess more than `MAX_UPDATES` inputs away from the optimum is factored anew rather than
+/// updated: the result is still Clarabel's.
+#[test]
+fn far_guess_is_factored_anew_and_matches_clarabel() {
+    let mut rng = Rng(31);
+    for case in 0..4 {
+        let p = random_ltv(&mut rng, 4, 4, 12);
+        let guess = vec![BoundState::Upper; p.horizon_steps * p.nu];
+        let o = polish(&p, &guess, 50, TOL).expect("polished");
+        assert!(o.optimal, "case {case}: {} rounds", o.rounds);
+        let exact = clarabel(&p);
+        let wrong = active_set_of(&p, &exact.u, 1e-7)
+            .iter()
+            .zip(&guess)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(
+            wrong > MAX_UPDATES,
+            "case {case}: the guess is only {wrong} inputs away"
+        );
+        assert!(rel_diff(&o.u, &exact.u) < CLARABEL_AGREE, "case {case}");
+        assert!(rel_diff(&o.x, &exact.x) < CLARABEL_AGREE, "case {case}");
     }
 }
 
