@@ -702,50 +702,31 @@ impl Group {
             s[nx..].copy_from_slice(&us[k * nu..(k + 1) * nu]);
         }
         // adjoint pass: the cost gradient with respect to each u_k (other inputs held)
-        gather(&mut xr, &probs.map(|p| at(&p.x_ref, n - 1)));
-        for i in 0..nx {
-            let x = xs[(n - 1) * nx + i];
-            lam[i] = std::array::from_fn(|l| qf[i][l] * (x[l] - xr[i][l]));
-        }
-        for k in (0..n).rev() {
-            let ka = stage(k).0;
-            let (a, b) = (&a_st[ka][..], &b_st[k][..]);
-            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
-            gather(&mut uref, &probs.map(|p| at(&p.u_ref, k)));
-            for i in 0..nu {
-                let uk = us[k * nu + i];
-                let um = if k == 0 {
-                    std::array::from_fn(|l| probs[l].u_prev.get(i).copied().unwrap_or(0.0))
-                } else {
-                    us[(k - 1) * nu + i]
-                };
-                let mut g: V = std::array::from_fn(|l| {
-                    r[i][l] * (uk[l] - uref[i][l]) + rr[i][l] * (uk[l] - um[l])
-                });
-                if k + 1 < n {
-                    let up = us[(k + 1) * nu + i];
-                    for l in 0..PL {
-                        g[l] -= rr[i][l] * (up[l] - uk[l]);
-                    }
-                }
-                for &row in &b_cols[i] {
-                    acc(&mut g, &b[row * nu + i], &lam[row]);
-                }
-                grads[k * nu + i] = g;
-            }
-            if k >= 1 {
-                gather(&mut xr, &probs.map(|p| at(&p.x_ref, k - 1)));
-                for i in 0..nx {
-                    let x = xs[(k - 1) * nx + i];
-                    let mut v: V = std::array::from_fn(|l| q[i][l] * (x[l] - xr[i][l]));
-                    for &c in &a_cols[i] {
-                        acc(&mut v, &a[c * nx + i], &lam[c]);
-                    }
-                    lam_next[i] = v;
-                }
-                std::mem::swap(lam, lam_next);
-            }
-        }
+        let st = Stages {
+            nx,
+            nu,
+            n,
+            a_st,
+            b_st,
+            a_cols_st,
+            b_cols_st,
+            shared_a,
+            q,
+            qf,
+            r,
+            rr,
+        };
+        adjoint_pass(
+            &st,
+            us,
+            xs,
+            Some(probs),
+            &mut uref,
+            &mut xr,
+            lam,
+            lam_next,
+            grads,
+        );
         for l in 0..PL {
             let finite = us
                 .iter()
@@ -768,6 +749,93 @@ impl Group {
             return;
         }
         self.solve_impl(probs, sets);
+    }
+}
+
+/// A group's stage data and weights, borrowed for one pass.
+struct Stages<'a> {
+    nx: usize,
+    nu: usize,
+    n: usize,
+    a_st: &'a [Vec<V>],
+    b_st: &'a [Vec<V>],
+    a_cols_st: &'a [Vec<Vec<usize>>],
+    b_cols_st: &'a [Vec<Vec<usize>>],
+    shared_a: bool,
+    q: &'a [V],
+    qf: &'a [V],
+    r: &'a [V],
+    rr: &'a [V],
+}
+
+/// The adjoint pass: the cost gradient with respect to each u_k (other inputs held) at the
+/// inputs `us` and states `xs` (n × nu, n × nx), into `grads`. `data`: the lanes' problems for
+/// u₋₁ and the references; `None` for the homogeneous problem (all zero), whose gradient is
+/// H·us. `uref`, `xr`, `lam`, `lam_next` are scratch.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn adjoint_pass(
+    st: &Stages,
+    us: &[V],
+    xs: &[V],
+    data: Option<&[&MpcProblem; PL]>,
+    uref: &mut [V],
+    xr: &mut [V],
+    lam: &mut Vec<V>,
+    lam_next: &mut Vec<V>,
+    grads: &mut [V],
+) {
+    let (nx, nu, n) = (st.nx, st.nu, st.n);
+    let (q, qf, r, rr) = (st.q, st.qf, st.r, st.rr);
+    let refs = |dst: &mut [V], pick: &dyn Fn(&MpcProblem) -> &[f64]| match data {
+        Some(probs) => gather(dst, &probs.map(pick)),
+        None => dst.fill(VZ),
+    };
+    refs(xr, &|p| at(&p.x_ref, n - 1));
+    for i in 0..nx {
+        let x = xs[(n - 1) * nx + i];
+        lam[i] = std::array::from_fn(|l| qf[i][l] * (x[l] - xr[i][l]));
+    }
+    for k in (0..n).rev() {
+        let ka = if st.shared_a { 0 } else { k };
+        let (a, b) = (&st.a_st[ka][..], &st.b_st[k][..]);
+        let (a_cols, b_cols) = (&st.a_cols_st[ka][..], &st.b_cols_st[k][..]);
+        refs(uref, &|p| at(&p.u_ref, k));
+        for i in 0..nu {
+            let uk = us[k * nu + i];
+            let um = match (k, data) {
+                (0, Some(probs)) => {
+                    std::array::from_fn(|l| probs[l].u_prev.get(i).copied().unwrap_or(0.0))
+                }
+                (0, None) => VZ,
+                _ => us[(k - 1) * nu + i],
+            };
+            let mut g: V = std::array::from_fn(|l| {
+                r[i][l] * (uk[l] - uref[i][l]) + rr[i][l] * (uk[l] - um[l])
+            });
+            if k + 1 < n {
+                let up = us[(k + 1) * nu + i];
+                for l in 0..PL {
+                    g[l] -= rr[i][l] * (up[l] - uk[l]);
+                }
+            }
+            for &row in &b_cols[i] {
+                acc(&mut g, &b[row * nu + i], &lam[row]);
+            }
+            grads[k * nu + i] = g;
+        }
+        if k >= 1 {
+            refs(xr, &|p| at(&p.x_ref, k - 1));
+            for i in 0..nx {
+                let x = xs[(k - 1) * nx + i];
+                let mut v: V = std::array::from_fn(|l| q[i][l] * (x[l] - xr[i][l]));
+                for &c in &a_cols[i] {
+                    acc(&mut v, &a[c * nx + i], &lam[c]);
+                }
+                lam_next[i] = v;
+            }
+            std::mem::swap(lam, lam_next);
+        }
     }
 }
 
@@ -1401,42 +1469,21 @@ impl Group {
             }
         }
         // adjoint: dg = H du
-        for i in 0..nx {
-            let x = dx[(n - 1) * nx + i];
-            lam[i] = std::array::from_fn(|l| qf[i][l] * x[l]);
-        }
-        for k in (0..n).rev() {
-            let ka = stage_a(k);
-            let (a, b) = (&a_st[ka][..], &b_st[k][..]);
-            let (a_cols, b_cols) = (&a_cols_st[ka][..], &b_cols_st[k][..]);
-            for i in 0..nu {
-                let uk = du[k * nu + i];
-                let um = if k == 0 { VZ } else { du[(k - 1) * nu + i] };
-                let mut g: V =
-                    std::array::from_fn(|l| r[i][l] * uk[l] + rr[i][l] * (uk[l] - um[l]));
-                if k + 1 < n {
-                    let up = du[(k + 1) * nu + i];
-                    for l in 0..PL {
-                        g[l] -= rr[i][l] * (up[l] - uk[l]);
-                    }
-                }
-                for &row in &b_cols[i] {
-                    acc(&mut g, &b[row * nu + i], &lam[row]);
-                }
-                dg[k * nu + i] = g;
-            }
-            if k >= 1 {
-                for i in 0..nx {
-                    let x = dx[(k - 1) * nx + i];
-                    let mut s: V = std::array::from_fn(|l| q[i][l] * x[l]);
-                    for &c in &a_cols[i] {
-                        acc(&mut s, &a[c * nx + i], &lam[c]);
-                    }
-                    lam_next[i] = s;
-                }
-                std::mem::swap(lam, lam_next);
-            }
-        }
+        let st = Stages {
+            nx,
+            nu,
+            n,
+            a_st,
+            b_st,
+            a_cols_st,
+            b_cols_st,
+            shared_a: *shared_a,
+            q,
+            qf,
+            r,
+            rr,
+        };
+        adjoint_pass(&st, du, dx, None, rhs, v, lam, lam_next, dg);
     }
 
     /// The PDAS rounds of a group's lanes after a solve for their sets `sets` (`rounds`: the
