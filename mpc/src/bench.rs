@@ -40,7 +40,7 @@ pub struct BenchConfig {
     /// `PiMpcSettings::input_step`).
     pub input_step: StepForm,
     /// Active-set polish rounds of a third case, "polish": the warm closed-loop solve with
-    /// `PiMpcSettings::polish_rounds` (default 8; 0 = no polish case).
+    /// `PiMpcSettings::polish_rounds` (default 16; 0 = no polish case).
     pub polish_rounds: u32,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
@@ -63,7 +63,7 @@ impl Default for BenchConfig {
             adaptive_rho: false,
             state_step: StepForm::LowRank,
             input_step: StepForm::Dense,
-            polish_rounds: 8,
+            polish_rounds: 16,
             clarabel_sample: 64,
             seed: 0,
         }

@@ -26,7 +26,8 @@
 //! factors (T_k = BᵀP_xx + P_wx, L_k, the masks), about a tenth of a factorization; an m × m
 //! system per env then puts the newly fixed inputs at their bounds and the newly freed ones at
 //! zero gradient. A guess more than [`MAX_UPDATES`] inputs away, or a singular system, is
-//! factored anew.
+//! factored anew. From the fifth round on, a round changes only the most violated input: the
+//! full PDAS update cycles on a few envs.
 //!
 //! Scope: input boxes only. Problems with friction cones are not polished (the cone is not a
 //! box); finite state bounds are checked on the result, and a violated one makes the polish
@@ -992,19 +993,29 @@ enum Step {
 /// guess further away is factored anew.
 pub const MAX_UPDATES: usize = 24;
 
+/// From this round on, a round changes only the most violated input: the full PDAS update
+/// cycles on a few envs (24 of the bench's 4096 kept changing their set up to a cap of 24
+/// rounds; with single-input rounds after the fourth, all 4096 reach the KKT conditions
+/// within 12).
+const SINGLE_AFTER: u32 = 4;
+
 /// The PDAS rule on one env's solution for the active set `set`: fix the free inputs that left
-/// their box, free the fixed inputs whose cost gradient points into it. Returns the next set
-/// and whether it differs.
+/// their box, free the fixed inputs whose cost gradient points into it; with `single`, change
+/// only the most violated of them (by its box violation or gradient). Returns the next set and
+/// whether any condition is violated.
 fn pdas_next(
     problem: &MpcProblem,
     set: &[BoundState],
     u: impl Fn(usize) -> f64,
     grads: impl Fn(usize) -> f64,
     tol: PolishTolerances,
+    single: bool,
 ) -> (Vec<BoundState>, bool) {
     let (nu, n) = (problem.nu, problem.horizon_steps);
     let mut next = set.to_vec();
     let mut changed = false;
+    // (input, new state, violation) of the most violated condition
+    let mut worst: Option<(usize, BoundState, f64)> = None;
     for k in 0..n {
         let (lo, hi) = (at(&problem.u_min, k), at(&problem.u_max, k));
         for j in 0..nu {
@@ -1025,9 +1036,27 @@ fn pdas_next(
                 BoundState::Upper if g > tol.dual => BoundState::Free,
                 other => other,
             };
+            if new != *s {
+                let violation = match new {
+                    BoundState::Lower => lj - v,
+                    BoundState::Upper => v - hj,
+                    _ => g.abs(),
+                };
+                if worst.is_none_or(|w| violation > w.2) {
+                    worst = Some((i, new, violation));
+                }
+            }
             changed |= new != *s;
-            *s = new;
+            if !single {
+                *s = new;
+            }
         }
+    }
+    if single
+        && let Some((i, new, _)) = worst
+        && let Some(s) = next.get_mut(i)
+    {
+        *s = new;
     }
     (next, changed)
 }
@@ -1191,7 +1220,9 @@ impl LaneRun {
         tol: PolishTolerances,
     ) -> bool {
         let (cu, cx, cg) = cur;
-        let (next, changed) = pdas_next(problem, &self.set, |i| cu[i][l], |i| cg[i][l], tol);
+        let single = self.rounds >= SINGLE_AFTER;
+        let (next, changed) =
+            pdas_next(problem, &self.set, |i| cu[i][l], |i| cg[i][l], tol, single);
         if !changed || self.rounds >= max_rounds {
             let lane = |src: &[V]| -> Vec<f64> { src.iter().map(|v| v[l]).collect() };
             self.done = Some(Step::Done(finish(

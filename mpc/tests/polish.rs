@@ -211,6 +211,51 @@ fn far_guess_is_factored_anew_and_matches_clarabel() {
     }
 }
 
+/// The bench's closed loop (1024 envs): with single-input rounds after the fourth (against
+/// the PDAS iteration's cycles), every env reaches the KKT conditions within 16 rounds, and
+/// the envs that needed the most rounds have Clarabel's solution.
+#[test]
+fn every_env_of_the_bench_closed_loop_is_polished_within_16_rounds() {
+    let params = CentroidalParams::themis();
+    let bench = mpcrl_mpc::bench::BenchConfig::default();
+    let envs = 1024;
+    let mut inputs = mpcrl_mpc::bench::random_inputs(&params, envs, 0);
+    let probs: Vec<MpcProblem> = inputs
+        .iter()
+        .map(|i| mpcrl_mpc::centroidal::build_centroidal_problem(&params, i, &[0.0; 12]).0)
+        .collect();
+    let s = PiMpcSettings {
+        rho: bench.rho,
+        input_scale: bench.input_scale,
+        eps: bench.warm_eps,
+        max_iter: 200,
+        polish_rounds: 16,
+        ..PiMpcSettings::default()
+    };
+    let mut solver = PiMpcSolver::<f32>::new(s, envs, 9, 12, params.horizon_steps).unwrap();
+    let first = solver.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+    let next = mpcrl_mpc::bench::next_problems(&params, &mut inputs, &first);
+    let sols = solver.solve(&next, WarmStart::Shifted).unwrap().to_vec();
+    let unpolished = sols.iter().filter(|s| s.polish_rounds == 0).count();
+    assert_eq!(unpolished, 0, "{unpolished} of {envs} envs left to ADMM");
+    assert!(sols.iter().all(|s| s.iterations == 0));
+    let mut by_rounds: Vec<usize> = (0..envs).collect();
+    by_rounds.sort_by_key(|&i| std::cmp::Reverse(sols[i].polish_rounds));
+    assert!(
+        sols[by_rounds[0]].polish_rounds > 4,
+        "no env needed single-input rounds"
+    );
+    for &i in by_rounds.iter().take(6) {
+        let r = clarabel(&next[i]);
+        assert!(
+            rel_diff(&sols[i].u, &r.u) < CLARABEL_AGREE,
+            "env {i} ({} rounds): u {}",
+            sols[i].polish_rounds,
+            rel_diff(&sols[i].u, &r.u)
+        );
+    }
+}
+
 /// Cones are not boxes: such problems are not polished.
 #[test]
 fn problems_with_cones_are_not_polished() {

@@ -198,7 +198,7 @@ pub struct BenchMpcArgs {
     input_step: StepFormArg,
     /// Active-set polish rounds of the third case ("polish": the warm solve, polished first);
     /// 0 = no polish case.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 16)]
     polish_rounds: u32,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.
     #[arg(long, default_value_t = 64)]
