@@ -211,6 +211,20 @@ fn far_guess_is_factored_anew_and_matches_clarabel() {
     }
 }
 
+/// The bench's centroidal family: `envs` random inputs (seed) and their first problems.
+fn closed_loop_start(
+    params: &CentroidalParams,
+    envs: usize,
+    seed: u64,
+) -> (Vec<CentroidalInput>, Vec<MpcProblem>) {
+    let inputs = mpcrl_mpc::bench::random_inputs(params, envs, seed);
+    let probs = inputs
+        .iter()
+        .map(|i| mpcrl_mpc::centroidal::build_centroidal_problem(params, i, &[0.0; 12]).0)
+        .collect();
+    (inputs, probs)
+}
+
 /// The bench's closed loop (1024 envs): with single-input rounds after the fourth (against
 /// the PDAS iteration's cycles), every env reaches the KKT conditions within 16 rounds, and
 /// the envs that needed the most rounds have Clarabel's solution.
@@ -219,11 +233,7 @@ fn every_env_of_the_bench_closed_loop_is_polished_within_16_rounds() {
     let params = CentroidalParams::themis();
     let bench = mpcrl_mpc::bench::BenchConfig::default();
     let envs = 1024;
-    let mut inputs = mpcrl_mpc::bench::random_inputs(&params, envs, 0);
-    let probs: Vec<MpcProblem> = inputs
-        .iter()
-        .map(|i| mpcrl_mpc::centroidal::build_centroidal_problem(&params, i, &[0.0; 12]).0)
-        .collect();
+    let (mut inputs, probs) = closed_loop_start(&params, envs, 0);
     let s = PiMpcSettings {
         rho: bench.rho,
         input_scale: bench.input_scale,
@@ -285,11 +295,7 @@ fn settings(polish_rounds: u32) -> PiMpcSettings {
 fn solver_polishes_the_warm_closed_loop_exactly() {
     let params = CentroidalParams::themis();
     let envs = 24;
-    let mut inputs = mpcrl_mpc::bench::random_inputs(&params, envs, 4);
-    let probs: Vec<MpcProblem> = inputs
-        .iter()
-        .map(|i| mpcrl_mpc::centroidal::build_centroidal_problem(&params, i, &[0.0; 12]).0)
-        .collect();
+    let (mut inputs, probs) = closed_loop_start(&params, envs, 4);
     let solve_pair = |threads: usize, probs: &[MpcProblem], inputs: &mut Vec<CentroidalInput>| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
