@@ -492,6 +492,13 @@ impl<T: Real> PiMpcSolver<T> {
                         *d = true;
                     }
                 }
+                // the lanes' previous solutions lend their vectors to the new ones (a lane
+                // that is polished keeps its new solution where it is)
+                for ((r, o), &s) in scratch.recycle.iter_mut().zip(out.iter_mut()).zip(skip) {
+                    if !s {
+                        std::mem::swap(r, o);
+                    }
+                }
                 scratch.init_from_warm(wb, warm, &ctl);
                 // a block with polished lanes hands its ADMM lanes on before iterating: the
                 // later rounds pack them with the other blocks' (their arithmetic is that of an
@@ -896,6 +903,9 @@ struct Scratch<T: Real> {
     sinvup: Vec<Lane<T>>,
     /// Lanes stopped in the current `run`.
     fin: Vec<Option<Finished<T>>>,
+    /// Per lane, a previous solution whose vectors a stopping lane's solution is written
+    /// into (the solve hands its old solutions in: no allocation per env and stage).
+    recycle: Vec<EnvSolution>,
 }
 
 /// How the kernels compute a·b + c: separately rounded (portable baseline) or fused (only
@@ -1545,6 +1555,7 @@ impl<T: Real> Scratch<T> {
             sinvp: Vec::new(),
             sinvup: Vec::new(),
             fin: (0..LANES).map(|_| None).collect(),
+            recycle: (0..LANES).map(|_| EnvSolution::default()).collect(),
         }
     }
 
@@ -1558,11 +1569,13 @@ impl<T: Real> Scratch<T> {
         let (nx, nu, n, nb) = (self.d.nx, self.d.nu, self.d.n, self.d.nb());
         let mut ok = [false; LANES];
         let inf = T::from_f64(f64::INFINITY);
+        let (mut s, mut ratio_a, mut ratio_b) = (Vec::new(), Vec::new(), Vec::new());
         for l in 0..LANES {
             let p = probs.get(l).copied().filter(|p| p.is_finite());
             ok[l] = p.is_some();
             // scaling
-            let mut s = vec![1.0f64; nb];
+            s.clear();
+            s.resize(nb, 1.0f64);
             if let (Some(p), true) = (p, settings.precondition) {
                 let w = &p.weights;
                 for i in 0..nx {
@@ -1596,27 +1609,31 @@ impl<T: Real> Scratch<T> {
                 self.sx[i][l] = T::from_f64(s[i]);
             }
             let (sxs, sus) = s.split_at(nx);
+            // the scaled entries are A_ic·(s_c/s_i) and B_ij·(s_j/s_i): one division per
+            // entry of these tables instead of one per entry and stage (the divisions were
+            // most of the load's time)
+            ratio_a.clear();
+            ratio_a.extend((0..nx * nx).map(|ic| sxs[ic % nx] / sxs[ic / nx]));
+            ratio_b.clear();
+            ratio_b.extend((0..nx * nu).map(|ij| sus[ij % nu] / sxs[ij / nu]));
             for k in 0..n {
-                for i in 0..nx {
-                    for c in 0..nx {
-                        let v = p
-                            .map(|p| {
-                                p.a_k(k).get(i * nx + c).copied().unwrap_or(0.0) * sxs[c] / sxs[i]
-                            })
-                            .unwrap_or(0.0);
-                        self.a[(k * nx + i) * nx + c][l] = T::from_f64(v);
-                    }
-                    for j in 0..nu {
-                        let v = p
-                            .and_then(|p| p.b.get(k))
-                            .map(|b| b.get(i * nu + j).copied().unwrap_or(0.0) * sus[j] / sxs[i])
-                            .unwrap_or(0.0);
-                        self.b[(k * nx + i) * nu + j][l] = T::from_f64(v);
-                    }
-                    let v = p
-                        .map(|p| p.e_k(k).get(i).copied().unwrap_or(0.0) / sxs[i])
-                        .unwrap_or(0.0);
-                    self.e[k * nx + i][l] = T::from_f64(v);
+                let (ak, bk, ek): (&[f64], &[f64], &[f64]) = match p {
+                    Some(p) => (
+                        p.a_k(k),
+                        p.b.get(k).map(Vec::as_slice).unwrap_or(&[]),
+                        p.e_k(k),
+                    ),
+                    None => (&[], &[], &[]),
+                };
+                let entry = |m: &[f64], idx: usize| m.get(idx).copied().unwrap_or(0.0);
+                for (idx, r) in ratio_a.iter().enumerate() {
+                    self.a[k * nx * nx + idx][l] = T::from_f64(entry(ak, idx) * r);
+                }
+                for (idx, r) in ratio_b.iter().enumerate() {
+                    self.b[k * nx * nu + idx][l] = T::from_f64(entry(bk, idx) * r);
+                }
+                for (i, si) in sxs.iter().enumerate() {
+                    self.e[k * nx + i][l] = T::from_f64(entry(ek, i) / si);
                 }
                 // cost of x̄_{k+1} = [x_{k+1}; u_k]
                 for i in 0..nx {
@@ -2349,27 +2366,30 @@ impl<T: Real> Scratch<T> {
             }
         }
         if let (true, Some(p)) = (rollout, prob) {
+            // x_{s+1} = A_s x_s + B_s u_s + e_s, summed in that order (validated problems:
+            // every row is complete)
             let mut xk: Vec<f64> = p.x0.clone();
+            let mut next = vec![0.0; nx];
             for s in 0..n {
                 let (a, e) = (p.a_k(s), p.e_k(s));
                 let b = p.b.get(s).map(Vec::as_slice).unwrap_or(&[]);
                 let u = sol.u.get(s).map(Vec::as_slice).unwrap_or(&[]);
-                let next: Vec<f64> = (0..nx)
-                    .map(|i| {
-                        let mut acc = e.get(i).copied().unwrap_or(0.0);
-                        for (c, xc) in xk.iter().enumerate() {
-                            acc += a.get(i * nx + c).copied().unwrap_or(0.0) * xc;
-                        }
-                        for (j, uj) in u.iter().enumerate() {
-                            acc += b.get(i * nu + j).copied().unwrap_or(0.0) * uj;
-                        }
-                        acc + 0.0
-                    })
-                    .collect();
+                for (i, o) in next.iter_mut().enumerate() {
+                    let mut acc = e.get(i).copied().unwrap_or(0.0);
+                    let a_row = a.get(i * nx..(i + 1) * nx).unwrap_or(&[]);
+                    for (aic, xc) in a_row.iter().zip(&xk) {
+                        acc += aic * xc;
+                    }
+                    let b_row = b.get(i * nu..(i + 1) * nu).unwrap_or(&[]);
+                    for (bij, uj) in b_row.iter().zip(u) {
+                        acc += bij * uj;
+                    }
+                    *o = acc + 0.0;
+                }
                 if let Some(x) = sol.x.get_mut(s) {
                     x.clone_from(&next);
                 }
-                xk = next;
+                std::mem::swap(&mut xk, &mut next);
             }
         }
         debug_assert_eq!(sol.u.first().map(Vec::len).unwrap_or(nu), nu);
@@ -2766,7 +2786,12 @@ impl<T: Real> Scratch<T> {
                         rho: ctl.rho[l],
                     }
                 } else {
-                    let mut sol = EnvSolution::default();
+                    let mut sol = self
+                        .recycle
+                        .get_mut(l)
+                        .map(std::mem::take)
+                        .unwrap_or_default();
+                    sol.polish_rounds = 0;
                     self.extract(l, &mut sol, probs.get(l).copied(), settings.rollout_states);
                     sol.status = status;
                     sol.iterations = it;
