@@ -641,3 +641,34 @@ fn shifted_warm_start_hands_the_last_stage_input_over() {
         "{last:?}"
     );
 }
+
+/// A solver that has solved other batches before (one with a NaN env, whose old solution
+/// is all NaN) returns, for a cold solve, exactly what a new solver returns: the returned
+/// solutions reuse the previous ones' vectors, and nothing of their old contents may remain.
+#[test]
+fn a_used_solver_returns_what_a_new_one_does() {
+    let first = centroidal_batch(11, 37);
+    let mut with_nan = centroidal_batch(12, 37);
+    with_nan[20].x0[0] = f64::NAN;
+    let probs = centroidal_batch(13, 37);
+    for rollout_states in [true, false] {
+        let settings = PiMpcSettings {
+            rollout_states,
+            ..PiMpcSettings::default()
+        };
+        let mut used = PiMpcSolver::<f32>::new(settings, 37, 9, 12, 10).unwrap();
+        used.solve(&first, WarmStart::Cold).unwrap();
+        used.solve(&with_nan, WarmStart::Shifted).unwrap();
+        assert_eq!(
+            used.solutions()[20].status,
+            SolveStatus::NumericalError,
+            "the NaN env must leave a NaN solution behind"
+        );
+        let again = used.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+        let mut new = PiMpcSolver::<f32>::new(settings, 37, 9, 12, 10).unwrap();
+        let fresh = new.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+        for (i, (a, f)) in again.iter().zip(&fresh).enumerate() {
+            assert_eq!(a, f, "env {i}, rollout_states {rollout_states}");
+        }
+    }
+}
