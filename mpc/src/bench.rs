@@ -39,8 +39,9 @@ pub struct BenchConfig {
     /// How the Δu step applies M_k⁻¹ in both solves (default dense;
     /// `PiMpcSettings::input_step`).
     pub input_step: StepForm,
-    /// Active-set polish rounds of a third case, "polish": the warm closed-loop solve with
-    /// `PiMpcSettings::polish_rounds` (default 16; 0 = no polish case).
+    /// Active-set polish rounds of two more cases (default 16; 0 = neither): "cold+p", the cold
+    /// solve followed by `PiMpcSettings::final_polish_rounds`, and "polish", the warm
+    /// closed-loop solve with `PiMpcSettings::polish_rounds`.
     pub polish_rounds: u32,
     /// How many envs Clarabel solves (sequentially); its time is scaled to the full batch
     /// (default 64; 0 = all).
@@ -77,9 +78,11 @@ pub struct BenchRow {
     pub envs: usize,
     /// Horizon N.
     pub horizon: usize,
-    /// `"cold"` (fixed iterations, zero start), `"warm"` (closed loop, shifted warm start,
-    /// residual stop) or `"polish"` (the warm solve with the active-set polish first; its
-    /// `iters` are the ADMM iterations of the envs the polish left to ADMM, 0 for the others).
+    /// `"cold"` (fixed iterations, zero start), `"cold+p"` (the cold solve, then the
+    /// active-set polish from its own active set; its time includes both, its `iters` are the
+    /// ADMM iterations), `"warm"` (closed loop, shifted warm start, residual stop) or
+    /// `"polish"` (the warm solve with the active-set polish first; its `iters` are the ADMM
+    /// iterations of the envs the polish left to ADMM, 0 for the others).
     pub mode: &'static str,
     /// Wall time of one batched solve (median of the repeats), s.
     pub time_secs: f64,
@@ -385,33 +388,52 @@ pub fn run_bench(
                 input_step: cfg.input_step,
                 ..PiMpcSettings::default()
             };
-            let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
-            let (t_cold, sols) = timed_solve(
-                &mut solver,
-                &problems,
-                WarmStart::Cold,
-                repeats,
-                &mut |_| {},
-            )?;
-            let (rel, com, com_med, csecs) = accuracy(&problems, &sols, sample)?;
-            let clarabel_secs = csecs * envs as f64 / sample.max(1) as f64;
-            let it = median(sols.iter().map(|s| s.iterations as f64).collect());
-            let row = BenchRow {
-                envs,
-                horizon: n,
-                mode: "cold",
-                time_secs: t_cold,
-                iters_median: it,
-                residual_median: median(sols.iter().map(|s| s.residual).collect()),
-                u0_rel_err_median: rel,
-                com_err_max_m: com,
-                com_err_median_m: com_med,
-                clarabel_secs,
-                clarabel_envs: sample,
-                gflops: flops * it / t_cold / 1e9,
+            // a measured case: its solutions checked against Clarabel on the sample
+            let measured = |mode: &'static str,
+                            time_secs: f64,
+                            probs: &[MpcProblem],
+                            sols: &[EnvSolution]|
+             -> Result<BenchRow, MpcError> {
+                let (rel, com, com_med, csecs) = accuracy(probs, sols, sample)?;
+                let it = median(sols.iter().map(|s| s.iterations as f64).collect());
+                Ok(BenchRow {
+                    envs,
+                    horizon: n,
+                    mode,
+                    time_secs,
+                    iters_median: it,
+                    residual_median: median(sols.iter().map(|s| s.residual).collect()),
+                    u0_rel_err_median: rel,
+                    com_err_max_m: com,
+                    com_err_median_m: com_med,
+                    clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
+                    clarabel_envs: sample,
+                    gflops: flops * it / time_secs / 1e9,
+                })
             };
-            progress(&row);
-            rows.push(row);
+            let mut solver = PiMpcSolver::<f32>::new(cold, envs, NX, nu, n)?;
+            // the cold solve, then the same solve followed by the final polish from its own
+            // active set (exact where the KKT check passes)
+            let modes = [("cold", 0), ("cold+p", cfg.polish_rounds)];
+            for (mode, final_polish_rounds) in modes {
+                if mode == "cold+p" && final_polish_rounds == 0 {
+                    continue;
+                }
+                solver.set_settings(PiMpcSettings {
+                    final_polish_rounds,
+                    ..cold
+                })?;
+                let (t, sols) = timed_solve(
+                    &mut solver,
+                    &problems,
+                    WarmStart::Cold,
+                    repeats,
+                    &mut |_| {},
+                )?;
+                let row = measured(mode, t, &problems, &sols)?;
+                progress(&row);
+                rows.push(row);
+            }
 
             // warm closed loop: converge, step along the plan, re-plan warm-started
             let warm = PiMpcSettings {
@@ -450,22 +472,7 @@ pub fn run_bench(
                     repeats,
                     &mut restore,
                 )?;
-                let (rel, com, com_med, csecs) = accuracy(&next, &sols, sample)?;
-                let it = median(sols.iter().map(|s| s.iterations as f64).collect());
-                let row = BenchRow {
-                    envs,
-                    horizon: n,
-                    mode,
-                    time_secs: t,
-                    iters_median: it,
-                    residual_median: median(sols.iter().map(|s| s.residual).collect()),
-                    u0_rel_err_median: rel,
-                    com_err_max_m: com,
-                    com_err_median_m: com_med,
-                    clarabel_secs: csecs * envs as f64 / sample.max(1) as f64,
-                    clarabel_envs: sample,
-                    gflops: flops * it / t / 1e9,
-                };
+                let row = measured(mode, t, &next, &sols)?;
                 progress(&row);
                 rows.push(row);
             }

@@ -114,6 +114,16 @@ pub struct PiMpcSettings {
     /// polished. A polished env has no ADMM iterate for the next warm start: if a later solve
     /// of it falls back to ADMM, that solve starts cold.
     pub polish_rounds: u32,
+    /// Active-set polish after ADMM, in rounds per env (default 0 = off; `mpc/README.md`,
+    /// design decision 24), for any warm start, cold included. Every env that ADMM solved in
+    /// the call (not a numerical error) is polished from the active set of its ADMM inputs
+    /// (inputs within 1e-5·max(1, |bound|) of a bound count as fixed there, the guess the KKT
+    /// check corrects); where its KKT conditions hold within this many rounds, its solution is
+    /// replaced by the exact QP solution (to rounding) and reported as solved, with its ADMM
+    /// iterations, residual 0 and the polish rounds. Otherwise the ADMM solution stays. The
+    /// ADMM iterate stays the next warm start either way. Box constraints only, like
+    /// `polish_rounds`.
+    pub final_polish_rounds: u32,
 }
 
 /// Relative distance to a bound within which a previous plan's input counts as fixed there in
@@ -170,6 +180,7 @@ impl Default for PiMpcSettings {
             state_step: StepForm::LowRank,
             input_step: StepForm::Dense,
             polish_rounds: 0,
+            final_polish_rounds: 0,
         }
     }
 }
@@ -225,11 +236,16 @@ impl PiMpcSettings {
                 reason: format!("expected in (0, 2), got {}", self.relaxation),
             });
         }
-        if self.polish_rounds > 1000 {
-            return Err(MpcError::Config {
-                field: "polish_rounds",
-                reason: format!("expected 0..=1000, got {}", self.polish_rounds),
-            });
+        for (field, rounds) in [
+            ("polish_rounds", self.polish_rounds),
+            ("final_polish_rounds", self.final_polish_rounds),
+        ] {
+            if rounds > 1000 {
+                return Err(MpcError::Config {
+                    field,
+                    reason: format!("expected 0..=1000, got {rounds}"),
+                });
+            }
         }
         if !(self.restart_eta > 0.0 && self.restart_eta <= 1.0) {
             return Err(MpcError::Config {
@@ -571,10 +587,47 @@ impl<T: Real> PiMpcSolver<T> {
                 pending.extend(left);
             }
         }
+        self.final_polish(problems, &skip);
         for (h, s) in self.has_plan.iter_mut().zip(&self.solutions) {
             *h = s.status != SolveStatus::NumericalError;
         }
         Ok(&self.solutions)
+    }
+
+    /// The active-set polish after ADMM (`PiMpcSettings::final_polish_rounds`): each env that
+    /// ADMM solved in this call (`skip`: those the warm polish solved) starts from the active
+    /// set of its ADMM inputs; the envs whose KKT conditions then hold get the exact solution.
+    fn final_polish(&mut self, problems: &[MpcProblem], skip: &[bool]) {
+        use crate::polish::{active_set_with, polish_batch, polishable};
+        let rounds = self.settings.final_polish_rounds;
+        if rounds == 0 {
+            return;
+        }
+        let starts: Vec<_> = problems
+            .par_iter()
+            .zip(self.solutions.par_iter())
+            .zip(skip.par_iter())
+            .map(|((p, s), &polished)| {
+                if polished || s.status == SolveStatus::NumericalError || !polishable(p) {
+                    return None;
+                }
+                let guess = |k: usize| s.u.get(k).map(Vec::as_slice).unwrap_or(&[]);
+                Some(active_set_with(p, guess, POLISH_GUESS_TOL))
+            })
+            .collect();
+        let polished = polish_batch(problems, &starts, rounds, POLISH_TOL);
+        self.solutions
+            .par_iter_mut()
+            .zip(polished.into_par_iter())
+            .for_each(|(o, pol)| {
+                if let Some(pol) = pol.filter(|p| p.optimal) {
+                    o.status = SolveStatus::Solved;
+                    o.residual = 0.0;
+                    o.u = pol.u;
+                    o.x = pol.x;
+                    o.polish_rounds = pol.rounds;
+                }
+            });
     }
 
     /// The active-set polish of a warm-started solve (`PiMpcSettings::polish_rounds`): writes

@@ -50,7 +50,8 @@ pub struct EnvSolution {
     /// States, `x[k]` = x_{k+1}, N vectors of length nx.
     pub x: Vec<Vec<f64>>,
     /// Riccati solves of the active-set polish that solved this env (π^n MPC with
-    /// `polish_rounds`; then `iterations` is 0); 0 where the polish was off or did not solve it.
+    /// `polish_rounds`, then `iterations` is 0, or with `final_polish_rounds`, then `iterations`
+    /// are ADMM's before the polish); 0 where the polish was off or did not solve it.
     #[serde(default)]
     pub polish_rounds: u32,
 }

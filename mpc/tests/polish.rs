@@ -376,3 +376,166 @@ fn polish_rounds_out_of_range_is_a_config_error() {
     let msg = err.to_string();
     assert!(msg.contains("polish_rounds"), "{msg}");
 }
+
+fn cold_settings(max_iter: u32, final_polish_rounds: u32) -> PiMpcSettings {
+    PiMpcSettings {
+        eps: 0.0,
+        max_iter,
+        final_polish_rounds,
+        ..CentroidalParams::themis().solver
+    }
+}
+
+/// The polish after a cold 200-iteration solve: the envs it solves get Clarabel's solution
+/// (where ADMM alone is ≈ 1e-3 away), keep their ADMM iteration counts, and the envs it does
+/// not solve keep their ADMM solution bit for bit; 1 and 2 threads give the same bits; and the
+/// next warm-started solve is that of a solver without the polish (the ADMM iterate stays the
+/// warm start).
+#[test]
+fn final_polish_makes_cold_solves_exact_and_keeps_the_admm_warm_start() {
+    let probs = centroidal_batch(11, 20);
+    let run = |threads: usize, rounds: u32| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut s = PiMpcSolver::<f32>::new(cold_settings(200, rounds), 20, 9, 12, 10).unwrap();
+            let cold = s.solve(&probs, WarmStart::Cold).unwrap().to_vec();
+            s.set_settings(cold_settings(200, 0)).unwrap();
+            let warm = s.solve(&probs, WarmStart::Unshifted).unwrap().to_vec();
+            (cold, warm)
+        })
+    };
+    let (admm, admm_warm) = run(2, 0);
+    let (one, one_warm) = run(1, 16);
+    let (two, two_warm) = run(2, 16);
+    let mut polished = 0;
+    let mut admm_far = 0;
+    let mut diffs = Vec::new();
+    for i in 0..probs.len() {
+        assert_eq!(solution_bits(&one[i]), solution_bits(&two[i]), "env {i}");
+        assert_eq!(
+            solution_bits(&one_warm[i]),
+            solution_bits(&admm_warm[i]),
+            "env {i}"
+        );
+        assert_eq!(
+            solution_bits(&two_warm[i]),
+            solution_bits(&admm_warm[i]),
+            "env {i}"
+        );
+        assert_eq!(one_warm[i].polish_rounds, 0);
+        assert_eq!(one[i].iterations, admm[i].iterations, "env {i}");
+        let r = clarabel(&probs[i]);
+        if rel_diff(&admm[i].u, &r.u) > 100.0 * CLARABEL_AGREE {
+            admm_far += 1;
+        }
+        if one[i].polish_rounds > 0 {
+            polished += 1;
+            assert_eq!(one[i].status, SolveStatus::Solved);
+            assert_eq!(one[i].residual, 0.0);
+            let d = rel_diff(&one[i].u, &r.u);
+            // the solver's KKT tolerance (1e-6 cost units per input unit, `POLISH_TOL`) accepts
+            // a bound whose multiplier is that close to zero: such an env can sit a little
+            // further from Clarabel than the polish tests' 1e-6
+            assert!(d < 20.0 * CLARABEL_AGREE, "env {i}: u {d}");
+            diffs.push(d);
+            let com = one[i]
+                .x
+                .iter()
+                .zip(&r.x)
+                .flat_map(|(a, b)| (0..3).map(move |j| (a[j] - b[j]).abs()))
+                .fold(0.0, f64::max);
+            assert!(com < 1e-5, "env {i}: CoM {com}");
+        } else {
+            assert_eq!(solution_bits(&one[i]), solution_bits(&admm[i]), "env {i}");
+        }
+    }
+    assert!(polished >= 18, "{polished} of 20 polished");
+    diffs.sort_by(f64::total_cmp);
+    let median = diffs[diffs.len() / 2];
+    assert!(
+        median < CLARABEL_AGREE,
+        "median u difference {median}: {diffs:?}"
+    );
+    // ADMM alone is not that close: the polish is what makes the solutions exact
+    assert!(
+        admm_far >= 18,
+        "{admm_far} of 20 ADMM solutions far from Clarabel"
+    );
+}
+
+/// After 3 ADMM iterations the active-set guess is poor: with one polish round the envs whose
+/// KKT check fails keep their ADMM solutions, the ones it solves are exact; a NaN env stays a
+/// numerical error with NaN outputs.
+#[test]
+fn final_polish_keeps_admm_where_it_fails_and_skips_nan_envs() {
+    let mut probs = centroidal_batch(12, 16);
+    probs[6].x0[1] = f64::NAN;
+    let solve = |rounds: u32| {
+        let mut s = PiMpcSolver::<f32>::new(cold_settings(3, rounds), 16, 9, 12, 10).unwrap();
+        s.solve(&probs, WarmStart::Cold).unwrap().to_vec()
+    };
+    let (admm, pol) = (solve(0), solve(1));
+    assert_eq!(pol[6].status, SolveStatus::NumericalError);
+    assert!(pol[6].u.iter().flatten().all(|v| v.is_nan()));
+    let mut kept = 0;
+    for i in (0..16).filter(|&i| i != 6) {
+        if pol[i].polish_rounds > 0 {
+            let d = rel_diff(&pol[i].u, &clarabel(&probs[i]).u);
+            assert!(d < CLARABEL_AGREE, "env {i}: {d}");
+        } else {
+            kept += 1;
+            assert_eq!(solution_bits(&pol[i]), solution_bits(&admm[i]), "env {i}");
+            assert_eq!(pol[i].status, SolveStatus::MaxIterations, "env {i}");
+        }
+    }
+    assert!(
+        kept >= 1,
+        "some env needs more than one round from a 3-iteration guess"
+    );
+}
+
+#[test]
+fn final_polish_rounds_out_of_range_is_a_config_error() {
+    let err = PiMpcSolver::<f32>::new(cold_settings(200, 1001), 1, 9, 12, 10).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("final_polish_rounds"), "{msg}");
+}
+
+/// `mpcrl bench mpc`'s cases: "cold+p" is the cold solve (same ADMM iterations) made exact by
+/// the final polish, checked against Clarabel inside the bench; polish rounds 0 drop both
+/// polish cases.
+#[test]
+fn bench_reports_the_polished_cold_case_against_clarabel() {
+    use mpcrl_mpc::bench::{BenchConfig, run_bench};
+    let cfg = BenchConfig {
+        envs: vec![16],
+        horizons: vec![10],
+        clarabel_sample: 4,
+        ..BenchConfig::default()
+    };
+    let rows = run_bench(&cfg, |_| {}).unwrap();
+    let modes: Vec<&str> = rows.iter().map(|r| r.mode).collect();
+    assert_eq!(modes, ["cold", "cold+p", "warm", "polish"]);
+    let (cold, cold_p) = (&rows[0], &rows[1]);
+    assert_eq!(cold_p.iters_median, cold.iters_median);
+    assert!(cold.u0_rel_err_median > 1e-5, "{}", cold.u0_rel_err_median);
+    assert!(
+        cold_p.u0_rel_err_median < 1e-6,
+        "{}",
+        cold_p.u0_rel_err_median
+    );
+    assert!(cold_p.com_err_max_m < 1e-5, "{}", cold_p.com_err_max_m);
+    let rows = run_bench(
+        &BenchConfig {
+            polish_rounds: 0,
+            ..cfg
+        },
+        |_| {},
+    )
+    .unwrap();
+    let modes: Vec<&str> = rows.iter().map(|r| r.mode).collect();
+    assert_eq!(modes, ["cold", "warm"]);
+}

@@ -86,6 +86,10 @@ pub struct SolveArgs {
     /// How the delta-u step applies M_k (low-rank pays with many inputs, e.g. hands).
     #[arg(long, value_enum, default_value = "dense")]
     input_step: StepFormArg,
+    /// Active-set polish after ADMM, rounds per env (0 = off): envs whose KKT conditions
+    /// hold get the exact QP solution (box constraints only; mpc/README.md, decision 24).
+    #[arg(long, default_value_t = 0)]
+    polish_rounds: u32,
     /// Also solve with Clarabel and print the per-env differences.
     #[arg(long)]
     check: bool,
@@ -116,6 +120,7 @@ impl SolveArgs {
             adaptive_rho: self.adaptive_rho,
             state_step: self.state_step.into(),
             input_step: self.input_step.into(),
+            final_polish_rounds: self.polish_rounds,
             ..PiMpcSettings::default()
         };
         let t = std::time::Instant::now();
@@ -196,8 +201,8 @@ pub struct BenchMpcArgs {
     /// How the delta-u step applies M_k in both solves.
     #[arg(long, value_enum, default_value = "dense")]
     input_step: StepFormArg,
-    /// Active-set polish rounds of the third case ("polish": the warm solve, polished first);
-    /// 0 = no polish case.
+    /// Active-set polish rounds of the "cold+p" case (the cold solve, then polished from its own
+    /// active set) and the "polish" case (the warm solve, polished first); 0 = neither case.
     #[arg(long, default_value_t = 16)]
     polish_rounds: u32,
     /// Envs Clarabel solves per case (its time is scaled to the batch); 0 = all.

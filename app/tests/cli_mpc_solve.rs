@@ -1,0 +1,115 @@
+//! `mpcrl mpc solve` end to end: a centroidal batch written as JSON, solved by π^n MPC with the
+//! final polish and by Clarabel through the CLI, and a clear error for a bad flag value.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use mpcrl_mpc::centroidal::build_centroidal_problem;
+use mpcrl_mpc::{CentroidalParams, ProblemBatch, SolutionBatch};
+
+fn mpcrl(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_mpcrl"))
+        .args(args)
+        .output()
+        .expect("run mpcrl")
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn solve(input: &str, output: &str, extra: &[&str]) -> SolutionBatch {
+    let mut args = vec!["mpc", "solve", "--input", input, "--output", output];
+    args.extend_from_slice(extra);
+    let out = mpcrl(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(output).expect("solutions written");
+    serde_json::from_str(&text).expect("solutions JSON")
+}
+
+#[test]
+fn polished_pimpc_solutions_match_clarabel_through_the_cli() {
+    let d = dir("cli_mpc_solve");
+    let params = CentroidalParams::themis();
+    let inputs = mpcrl_mpc::bench::random_inputs(&params, 6, 3);
+    let batch = ProblemBatch {
+        problems: inputs
+            .iter()
+            .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+            .collect(),
+    };
+    let input = d.join("batch.json");
+    std::fs::write(&input, serde_json::to_string(&batch).expect("json")).expect("write batch");
+    let input = input.to_str().expect("utf-8");
+    let (pol, adm, cla) = (d.join("pol.json"), d.join("admm.json"), d.join("cla.json"));
+    let admm_flags = ["--rho", "3", "--input-scale", "0.05", "--eps", "0"];
+    let mut pol_flags = admm_flags.to_vec();
+    pol_flags.extend(["--polish-rounds", "16"]);
+    let pol = solve(input, pol.to_str().expect("utf-8"), &pol_flags);
+    let admm = solve(input, adm.to_str().expect("utf-8"), &admm_flags);
+    let cla = solve(
+        input,
+        cla.to_str().expect("utf-8"),
+        &["--solver", "clarabel"],
+    );
+    let diff = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+        let scale = b.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    };
+    for (i, ((p, a), c)) in pol
+        .solutions
+        .iter()
+        .zip(&admm.solutions)
+        .zip(&cla.solutions)
+        .enumerate()
+    {
+        assert!(p.polish_rounds > 0, "env {i} polished");
+        assert_eq!(p.iterations, 200, "env {i}");
+        // Clarabel's default tolerance leaves its inputs up to ≈ 2.5e-5 inside active bounds
+        assert!(diff(&p.u, &c.u) < 1e-4, "env {i}: {}", diff(&p.u, &c.u));
+        assert!(
+            diff(&a.u, &c.u) > diff(&p.u, &c.u),
+            "env {i}: ADMM alone is further off"
+        );
+    }
+}
+
+#[test]
+fn out_of_range_polish_rounds_is_a_clear_error() {
+    let d = dir("cli_mpc_solve_bad");
+    let params = CentroidalParams::themis();
+    let inputs = mpcrl_mpc::bench::random_inputs(&params, 1, 0);
+    let batch = ProblemBatch {
+        problems: vec![build_centroidal_problem(&params, &inputs[0], &[0.0; 12]).0],
+    };
+    let input = d.join("batch.json");
+    std::fs::write(&input, serde_json::to_string(&batch).expect("json")).expect("write batch");
+    let output = d.join("out.json");
+    let out = mpcrl(&[
+        "mpc",
+        "solve",
+        "--input",
+        input.to_str().expect("utf-8"),
+        "--output",
+        output.to_str().expect("utf-8"),
+        "--polish-rounds",
+        "5000",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("final_polish_rounds"), "{stderr}");
+    assert!(stderr.contains("0..=1000"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!output.exists(), "nothing written on a bad setting");
+}
