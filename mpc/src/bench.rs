@@ -88,6 +88,8 @@ pub struct BenchRow {
     pub time_secs: f64,
     /// Median iterations per env.
     pub iters_median: f64,
+    /// Share of the envs that the active-set polish solved (0 in the cases without it).
+    pub polished_share: f64,
     /// Median final residual.
     pub residual_median: f64,
     /// Median over the Clarabel sample of ‖u₀ − u₀*‖ / max(‖u₀*‖, 1).
@@ -402,6 +404,8 @@ pub fn run_bench(
                     mode,
                     time_secs,
                     iters_median: it,
+                    polished_share: sols.iter().filter(|s| s.polish_rounds > 0).count() as f64
+                        / sols.len().max(1) as f64,
                     residual_median: median(sols.iter().map(|s| s.residual).collect()),
                     u0_rel_err_median: rel,
                     com_err_max_m: com,
@@ -507,12 +511,13 @@ pub fn threads() -> usize {
 /// Header of the table printed by `mpcrl bench mpc`.
 pub fn table_header() -> String {
     format!(
-        "{:>6} {:>4} {:>6} {:>11} {:>6} {:>9} {:>10} {:>12} {:>12} {:>13} {:>9} {:>8}",
+        "{:>6} {:>4} {:>6} {:>11} {:>6} {:>9} {:>9} {:>10} {:>12} {:>12} {:>13} {:>9} {:>8}",
         "envs",
         "N",
         "mode",
         "batch [ms]",
         "iters",
+        "polished",
         "residual",
         "u0 relerr",
         "CoM med[mm]",
@@ -526,12 +531,13 @@ pub fn table_header() -> String {
 /// One table line.
 pub fn table_row(r: &BenchRow) -> String {
     format!(
-        "{:>6} {:>4} {:>6} {:>11.2} {:>6.0} {:>9.1e} {:>10.1e} {:>12.3} {:>12.2} {:>13.3} {:>8.1}x {:>8.1}",
+        "{:>6} {:>4} {:>6} {:>11.2} {:>6.0} {:>8.1}% {:>9.1e} {:>10.1e} {:>12.3} {:>12.2} {:>13.3} {:>8.1}x {:>8.1}",
         r.envs,
         r.horizon,
         r.mode,
         r.time_secs * 1e3,
         r.iters_median,
+        r.polished_share * 100.0,
         r.residual_median,
         r.u0_rel_err_median,
         r.com_err_median_m * 1e3,

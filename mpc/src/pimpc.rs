@@ -1124,6 +1124,58 @@ fn gemv_acc<T: Real, M: Madd>(y: &mut [Lane<T>], m: &[Lane<T>], x: &[Lane<T>], c
     }
 }
 
+/// [`gemv_acc`] for a symmetric matrix from its packed lower triangle `tri_vals`, entry (i, j)
+/// at `tri_vals[idx[i·n + j]]`: the same values in the same order, so the same result bits.
+#[inline(always)]
+fn sym_gemv_acc<T: Real, M: Madd>(
+    y: &mut [Lane<T>],
+    tri_vals: &[Lane<T>],
+    x: &[Lane<T>],
+    idx: &[u32],
+) {
+    let cols = x.len();
+    let mut ych = y.chunks_exact_mut(4);
+    let mut ich = idx.chunks_exact(4 * cols);
+    for (y4, i4) in (&mut ych).zip(&mut ich) {
+        let (r0, rest) = i4.split_at(cols);
+        let (r1, rest) = rest.split_at(cols);
+        let (r2, r3) = rest.split_at(cols);
+        let (mut a0, mut a1, mut a2, mut a3) = (y4[0], y4[1], y4[2], y4[3]);
+        for ((((xj, &k0), &k1), &k2), &k3) in x.iter().zip(r0).zip(r1).zip(r2).zip(r3) {
+            let (m0, m1, m2, m3) = (
+                tri_vals[k0 as usize],
+                tri_vals[k1 as usize],
+                tri_vals[k2 as usize],
+                tri_vals[k3 as usize],
+            );
+            for l in 0..LANES {
+                a0[l] = M::madd(m0[l], xj[l], a0[l]);
+                a1[l] = M::madd(m1[l], xj[l], a1[l]);
+                a2[l] = M::madd(m2[l], xj[l], a2[l]);
+                a3[l] = M::madd(m3[l], xj[l], a3[l]);
+            }
+        }
+        y4[0] = a0;
+        y4[1] = a1;
+        y4[2] = a2;
+        y4[3] = a3;
+    }
+    for (yi, row) in ych
+        .into_remainder()
+        .iter_mut()
+        .zip(ich.remainder().chunks_exact(cols))
+    {
+        let mut acc = *yi;
+        for (&k, xj) in row.iter().zip(x) {
+            let mij = tri_vals[k as usize];
+            for l in 0..LANES {
+                acc[l] = M::madd(mij[l], xj[l], acc[l]);
+            }
+        }
+        *yi = acc;
+    }
+}
+
 /// −M⁻¹ of the symmetric positive definite n × n matrix `m` (n = `tmp.len()`) into `out`:
 /// the Cholesky factor into `factor` (tri(n) and n lanes), then [`dense_inverse`], negated.
 #[inline(always)]
@@ -1299,6 +1351,11 @@ fn project_cone<T: Real>(kind: ConeKind, px: T, py: T, pz: T, mu: T, tlo: T, thi
 struct Pattern {
     /// Use the dense kernel (the pattern is more than 3/4 full).
     dense: bool,
+    /// A dense symmetric matrix: its lower triangle is packed (tri(n) lanes per stage, row
+    /// by row) and read through `sym_idx`, in the dense kernel's order ([`sym_gemv_acc`]).
+    sym: bool,
+    /// Per (row, column), the entry's offset within a stage's packed lower triangle.
+    sym_idx: Vec<u32>,
     ncols: usize,
     /// Kept entries per stage.
     nnz: usize,
@@ -1320,13 +1377,15 @@ struct RowGroup {
 impl Pattern {
     /// Detects the pattern of `stages` row-major `nrows × ncols` matrices stored back to back
     /// in `m` and packs their kept entries stage after stage (group by group, row by row) into
-    /// `packed`.
+    /// `packed`. With `symmetric` (every stage's matrix is exactly symmetric, as
+    /// [`dense_inverse`] writes it), a dense pattern packs only the lower triangles: the
+    /// product reads the same values in the same order from ≈ half the memory.
     fn detect<T: Real>(
         m: &[Lane<T>],
         stages: usize,
-        nrows: usize,
-        ncols: usize,
+        (nrows, ncols): (usize, usize),
         sparse: bool,
+        symmetric: bool,
         packed: &mut Vec<Lane<T>>,
     ) -> Self {
         let size = nrows * ncols;
@@ -1340,11 +1399,31 @@ impl Pattern {
         let nnz = nz.iter().filter(|f| **f).count();
         let mut p = Pattern {
             dense: !sparse || 4 * nnz > 3 * size,
+            sym: false,
+            sym_idx: Vec::new(),
             ncols,
             nnz,
             groups: Vec::new(),
         };
         packed.clear();
+        if p.dense && symmetric && nrows == ncols {
+            let n = nrows;
+            p.sym = true;
+            p.nnz = tri(n);
+            p.sym_idx = (0..n * n)
+                .map(|e| {
+                    let (r, c) = (e / n, e % n);
+                    let (hi, lo) = if c <= r { (r, c) } else { (c, r) };
+                    u32::try_from(tri(hi) + lo).unwrap_or(u32::MAX)
+                })
+                .collect();
+            for st in m.chunks_exact(size.max(1)).take(stages) {
+                for r in 0..n {
+                    packed.extend_from_slice(st.get(r * n..r * n + r + 1).unwrap_or(&[]));
+                }
+            }
+            return p;
+        }
         if p.dense {
             return p;
         }
@@ -1467,7 +1546,10 @@ fn mat_acc_body<T: Real, M: Madd>(
     stage: usize,
     x: &[Lane<T>],
 ) {
-    if pat.dense {
+    if pat.sym {
+        let vals = &packed[stage * pat.nnz..(stage + 1) * pat.nnz];
+        sym_gemv_acc::<T, M>(y, vals, x, &pat.sym_idx);
+    } else if pat.dense {
         let size = y.len() * pat.ncols;
         gemv_acc::<T, M>(y, &dense[stage * size..(stage + 1) * size], x, pat.ncols);
     } else {
@@ -1491,10 +1573,10 @@ impl<T: Real> Scratch<T> {
     /// Detects the block's nonzero patterns and packs A, Aᵀ, B, Bᵀ and the per-stage inverses.
     fn pack(&mut self, sparse: bool) {
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
-        self.pa = Pattern::detect(&self.a, n, nx, nx, sparse, &mut self.ap);
-        self.pat = Pattern::detect(&self.at, n, nx, nx, sparse, &mut self.atp);
-        self.pb = Pattern::detect(&self.b, n, nx, nu, sparse, &mut self.bp);
-        self.pbt = Pattern::detect(&self.bt, n, nu, nx, sparse, &mut self.btp);
+        self.pa = Pattern::detect(&self.a, n, (nx, nx), sparse, false, &mut self.ap);
+        self.pat = Pattern::detect(&self.at, n, (nx, nx), sparse, false, &mut self.atp);
+        self.pb = Pattern::detect(&self.b, n, (nx, nu), sparse, false, &mut self.bp);
+        self.pbt = Pattern::detect(&self.bt, n, (nu, nx), sparse, false, &mut self.btp);
         self.pack_inverses(sparse);
     }
 
@@ -1503,11 +1585,11 @@ impl<T: Real> Scratch<T> {
     fn pack_input_inverse(&mut self, sparse: bool) {
         let (nx, nu, n) = (self.d.nx, self.d.nu, self.d.n);
         if self.low_rank_u {
-            self.psinvu = Pattern::detect(&self.sinvu, n, nx, nx, sparse, &mut self.sinvup);
+            self.psinvu = Pattern::detect(&self.sinvu, n, (nx, nx), sparse, true, &mut self.sinvup);
             self.pminv = Pattern::default();
             self.minvp.clear();
         } else {
-            self.pminv = Pattern::detect(&self.minv, n, nu, nu, sparse, &mut self.minvp);
+            self.pminv = Pattern::detect(&self.minv, n, (nu, nu), sparse, true, &mut self.minvp);
             self.psinvu = Pattern::default();
             self.sinvup.clear();
         }
@@ -1519,11 +1601,13 @@ impl<T: Real> Scratch<T> {
         let (nx, n, nb) = (self.d.nx, self.d.n, self.d.nb());
         let stages = n.saturating_sub(1);
         if self.low_rank {
-            self.psinv = Pattern::detect(&self.sinv, stages, nx, nx, sparse, &mut self.sinvp);
+            self.psinv =
+                Pattern::detect(&self.sinv, stages, (nx, nx), sparse, true, &mut self.sinvp);
             self.phinv = Pattern::default();
             self.hinvp.clear();
         } else {
-            self.phinv = Pattern::detect(&self.hinv, stages, nb, nb, sparse, &mut self.hinvp);
+            self.phinv =
+                Pattern::detect(&self.hinv, stages, (nb, nb), sparse, true, &mut self.hinvp);
             self.psinv = Pattern::default();
             self.sinvp.clear();
         }
@@ -2944,6 +3028,78 @@ fn store_lane<T: Real>(wb: &mut WarmBlock<T>, l: usize, y: Option<&[T]>, rho: T)
             if let Some(v) = wb.valid.get_mut(l) {
                 *v = false;
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Lane, Madd, Pattern, Plain, gemv_acc, mat_acc_body, tri};
+    use crate::pimpc::LANES;
+
+    fn random_lane(state: &mut u64) -> Lane<f32> {
+        let mut lane = [0.0f32; LANES];
+        for v in &mut lane {
+            *state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // 24 random bits to [-1, 1)
+            *v = ((*state >> 40) as f32 / (1u64 << 23) as f32) - 1.0;
+        }
+        lane
+    }
+
+    fn bits(v: &[Lane<f32>]) -> Vec<u32> {
+        v.iter().flatten().map(|x| x.to_bits()).collect()
+    }
+
+    fn check<M: Madd>(
+        n: usize,
+        stages: usize,
+        m: &[Lane<f32>],
+        pat: &Pattern,
+        packed: &[Lane<f32>],
+    ) {
+        let mut state = 7 + n as u64;
+        let x: Vec<Lane<f32>> = (0..n).map(|_| random_lane(&mut state)).collect();
+        let y0: Vec<Lane<f32>> = (0..n).map(|_| random_lane(&mut state)).collect();
+        for st in 0..stages {
+            let mut dense = y0.clone();
+            gemv_acc::<f32, M>(&mut dense, &m[st * n * n..(st + 1) * n * n], &x, n);
+            let mut sym = y0.clone();
+            mat_acc_body::<f32, M>(&mut sym, pat, packed, m, st, &x);
+            assert_eq!(bits(&sym), bits(&dense), "n {n}, stage {st}");
+        }
+    }
+
+    /// The symmetric kernel reads the packed lower triangle in the dense kernel's order: the
+    /// same bits as `gemv_acc` on the mirrored matrix, for sizes with and without a remainder
+    /// of four rows, with separate and with fused multiply-adds. Unless asked for symmetry,
+    /// `Pattern::detect` keeps a dense matrix dense (nothing packed).
+    #[test]
+    fn symmetric_kernel_matches_the_dense_one_bit_for_bit() {
+        let mut state = 1u64;
+        for n in [1, 3, 4, 9, 12, 21] {
+            let stages = 3;
+            let mut m = vec![[0.0f32; LANES]; stages * n * n];
+            for st in 0..stages {
+                for i in 0..n {
+                    for j in 0..=i {
+                        let v = random_lane(&mut state);
+                        m[st * n * n + i * n + j] = v;
+                        m[st * n * n + j * n + i] = v;
+                    }
+                }
+            }
+            let mut packed = Vec::new();
+            let pat = Pattern::detect(&m, stages, (n, n), true, true, &mut packed);
+            assert!(pat.sym, "n {n}");
+            assert_eq!(packed.len(), stages * tri(n));
+            check::<Plain>(n, stages, &m, &pat, &packed);
+            #[cfg(target_arch = "x86_64")]
+            check::<super::Fused>(n, stages, &m, &pat, &packed);
+            let pat = Pattern::detect(&m, stages, (n, n), true, false, &mut packed);
+            assert!(pat.dense && !pat.sym && packed.is_empty(), "n {n}");
         }
     }
 }

@@ -521,6 +521,8 @@ fn bench_reports_the_polished_cold_case_against_clarabel() {
     assert_eq!(modes, ["cold", "cold+p", "warm", "polish"]);
     let (cold, cold_p) = (&rows[0], &rows[1]);
     assert_eq!(cold_p.iters_median, cold.iters_median);
+    assert_eq!(cold.polished_share, 0.0);
+    assert!(cold_p.polished_share >= 0.8, "{}", cold_p.polished_share);
     assert!(cold.u0_rel_err_median > 1e-5, "{}", cold.u0_rel_err_median);
     assert!(
         cold_p.u0_rel_err_median < 1e-6,
