@@ -21,6 +21,22 @@ fn dir(name: &str) -> PathBuf {
     d
 }
 
+/// Writes a batch of `envs` centroidal problems (the bench's random states, `seed`) to
+/// `dir/batch.json`.
+fn write_batch(dir: &std::path::Path, envs: usize, seed: u64) -> PathBuf {
+    let params = CentroidalParams::themis();
+    let inputs = mpcrl_mpc::bench::random_inputs(&params, envs, seed);
+    let batch = ProblemBatch {
+        problems: inputs
+            .iter()
+            .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
+            .collect(),
+    };
+    let path = dir.join("batch.json");
+    std::fs::write(&path, serde_json::to_string(&batch).expect("json")).expect("write batch");
+    path
+}
+
 fn solve(input: &str, output: &str, extra: &[&str]) -> SolutionBatch {
     let mut args = vec!["mpc", "solve", "--input", input, "--output", output];
     args.extend_from_slice(extra);
@@ -37,16 +53,7 @@ fn solve(input: &str, output: &str, extra: &[&str]) -> SolutionBatch {
 #[test]
 fn polished_pimpc_solutions_match_clarabel_through_the_cli() {
     let d = dir("cli_mpc_solve");
-    let params = CentroidalParams::themis();
-    let inputs = mpcrl_mpc::bench::random_inputs(&params, 6, 3);
-    let batch = ProblemBatch {
-        problems: inputs
-            .iter()
-            .map(|i| build_centroidal_problem(&params, i, &[0.0; 12]).0)
-            .collect(),
-    };
-    let input = d.join("batch.json");
-    std::fs::write(&input, serde_json::to_string(&batch).expect("json")).expect("write batch");
+    let input = write_batch(&d, 6, 3);
     let input = input.to_str().expect("utf-8");
     let (pol, adm, cla) = (d.join("pol.json"), d.join("admm.json"), d.join("cla.json"));
     let admm_flags = ["--rho", "3", "--input-scale", "0.05", "--eps", "0"];
@@ -88,13 +95,7 @@ fn polished_pimpc_solutions_match_clarabel_through_the_cli() {
 #[test]
 fn out_of_range_polish_rounds_is_a_clear_error() {
     let d = dir("cli_mpc_solve_bad");
-    let params = CentroidalParams::themis();
-    let inputs = mpcrl_mpc::bench::random_inputs(&params, 1, 0);
-    let batch = ProblemBatch {
-        problems: vec![build_centroidal_problem(&params, &inputs[0], &[0.0; 12]).0],
-    };
-    let input = d.join("batch.json");
-    std::fs::write(&input, serde_json::to_string(&batch).expect("json")).expect("write batch");
+    let input = write_batch(&d, 1, 0);
     let output = d.join("out.json");
     let out = mpcrl(&[
         "mpc",

@@ -80,7 +80,7 @@ pub struct BenchRow {
     pub horizon: usize,
     /// `"cold"` (fixed iterations, zero start), `"cold+p"` (the cold solve, then the
     /// active-set polish from its own active set; its time includes both, its `iters` are the
-    /// ADMM iterations), `"warm"` (closed loop, shifted warm start, residual stop) or
+    /// ADMM iterations, so its GFLOP/s count the ADMM work over both), `"warm"` (closed loop, shifted warm start, residual stop) or
     /// `"polish"` (the warm solve with the active-set polish first; its `iters` are the ADMM
     /// iterations of the envs the polish left to ADMM, 0 for the others).
     pub mode: &'static str,
