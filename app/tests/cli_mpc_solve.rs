@@ -114,3 +114,66 @@ fn out_of_range_polish_rounds_is_a_clear_error() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(!output.exists(), "nothing written on a bad setting");
 }
+
+#[test]
+fn bench_mpc_prints_the_horizon_scaling_table() {
+    let out = mpcrl(&[
+        "bench",
+        "mpc",
+        "--envs",
+        "16",
+        "--horizon",
+        "8,4",
+        "--cold-iters",
+        "10",
+        "--warm-max-iter",
+        "20",
+        "--polish-rounds",
+        "0",
+        "--clarabel-sample",
+        "2",
+        "--scaling-rounds",
+        "3",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let header = stdout
+        .lines()
+        .position(|l| l.starts_with("cold 10 iterations against the horizon: 3 rounds"))
+        .unwrap_or_else(|| panic!("no scaling table in\n{stdout}"));
+    let rows: Vec<Vec<&str>> = stdout
+        .lines()
+        .skip(header + 2)
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{stdout}");
+    // envs, N, wall median, ratio median, [min, max], CPU median, ratio median, [min, max], linear
+    assert_eq!((rows[0][0], rows[0][1]), ("16", "4"));
+    assert_eq!(&rows[0][3..6], ["1.00", "[1.00,", "1.00]"]);
+    assert_eq!((rows[1][0], rows[1][1]), ("16", "8"));
+    assert_eq!(rows[1].last().copied(), Some("2.00"));
+    let ratio: f64 = rows[1][3].parse().expect("ratio");
+    assert!(ratio.is_finite() && ratio > 0.0, "{stdout}");
+    // the main table came first: cold and warm rows of both horizons
+    let main_rows = stdout
+        .lines()
+        .take(header)
+        .filter(|l| l.trim_start().starts_with("16 "))
+        .count();
+    assert_eq!(main_rows, 4, "{stdout}");
+}
+
+#[test]
+fn negative_scaling_rounds_is_a_clear_error() {
+    let out = mpcrl(&["bench", "mpc", "--envs", "1", "--scaling-rounds=-2"]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--scaling-rounds") && stderr.contains("-2"),
+        "{stderr}"
+    );
+}

@@ -48,6 +48,9 @@ pub struct BenchConfig {
     pub clarabel_sample: usize,
     /// Seed of the random centroidal states and commands.
     pub seed: u64,
+    /// Rounds of [`run_scaling`] (default 5; 0 = none): alternated cold solves of every
+    /// horizon, whose per-round ratios give the cost against N on a host whose speed drifts.
+    pub scaling_rounds: usize,
 }
 
 impl Default for BenchConfig {
@@ -67,6 +70,7 @@ impl Default for BenchConfig {
             polish_rounds: 16,
             clarabel_sample: 64,
             seed: 0,
+            scaling_rounds: 5,
         }
     }
 }
@@ -350,6 +354,21 @@ fn timed_solve(
     Ok((median(times), sols))
 }
 
+/// The cold case's settings: fixed iterations (`cold_iters`, eps 0) from a zero start.
+fn cold_settings(cfg: &BenchConfig) -> PiMpcSettings {
+    PiMpcSettings {
+        rho: cfg.rho,
+        input_scale: cfg.input_scale,
+        eps: 0.0,
+        max_iter: cfg.cold_iters,
+        relaxation: cfg.relaxation,
+        adaptive_rho: cfg.adaptive_rho,
+        state_step: cfg.state_step,
+        input_step: cfg.input_step,
+        ..PiMpcSettings::default()
+    }
+}
+
 /// Runs every (envs, horizon) case: a cold solve with a fixed iteration count and a
 /// warm-started closed-loop solve with a residual stop, each checked against Clarabel.
 pub fn run_bench(
@@ -378,18 +397,7 @@ pub fn run_bench(
             let flops = flops_per_stage_iteration(NX, nu, cfg.state_step, cfg.input_step)
                 * (n * envs) as f64;
 
-            // cold, fixed iterations
-            let cold = PiMpcSettings {
-                rho: cfg.rho,
-                input_scale: cfg.input_scale,
-                eps: 0.0,
-                max_iter: cfg.cold_iters,
-                relaxation: cfg.relaxation,
-                adaptive_rho: cfg.adaptive_rho,
-                state_step: cfg.state_step,
-                input_step: cfg.input_step,
-                ..PiMpcSettings::default()
-            };
+            let cold = cold_settings(cfg);
             // a measured case: its solutions checked against Clarabel on the sample
             let measured = |mode: &'static str,
                             time_secs: f64,
@@ -483,6 +491,180 @@ pub fn run_bench(
         }
     }
     Ok(rows)
+}
+
+/// Median, smallest and largest of a set of per-round ratios.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RatioStats {
+    pub median: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl RatioStats {
+    /// The statistics of `ratios` (NaN entries ignored; all NaN where none is left).
+    pub fn of(ratios: &[f64]) -> Self {
+        let finite: Vec<f64> = ratios.iter().copied().filter(|r| !r.is_nan()).collect();
+        let fold = |init: f64, f: fn(f64, f64) -> f64| {
+            if finite.is_empty() {
+                f64::NAN
+            } else {
+                finite.iter().copied().fold(init, f)
+            }
+        };
+        Self {
+            median: median(finite.clone()),
+            min: fold(f64::INFINITY, f64::min),
+            max: fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// One horizon of the scaling measurement ([`run_scaling`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScalingRow {
+    /// Env count.
+    pub envs: usize,
+    /// Horizon N.
+    pub horizon: usize,
+    /// The smallest horizon of the run: the ratios' denominator.
+    pub base_horizon: usize,
+    /// Wall seconds of this horizon's cold solve in each round.
+    pub wall_secs: Vec<f64>,
+    /// CPU seconds (all threads, [`process_cpu_secs`]) of the same solves; NaN where the
+    /// process's CPU time is not readable.
+    pub cpu_secs: Vec<f64>,
+    /// Per round, this horizon's wall time over the base horizon's in the same round.
+    pub wall_ratio: RatioStats,
+    /// Per round, the same ratio of CPU times.
+    pub cpu_ratio: RatioStats,
+}
+
+impl ScalingRow {
+    /// The ratio that cost exactly linear in N would give, N / N_base.
+    pub fn linear_ratio(&self) -> f64 {
+        self.horizon as f64 / self.base_horizon.max(1) as f64
+    }
+}
+
+/// The cost of the cold solve against the horizon, measured so that a drifting host speed
+/// cancels: for each env count, one solver per horizon (the cold case of [`run_bench`]:
+/// `cold_iters` iterations from a zero start) and `scaling_rounds` rounds, each solving
+/// every horizon once, back to back — in ascending order in even rounds and descending in
+/// odd ones, so a drift within a round falls on both sides alike. Each horizon's time is
+/// divided by the smallest horizon's time of the same round; the rows give the median,
+/// smallest and largest of those per-round ratios. Empty with fewer than two horizons or
+/// no rounds. Every solver solves once untimed first.
+pub fn run_scaling(
+    cfg: &BenchConfig,
+    mut progress: impl FnMut(&ScalingRow),
+) -> Result<Vec<ScalingRow>, MpcError> {
+    let mut horizons = cfg.horizons.clone();
+    horizons.sort_unstable();
+    horizons.dedup();
+    let mut rows = Vec::new();
+    let Some(&base_horizon) = horizons.first() else {
+        return Ok(rows);
+    };
+    if horizons.len() < 2 || cfg.scaling_rounds == 0 {
+        return Ok(rows);
+    }
+    let settings = cold_settings(cfg);
+    for &envs in &cfg.envs {
+        let mut cases = Vec::with_capacity(horizons.len());
+        for &n in &horizons {
+            let params = CentroidalParams {
+                horizon_steps: n,
+                ..CentroidalParams::themis()
+            };
+            let nu = params.nu();
+            let problems: Vec<MpcProblem> = random_inputs(&params, envs, cfg.seed)
+                .iter()
+                .map(|i| build_centroidal_problem(&params, i, &vec![0.0; nu]).0)
+                .collect();
+            let mut solver = PiMpcSolver::<f32>::new(settings, envs, NX, nu, n)?;
+            solver.solve(&problems, WarmStart::Cold)?;
+            cases.push((solver, problems));
+        }
+        let rounds = cfg.scaling_rounds;
+        let mut wall = vec![vec![f64::NAN; rounds]; horizons.len()];
+        let mut cpu = vec![vec![f64::NAN; rounds]; horizons.len()];
+        for r in 0..rounds {
+            let order: Vec<usize> = if r % 2 == 0 {
+                (0..horizons.len()).collect()
+            } else {
+                (0..horizons.len()).rev().collect()
+            };
+            for h in order {
+                let Some((solver, problems)) = cases.get_mut(h) else {
+                    continue;
+                };
+                let c = process_cpu_secs();
+                let t = Instant::now();
+                solver.solve(problems, WarmStart::Cold)?;
+                let secs = t.elapsed().as_secs_f64();
+                let cpu_secs = process_cpu_secs() - c;
+                if let (Some(w), Some(c)) = (
+                    wall.get_mut(h).and_then(|v| v.get_mut(r)),
+                    cpu.get_mut(h).and_then(|v| v.get_mut(r)),
+                ) {
+                    *w = secs;
+                    *c = cpu_secs;
+                }
+            }
+        }
+        let per_round = |times: &[Vec<f64>], h: usize| -> Vec<f64> {
+            match (times.get(h), times.first()) {
+                (Some(t), Some(base)) => t.iter().zip(base).map(|(a, b)| a / b).collect(),
+                _ => Vec::new(),
+            }
+        };
+        for (h, &n) in horizons.iter().enumerate() {
+            let row = ScalingRow {
+                envs,
+                horizon: n,
+                base_horizon,
+                wall_secs: wall.get(h).cloned().unwrap_or_default(),
+                cpu_secs: cpu.get(h).cloned().unwrap_or_default(),
+                wall_ratio: RatioStats::of(&per_round(&wall, h)),
+                cpu_ratio: RatioStats::of(&per_round(&cpu, h)),
+            };
+            progress(&row);
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+/// Header of the scaling table printed by `mpcrl bench mpc` (after [`table_header`]'s table).
+pub fn scaling_header(cfg: &BenchConfig) -> String {
+    format!(
+        "cold {} iterations against the horizon: {} rounds, horizons alternated; per-round ratio to the smallest N, median [min, max]\n{:>6} {:>4} {:>13} {:>22} {:>13} {:>22} {:>7}",
+        cfg.cold_iters,
+        cfg.scaling_rounds,
+        "envs",
+        "N",
+        "wall med[ms]",
+        "wall ratio",
+        "CPU med[ms]",
+        "CPU ratio",
+        "linear"
+    )
+}
+
+/// One line of the scaling table.
+pub fn scaling_row(r: &ScalingRow) -> String {
+    let stats = |s: &RatioStats| format!("{:.2} [{:.2}, {:.2}]", s.median, s.min, s.max);
+    format!(
+        "{:>6} {:>4} {:>13.2} {:>22} {:>13.2} {:>22} {:>7.2}",
+        r.envs,
+        r.horizon,
+        median(r.wall_secs.clone()) * 1e3,
+        stats(&r.wall_ratio),
+        median(r.cpu_secs.clone()) * 1e3,
+        stats(&r.cpu_ratio),
+        r.linear_ratio()
+    )
 }
 
 /// CPU seconds used so far by all threads of this process (the sum of

@@ -672,3 +672,72 @@ fn a_used_solver_returns_what_a_new_one_does() {
         }
     }
 }
+
+#[test]
+fn bench_scaling_reports_the_per_round_ratios_of_alternated_cold_solves() {
+    use mpcrl_mpc::bench::{BenchConfig, process_cpu_secs, run_scaling};
+    let cfg = BenchConfig {
+        envs: vec![16, 32],
+        horizons: vec![8, 4, 8],
+        cold_iters: 20,
+        scaling_rounds: 3,
+        ..BenchConfig::default()
+    };
+    let mut seen = Vec::new();
+    let rows = run_scaling(&cfg, |r| seen.push((r.envs, r.horizon))).unwrap();
+    // one row per (envs, distinct horizon), horizons ascending, streamed as measured
+    let keys: Vec<(usize, usize)> = rows.iter().map(|r| (r.envs, r.horizon)).collect();
+    assert_eq!(keys, vec![(16, 4), (16, 8), (32, 4), (32, 8)]);
+    assert_eq!(seen, keys);
+    let cpu_readable = process_cpu_secs().is_finite();
+    for pair in rows.chunks(2) {
+        let (base, long) = (&pair[0], &pair[1]);
+        for r in pair {
+            assert_eq!(r.base_horizon, 4);
+            assert_eq!(r.wall_secs.len(), 3);
+            assert_eq!(r.cpu_secs.len(), 3);
+            assert!(
+                r.wall_secs.iter().all(|t| t.is_finite() && *t > 0.0),
+                "{r:?}"
+            );
+            if cpu_readable {
+                assert!(
+                    r.cpu_secs.iter().all(|t| t.is_finite() && *t >= 0.0),
+                    "{r:?}"
+                );
+            }
+        }
+        assert_eq!(base.wall_ratio.median, 1.0);
+        assert_eq!((base.wall_ratio.min, base.wall_ratio.max), (1.0, 1.0));
+        assert_eq!(long.linear_ratio(), 2.0);
+        // the statistics are those of the same round's ratios, recomputed here
+        let mut ratios: Vec<f64> = (0..3)
+            .map(|i| long.wall_secs[i] / base.wall_secs[i])
+            .collect();
+        ratios.sort_by(f64::total_cmp);
+        assert_eq!(long.wall_ratio.min, ratios[0]);
+        assert_eq!(long.wall_ratio.median, ratios[1]);
+        assert_eq!(long.wall_ratio.max, ratios[2]);
+        if cpu_readable {
+            let mut c: Vec<f64> = (0..3)
+                .map(|i| long.cpu_secs[i] / base.cpu_secs[i])
+                .filter(|x| !x.is_nan())
+                .collect();
+            c.sort_by(f64::total_cmp);
+            if c.len() == 3 {
+                assert_eq!(long.cpu_ratio.median, c[1]);
+            }
+        }
+    }
+    // nothing to compare: one horizon, or no rounds
+    let one = BenchConfig {
+        horizons: vec![6, 6],
+        ..cfg.clone()
+    };
+    assert!(run_scaling(&one, |_| {}).unwrap().is_empty());
+    let none = BenchConfig {
+        scaling_rounds: 0,
+        ..cfg
+    };
+    assert!(run_scaling(&none, |_| {}).unwrap().is_empty());
+}

@@ -3,7 +3,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand, ValueEnum};
-use mpcrl_mpc::bench::{BenchConfig, run_bench, table_header, table_row};
+use mpcrl_mpc::bench::{
+    BenchConfig, run_bench, run_scaling, scaling_header, scaling_row, table_header, table_row,
+};
 use mpcrl_mpc::io::{Backend, check_against_reference, read_batch, solve_batch, write_solutions};
 use mpcrl_mpc::{PiMpcSettings, StepForm};
 
@@ -211,6 +213,10 @@ pub struct BenchMpcArgs {
     /// Seed of the random states and commands.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Rounds of the horizon-scaling table (alternated cold solves of every horizon, per-round
+    /// ratios to the smallest horizon); 0 = no table.
+    #[arg(long, default_value_t = 5)]
+    scaling_rounds: usize,
 }
 
 impl BenchMpcArgs {
@@ -232,6 +238,7 @@ impl BenchMpcArgs {
             polish_rounds: self.polish_rounds,
             clarabel_sample: self.clarabel_sample,
             seed: self.seed,
+            scaling_rounds: self.scaling_rounds,
         };
         println!(
             "pi^n MPC (f32, {} rayon threads) vs Clarabel sequential; centroidal QPs, box constraints",
@@ -239,6 +246,13 @@ impl BenchMpcArgs {
         );
         println!("{}", table_header());
         run_bench(&cfg, |r| println!("{}", table_row(r)))?;
+        let mut header = Some(scaling_header(&cfg));
+        run_scaling(&cfg, |r| {
+            if let Some(h) = header.take() {
+                println!("{h}");
+            }
+            println!("{}", scaling_row(r));
+        })?;
         Ok(ExitCode::SUCCESS)
     }
 }
