@@ -496,8 +496,11 @@ pub fn run_bench(
 /// Median, smallest and largest of a set of per-round ratios.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RatioStats {
+    /// Median of the ratios.
     pub median: f64,
+    /// Smallest ratio.
     pub min: f64,
+    /// Largest ratio.
     pub max: f64,
 }
 
