@@ -557,7 +557,8 @@ impl ScalingRow {
 /// odd ones, so a drift within a round falls on both sides alike. Each horizon's time is
 /// divided by the smallest horizon's time of the same round; the rows give the median,
 /// smallest and largest of those per-round ratios. Empty with fewer than two horizons or
-/// no rounds. Every solver solves once untimed first.
+/// no rounds. Every solver solves once untimed first. All horizons' solvers and problems of
+/// one env count are held at once (≈ 0.9 GB peak for 4096 envs × N = 10, 30, 50).
 pub fn run_scaling(
     cfg: &BenchConfig,
     mut progress: impl FnMut(&ScalingRow),
